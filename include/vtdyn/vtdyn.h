@@ -1,0 +1,228 @@
+/* vtdyn: an O(n) forward-dynamics engine for multibody trees, after the velocity-transformation
+ * formulation of the seed paper (see README.md). The mechanical model is ../shared/spec/model.md.
+ *
+ * The shape of the API (MuJoCo/Pinocchio style):
+ *   vt_builder  a system being described (bodies, joints, effects), validated as it is filled;
+ *   vt_model    compiled once from a builder; read-only afterwards, shareable between threads;
+ *   vt_data     one instance's state (q, v, tau) and workspace; any number per model.
+ * No call keeps global state; calls on distinct datas may run concurrently. Dynamics calls do not
+ * allocate. Every call that can fail returns a vt_status and fills a vt_error when one is given;
+ * the library never prints and never exits.
+ *
+ * Layout of the state (model.md): bodies in the order they were added (the scene's order); per
+ * body its joint's coordinates, then (modal bodies) its modal ones. vt_model_layout() tells where
+ * each body's coordinates sit in q and in v.
+ */
+#ifndef VTDYN_VTDYN_H
+#define VTDYN_VTDYN_H
+
+#include <stddef.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#if defined(VTDYN_BUILDING) && defined(__GNUC__)
+#define VT_API __attribute__((visibility("default")))
+#else
+#define VT_API
+#endif
+
+#define VTDYN_VERSION_MAJOR 0
+#define VTDYN_VERSION_MINOR 1
+#define VTDYN_VERSION_PATCH 0
+
+/* ---- status and errors -------------------------------------------------------------------- */
+typedef enum {
+    VT_OK = 0,
+    VT_E_INPUT = 1,       /* bad description or scene: the message names the place */
+    VT_E_SINGULAR = 2,    /* the system is ill-posed at this state: the message names the joint */
+    VT_E_NUMERIC = 3,     /* a result was not finite */
+    VT_E_UNSUPPORTED = 4, /* a feature this build does not implement */
+    VT_E_NOMEM = 5,
+    VT_E_IO = 6
+} vt_status;
+
+typedef struct {
+    vt_status code;
+    char msg[1024];
+} vt_error;
+
+/* "major.minor.patch" of the library actually linked */
+VT_API const char *vt_version(void);
+
+/* ---- description ------------------------------------------------------------------------ */
+typedef enum {
+    VT_JOINT_FIXED = 0,
+    VT_JOINT_REVOLUTE,
+    VT_JOINT_PRISMATIC,
+    VT_JOINT_CYLINDRICAL,
+    VT_JOINT_UNIVERSAL,
+    VT_JOINT_PLANAR,
+    VT_JOINT_COMPOUND,
+    VT_JOINT_SPHERICAL,
+    VT_JOINT_FREE,
+    VT_JOINT_NTYPES
+} vt_joint_type;
+
+typedef enum { VT_PRIM_ROTATION = 0, VT_PRIM_TRANSLATION = 1 } vt_prim_kind;
+
+/* Effects (model.md "Effects"), as bits. */
+enum {
+    VT_EFFECT_GRAVITY = 1 << 0,
+    VT_EFFECT_VELOCITY = 1 << 1,
+    VT_EFFECT_FLEX = 1 << 2,
+    VT_EFFECT_SPRINGS = 1 << 3,
+    VT_EFFECT_LOOPS = 1 << 4,
+    VT_EFFECT_APPLIED = 1 << 5,
+    VT_EFFECT_ALL = (1 << 6) - 1
+};
+/* "gravity", "velocity", ... ; NULL for an unknown bit */
+VT_API const char *vt_effect_name(int effect_bit);
+/* the bit of a name, or 0 */
+VT_API int vt_effect_from_name(const char *name);
+VT_API const char *vt_joint_type_name(vt_joint_type t);
+/* the type of a model.md name ("revolute", ...), or -1 */
+VT_API int vt_joint_type_from_name(const char *name);
+/* coordinates and velocity coordinates of a joint type (compound: pass its primitive count) */
+VT_API int vt_joint_type_nq(vt_joint_type t, int nprim);
+VT_API int vt_joint_type_nv(vt_joint_type t, int nprim);
+
+/* One body and the joint to its parent. vt_body_desc_init() fills the defaults of scene.md
+ * (unit quaternions, z axes, zero state); set what differs. */
+typedef struct {
+    const char *name;        /* unique, non-empty, not "world" */
+    const char *joint_name;  /* NULL: the body's name */
+    double mass;             /* >= 0 */
+    double com[3];           /* centre of mass in body axes */
+    double inertia[6];       /* [Ixx, Iyy, Izz, Ixy, Ixz, Iyz] about the centre of mass */
+    vt_joint_type joint;
+    const char *parent;      /* a body added before or after, or NULL / "world" */
+    double origin_xyz[3], origin_rpy[3];
+    double axis[3];          /* revolute, prismatic, cylindrical; universal: axis1 */
+    double axis2[3];         /* universal */
+    int nprim;               /* compound: 1..6 primitives, each axis in the frame left by the previous */
+    vt_prim_kind prim_kind[6];
+    double prim_axis[6][3];
+    double q[7];             /* initial coordinates (free: x, y, z, qw, qx, qy, qz) */
+    double v[6];             /* initial velocity coordinates */
+    double spring_k[6], spring_d[6], spring_qref[6]; /* per coordinate; scalar-coordinate joints */
+    double tau[6];           /* constant applied generalized force per velocity coordinate */
+    double force[3], torque[3]; /* constant applied force (at the centre of mass), torque; world axes */
+} vt_body_desc;
+
+typedef struct vt_builder vt_builder;
+typedef struct vt_model vt_model;
+typedef struct vt_data vt_data;
+
+VT_API void vt_body_desc_init(vt_body_desc *d);
+VT_API vt_builder *vt_builder_create(void);
+VT_API void vt_builder_free(vt_builder *b);
+/* Validates the description (field by field; the message names the body and the field) and
+ * appends it. Returns the body's index in scene order, or -1. */
+VT_API int vt_builder_add_body(vt_builder *b, const vt_body_desc *d, vt_error *err);
+VT_API void vt_builder_set_name(vt_builder *b, const char *name);
+VT_API void vt_builder_set_gravity(vt_builder *b, const double g[3]);
+/* switch effects on or off (default: all on) */
+VT_API void vt_builder_set_effect(vt_builder *b, int effect_bits, int on);
+VT_API int vt_builder_effects(const vt_builder *b);
+VT_API int vt_builder_nbodies(const vt_builder *b);
+
+/* Resolves parents (cycles and unknown parents are errors naming the bodies), numbers the bodies
+ * by paths (the seed's Fig. 2), splits the tree into branches and plans the kernels. */
+VT_API vt_model *vt_compile(const vt_builder *b, vt_error *err);
+VT_API void vt_model_free(vt_model *m);
+
+/* ---- the compiled model (read-only) ----------------------------------------------------- */
+typedef struct {
+    const char *body, *joint;
+    vt_joint_type type;
+    int parent;              /* scene index of the parent body, -1 for the world */
+    int nq, nv, nm;
+    int q_offset, v_offset;
+} vt_layout;
+
+VT_API int vt_model_nbodies(const vt_model *m);
+VT_API int vt_model_nq(const vt_model *m);
+VT_API int vt_model_nv(const vt_model *m);
+/* the effects that are on and present (what the plan computes) */
+VT_API int vt_model_effects(const vt_model *m);
+VT_API const char *vt_model_name(const vt_model *m);
+VT_API void vt_model_layout(const vt_model *m, int body, vt_layout *out);
+/* index of a body by name, or -1 */
+VT_API int vt_model_body_index(const vt_model *m, const char *name);
+
+/* The topology analysis (seed Fig. 2). Branches are maximal unbranched paths. */
+typedef struct {
+    int nroots;              /* bodies attached to the world */
+    int nbranches;
+    int depth;               /* longest root-to-leaf path, in bodies */
+    int nleaves;
+    int max_children;
+} vt_topology_summary;
+VT_API void vt_model_topology(const vt_model *m, vt_topology_summary *out);
+/* branch k: its first body (scene index), its length, and its subtree's size in bodies */
+VT_API void vt_model_branch(const vt_model *m, int k, int *first_body, int *length, int *subtree_size);
+/* the seed's number (1-based path numbering) of a body given by scene index */
+VT_API int vt_model_seed_number(const vt_model *m, int body);
+
+/* ---- one instance ------------------------------------------------------------------------ */
+VT_API vt_data *vt_data_create(const vt_model *m);
+VT_API void vt_data_free(vt_data *d);
+/* the state in the layout order: q (nq), v (nv), tau (nv, applied generalized forces). Writable. */
+VT_API double *vt_data_q(vt_data *d);
+VT_API double *vt_data_v(vt_data *d);
+VT_API double *vt_data_tau(vt_data *d);
+/* reset q, v and tau to the description's initial state */
+VT_API void vt_data_reset(const vt_model *m, vt_data *d);
+
+/* Forward dynamics at the data's state: (q, v, tau) => (qdd, body_acc).
+ * The O(n) passes of the seed (steps 1, 2 and 8). No allocation. */
+VT_API vt_status vt_forward(const vt_model *m, vt_data *d, vt_error *err);
+/* after vt_forward: relative accelerations v'_dot (nv, layout order) */
+VT_API const double *vt_data_qdd(const vt_data *d);
+/* after vt_forward: d/dt v_i of body `body` (scene index): 6 numbers (6 + modes for modal bodies) */
+VT_API const double *vt_data_body_acc(const vt_data *d, int body);
+/* after vt_forward (or vt_kinematics): body velocity v_i, body coordinates */
+VT_API const double *vt_data_body_vel(const vt_data *d, int body);
+
+/* Positions: world pose of every body frame at the data's q (rotation E row-major: body to world) */
+VT_API void vt_kinematics(const vt_model *m, vt_data *d);
+VT_API void vt_data_body_pose(const vt_data *d, int body, double r[3], double E[9]);
+
+/* Kinetic and potential energy at the data's state (potential: gravity, springs; only effects
+ * that are on count). */
+VT_API void vt_energy(const vt_model *m, vt_data *d, double *kinetic, double *potential);
+
+/* Dense reference (O(n^3)): joint-space mass matrix by composite bodies, bias forces by
+ * Newton-Euler, solved by Cholesky. precision: 0 double (LAPACK), 1 long double.
+ * qdd (nv) and body_acc (6 per body, scene order) may be NULL. Allocates its own workspace. */
+VT_API vt_status vt_reference_forward(const vt_model *m, const vt_data *d, int precision,
+                                      double *qdd, double *body_acc, vt_error *err);
+/* The joint-space mass matrix T^T M T (nv x nv, row-major) at the data's q, in double. */
+VT_API vt_status vt_reference_mass_matrix(const vt_model *m, const vt_data *d, double *H, vt_error *err);
+
+/* ---- scenes ------------------------------------------------------------------------------ */
+/* Parse a scene (scene.md) from a file or from text. `source` names the text in messages.
+ * On success *out is a new builder holding the description and its initial state. */
+VT_API vt_status vt_scene_load(const char *path, vt_builder **out, vt_error *err);
+VT_API vt_status vt_scene_parse(const char *text, size_t len, const char *source, vt_builder **out,
+                                vt_error *err);
+
+/* `vtdyn generate` (cli.md): the scene as JSON text (malloc'd; free() it). kind: "chain",
+ * "binary", "random", "comb"; joint: "revolute", "spherical", "prismatic", "mixed". */
+typedef struct {
+    const char *kind;
+    int n;
+    const char *joint;
+    int free_base;
+    int loops;
+    int flex;
+    unsigned long long seed;
+} vt_generate_options;
+VT_API char *vt_generate(const vt_generate_options *o, vt_error *err);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

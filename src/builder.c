@@ -1,0 +1,111 @@
+/* Building and validating a system in code: (descriptions) => vt_builder. Nothing is computed
+ * here; every error names the body and the field. */
+#include "internal.h"
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+void vt_body_desc_init(vt_body_desc *d) {
+    memset(d, 0, sizeof *d);
+    d->joint = VT_JOINT_FIXED;
+    d->axis[2] = 1;
+    d->axis2[2] = 1;
+    for (int k = 0; k < 6; k++) d->prim_axis[k][2] = 1;
+}
+
+vt_builder *vt_builder_create(void) {
+    vt_builder *b = calloc(1, sizeof *b);
+    if (!b) return NULL;
+    b->gravity[2] = -9.81;
+    b->effects = VT_EFFECT_ALL;
+    return b;
+}
+
+static void free_rec(vt_body_rec *r) {
+    free((char *)r->d.name);
+    free((char *)r->d.joint_name);
+    free((char *)r->d.parent);
+}
+
+void vt_builder_free(vt_builder *b) {
+    if (!b) return;
+    for (int i = 0; i < b->nbodies; i++) free_rec(&b->bodies[i]);
+    for (int i = 0; i < b->nloops; i++) {
+        free(b->loops[i].name);
+        free(b->loops[i].body[0]);
+        free(b->loops[i].body[1]);
+    }
+    free(b->bodies);
+    free(b->loops);
+    free(b->name);
+    free(b);
+}
+
+void vt_builder_set_name(vt_builder *b, const char *name) {
+    free(b->name);
+    b->name = vt__strdup(name);
+}
+
+void vt_builder_set_gravity(vt_builder *b, const double g[3]) {
+    memcpy(b->gravity, g, sizeof b->gravity);
+}
+
+void vt_builder_set_effect(vt_builder *b, int bits, int on) {
+    if (on) b->effects |= bits & VT_EFFECT_ALL;
+    else b->effects &= ~bits;
+}
+
+int vt_builder_effects(const vt_builder *b) { return b->effects; }
+int vt_builder_nbodies(const vt_builder *b) { return b->nbodies; }
+
+VT_HIDDEN int vt__builder_add_body_at(vt_builder *b, const vt_body_desc *d, int nm, const char *where,
+                                      vt_error *err);
+int vt__builder_add_body_at(vt_builder *b, const vt_body_desc *d, int nm, const char *where, vt_error *err) {
+    if (vt__validate_body(d, where, err) != VT_OK) return -1;
+    for (int i = 0; i < b->nbodies; i++)
+        if (strcmp(b->bodies[i].d.name, d->name) == 0) {
+            vt__fail(err, VT_E_INPUT, "%s.name: duplicate name '%s' (also bodies[%d])", where, d->name, i);
+            return -1;
+        }
+    if (b->nbodies == b->cap) {
+        int cap = b->cap ? 2 * b->cap : 16;
+        vt_body_rec *p = realloc(b->bodies, (size_t)cap * sizeof *p);
+        if (!p) { vt__fail(err, VT_E_NOMEM, "out of memory"); return -1; }
+        b->bodies = p;
+        b->cap = cap;
+    }
+    vt_body_rec *r = &b->bodies[b->nbodies];
+    r->d = *d;
+    r->nm = nm;
+    r->d.name = vt__strdup(d->name);
+    r->d.joint_name = vt__strdup(d->joint_name ? d->joint_name : d->name);
+    r->d.parent = vt__strdup(d->parent ? d->parent : "world");
+    if (!r->d.name || !r->d.joint_name || !r->d.parent) {
+        free_rec(r);
+        vt__fail(err, VT_E_NOMEM, "out of memory");
+        return -1;
+    }
+    return b->nbodies++;
+}
+
+int vt_builder_add_body(vt_builder *b, const vt_body_desc *d, vt_error *err) {
+    char where[160];
+    snprintf(where, sizeof where, "body '%.100s'", d->name ? d->name : "");
+    return vt__builder_add_body_at(b, d, 0, where, err);
+}
+
+int vt__builder_add_loop(vt_builder *b, const vt_loop_desc *l, vt_error *err) {
+    if (b->nloops == b->loopcap) {
+        int cap = b->loopcap ? 2 * b->loopcap : 8;
+        vt_loop_desc *p = realloc(b->loops, (size_t)cap * sizeof *p);
+        if (!p) { vt__fail(err, VT_E_NOMEM, "out of memory"); return -1; }
+        b->loops = p;
+        b->loopcap = cap;
+    }
+    vt_loop_desc *r = &b->loops[b->nloops];
+    *r = *l;
+    r->name = vt__strdup(l->name ? l->name : "");
+    r->body[0] = vt__strdup(l->body[0] ? l->body[0] : "world");
+    r->body[1] = vt__strdup(l->body[1] ? l->body[1] : "world");
+    return b->nloops++;
+}

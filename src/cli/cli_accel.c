@@ -1,0 +1,69 @@
+/* vtdyn accel SCENE [--state STATE] [--reference]: forward dynamics as one JSON object. */
+#include "cli.h"
+#include <stdlib.h>
+#include <string.h>
+
+int cmd_accel(int argc, char **argv) {
+    cli_common c = {0};
+    const char *state = NULL;
+    int reference = 0;
+    for (int i = 1; i < argc; i++) {
+        int r = cli_common_option(&c, argc, argv, &i);
+        if (r < 0) return EXIT_USAGE;
+        if (r) continue;
+        if (!strcmp(argv[i], "--state") && i + 1 < argc) state = argv[++i];
+        else if (!strcmp(argv[i], "--reference")) reference = 1;
+        else if (!strcmp(argv[i], "--help")) { printf("usage: vtdyn accel SCENE [--state STATE] [--reference]\n"); return 0; }
+        else if (argv[i][0] != '-' && !c.scene) c.scene = argv[i];
+        else { fprintf(stderr, "vtdyn accel: unknown option '%s'\n", argv[i]); return EXIT_USAGE; }
+    }
+    vt_model *m;
+    int rc = cli_load_model(&c, &m);
+    if (rc) return rc;
+    vt_data *d = vt_data_create(m);
+    if (!d) { vt_model_free(m); fprintf(stderr, "vtdyn: out of memory\n"); return EXIT_COMPUTE; }
+    if (state && (rc = cli_apply_state(m, d, state))) { vt_data_free(d); vt_model_free(m); return rc; }
+    int n = vt_model_nbodies(m), nv = vt_model_nv(m);
+    double *qdd = malloc(sizeof(double) * (size_t)(nv + 1)), *acc = malloc(sizeof(double) * 6 * (size_t)n);
+    vt_error err;
+    vt_status st;
+    if (reference) st = vt_reference_forward(m, d, 0, qdd, acc, &err);
+    else {
+        st = vt_forward(m, d, &err);
+        if (st == VT_OK) {
+            memcpy(qdd, vt_data_qdd(d), sizeof(double) * (size_t)nv);
+            for (int i = 0; i < n; i++) memcpy(acc + 6 * i, vt_data_body_acc(d, i), 6 * sizeof(double));
+        }
+    }
+    if (st != VT_OK) {
+        fprintf(stderr, "vtdyn: %s: %s\n", c.scene, err.msg);
+        free(qdd); free(acc); vt_data_free(d); vt_model_free(m);
+        return EXIT_COMPUTE;
+    }
+    double ke, pe;
+    vt_energy(m, d, &ke, &pe);
+    FILE *f = stdout;
+    fprintf(f, "{\n \"layout\": [");
+    for (int i = 0; i < n; i++) {
+        vt_layout L;
+        vt_model_layout(m, i, &L);
+        fprintf(f, "%s\n  {\"body\": ", i ? "," : "");
+        cli_json_string(f, L.body);
+        fprintf(f, ", \"joint\": ");
+        cli_json_string(f, L.joint);
+        fprintf(f, ", \"nq\": %d, \"nv\": %d, \"nm\": %d, \"q_offset\": %d, \"v_offset\": %d}", L.nq, L.nv, L.nm,
+                L.q_offset, L.v_offset);
+    }
+    fprintf(f, "\n ],\n \"qdd\": ");
+    cli_json_numbers(f, qdd, nv);
+    fprintf(f, ",\n \"body_acc\": [");
+    for (int i = 0; i < n; i++) {
+        fprintf(f, "%s\n  ", i ? "," : "");
+        cli_json_numbers(f, acc + 6 * i, 6);
+    }
+    fprintf(f, "\n ],\n \"loop_lambda\": [],\n \"loop_wrench\": [],\n \"loop_rank\": 0,\n");
+    fprintf(f, " \"energy\": {\"kinetic\": %.17g, \"potential\": %.17g}\n}\n", ke, pe);
+    free(qdd); free(acc); vt_data_free(d); vt_model_free(m);
+    if (fflush(f) != 0 || ferror(f)) { fprintf(stderr, "vtdyn: cannot write the output\n"); return EXIT_COMPUTE; }
+    return 0;
+}

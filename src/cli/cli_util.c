@@ -1,0 +1,166 @@
+/* Options shared by the subcommands, scene loading, and JSON output helpers. */
+#define _POSIX_C_SOURCE 200809L
+#include "cli.h"
+#include <cjson/cJSON.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include <unistd.h>
+
+double cli_now(void) {
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
+}
+
+int cli_default_threads(void) {
+    long n = sysconf(_SC_NPROCESSORS_ONLN);
+    return n > 0 ? (int)n : 1;
+}
+
+static int parse_int(const char *s, int *out) {
+    char *end;
+    long v = strtol(s, &end, 10);
+    if (!*s || *end || v < -2147483647L || v > 2147483647L) return -1;
+    *out = (int)v;
+    return 0;
+}
+
+int cli_common_option(cli_common *c, int argc, char **argv, int *i) {
+    const char *a = argv[*i];
+    if (strcmp(a, "--threads") == 0) {
+        if (*i + 1 >= argc || parse_int(argv[*i + 1], &c->threads) || c->threads < 1 || c->threads > 4096) {
+            fprintf(stderr, "vtdyn: --threads needs a positive integer\n");
+            return -1;
+        }
+        (*i)++;
+        return 1;
+    }
+    if (strcmp(a, "--effect") == 0) {
+        if (*i + 1 >= argc) { fprintf(stderr, "vtdyn: --effect needs NAME=on|off\n"); return -1; }
+        const char *v = argv[++(*i)];
+        const char *eq = strchr(v, '=');
+        char name[32];
+        size_t len = eq ? (size_t)(eq - v) : 0;
+        if (!eq || len >= sizeof name) { fprintf(stderr, "vtdyn: --effect %s: expected NAME=on|off\n", v); return -1; }
+        memcpy(name, v, len);
+        name[len] = 0;
+        int bit = vt_effect_from_name(name);
+        if (!bit) {
+            fprintf(stderr, "vtdyn: --effect %s: unknown effect '%s' (gravity, velocity, flex, springs, loops, applied)\n", v, name);
+            return -1;
+        }
+        if (strcmp(eq + 1, "on") == 0) { c->effect_on |= bit; c->effect_off &= ~bit; }
+        else if (strcmp(eq + 1, "off") == 0) { c->effect_off |= bit; c->effect_on &= ~bit; }
+        else { fprintf(stderr, "vtdyn: --effect %s: expected on or off\n", v); return -1; }
+        return 1;
+    }
+    return 0;
+}
+
+int cli_load_model(const cli_common *c, vt_model **out) {
+    vt_error err;
+    vt_builder *b = NULL;
+    *out = NULL;
+    if (!c->scene) { fprintf(stderr, "vtdyn: no scene given\n"); return EXIT_USAGE; }
+    if (vt_scene_load(c->scene, &b, &err) != VT_OK) {
+        fprintf(stderr, "vtdyn: %s\n", err.msg);
+        return EXIT_USAGE;
+    }
+    if (c->effect_on) vt_builder_set_effect(b, c->effect_on, 1);
+    if (c->effect_off) vt_builder_set_effect(b, c->effect_off, 0);
+    vt_model *m = vt_compile(b, &err);
+    vt_builder_free(b);
+    if (!m) {
+        fprintf(stderr, "vtdyn: %s%s%s\n", err.code == VT_E_INPUT ? c->scene : "", err.code == VT_E_INPUT ? ": " : "",
+                err.msg);
+        return err.code == VT_E_INPUT ? EXIT_USAGE : (err.code == VT_E_UNSUPPORTED ? EXIT_USAGE : EXIT_COMPUTE);
+    }
+    *out = m;
+    return 0;
+}
+
+static int state_vec(const char *path, const cJSON *root, const char *key, double *dst, int n) {
+    const cJSON *x = cJSON_GetObjectItemCaseSensitive(root, key);
+    if (!x) return 0;
+    if (!cJSON_IsArray(x)) { fprintf(stderr, "vtdyn: %s: %s: expected an array of numbers\n", path, key); return -1; }
+    if (cJSON_GetArraySize(x) != n) {
+        fprintf(stderr, "vtdyn: %s: %s: expected %d numbers (the layout's), got %d\n", path, key, n, cJSON_GetArraySize(x));
+        return -1;
+    }
+    int k = 0;
+    for (const cJSON *it = x->child; it; it = it->next, k++) {
+        if (!cJSON_IsNumber(it) || !isfinite(it->valuedouble)) {
+            fprintf(stderr, "vtdyn: %s: %s[%d]: expected a finite number\n", path, key, k);
+            return -1;
+        }
+        dst[k] = it->valuedouble;
+    }
+    return 0;
+}
+
+int cli_apply_state(const vt_model *m, vt_data *d, const char *path) {
+    FILE *f = fopen(path, "rb");
+    if (!f) { fprintf(stderr, "vtdyn: %s: cannot open\n", path); return EXIT_USAGE; }
+    fseek(f, 0, SEEK_END);
+    long len = ftell(f);
+    fseek(f, 0, SEEK_SET);
+    char *buf = malloc((size_t)(len > 0 ? len : 0) + 1);
+    size_t got = buf ? fread(buf, 1, (size_t)(len > 0 ? len : 0), f) : 0;
+    fclose(f);
+    if (!buf) return EXIT_COMPUTE;
+    buf[got] = 0;
+    cJSON *root = cJSON_ParseWithLength(buf, got);
+    free(buf);
+    if (!root || !cJSON_IsObject(root)) {
+        fprintf(stderr, "vtdyn: %s: malformed state (a JSON object {\"q\", \"v\", \"tau\"} expected)\n", path);
+        cJSON_Delete(root);
+        return EXIT_USAGE;
+    }
+    for (const cJSON *it = root->child; it; it = it->next)
+        if (strcmp(it->string, "q") && strcmp(it->string, "v") && strcmp(it->string, "tau")) {
+            fprintf(stderr, "vtdyn: %s: %s: unknown field (q, v, tau)\n", path, it->string);
+            cJSON_Delete(root);
+            return EXIT_USAGE;
+        }
+    int nq = vt_model_nq(m), nv = vt_model_nv(m);
+    double *q = malloc(sizeof(double) * (size_t)(nq + 1));
+    memcpy(q, vt_data_q(d), sizeof(double) * (size_t)nq);
+    int bad = state_vec(path, root, "q", q, nq) || state_vec(path, root, "v", vt_data_v(d), nv) ||
+              state_vec(path, root, "tau", vt_data_tau(d), nv);
+    cJSON_Delete(root);
+    for (int i = 0; !bad && i < vt_model_nbodies(m); i++) {
+        vt_layout L;
+        vt_model_layout(m, i, &L);
+        if (L.type != VT_JOINT_SPHERICAL && L.type != VT_JOINT_FREE) continue;
+        double *qt = q + L.q_offset + (L.type == VT_JOINT_FREE ? 3 : 0);
+        double s = sqrt(qt[0] * qt[0] + qt[1] * qt[1] + qt[2] * qt[2] + qt[3] * qt[3]);
+        if (fabs(s - 1) > 1e-6) {
+            fprintf(stderr, "vtdyn: %s: q[%d]: quaternion of joint '%s' has norm %.9g (not within 1e-6 of 1)\n", path,
+                    (int)(qt - q), L.joint, s);
+            bad = 1;
+        }
+        for (int k = 0; k < 4; k++) qt[k] /= s;
+    }
+    if (!bad) memcpy(vt_data_q(d), q, sizeof(double) * (size_t)nq);
+    free(q);
+    return bad ? EXIT_USAGE : 0;
+}
+
+void cli_json_string(FILE *f, const char *s) {
+    fputc('"', f);
+    for (; *s; s++) {
+        unsigned char ch = (unsigned char)*s;
+        if (ch == '"' || ch == '\\') fprintf(f, "\\%c", ch);
+        else if (ch < 0x20) fprintf(f, "\\u%04x", ch);
+        else fputc(ch, f);
+    }
+    fputc('"', f);
+}
+
+void cli_json_numbers(FILE *f, const double *x, int n) {
+    fputc('[', f);
+    for (int k = 0; k < n; k++) fprintf(f, "%s%.17g", k ? ", " : "", x[k]);
+    fputc(']', f);
+}

@@ -1,0 +1,31 @@
+/* vtdyn: the command line (cli.md). */
+#include "cli.h"
+#include <string.h>
+
+int cmd_demo(int argc, char **argv);
+
+static void usage(FILE *f) {
+    fprintf(f,
+            "usage: vtdyn COMMAND [options]\n"
+            "  info SCENE [--json]                        topology, joints, effects\n"
+            "  accel SCENE [--state FILE] [--reference]   forward dynamics as JSON\n"
+            "  bench SCENE [--calls N] [--min-time S] [--reference]\n"
+            "  generate KIND --n N [--joint J] [--free-base] [--seed S] [--loops K] [--flex M]\n"
+            "  demo [--n N]                               a built-in 1000-body random tree: summary and timing\n"
+            "common options: --threads N, --effect NAME=on|off, --help, --version\n");
+}
+
+int main(int argc, char **argv) {
+    if (argc < 2) { usage(stderr); return EXIT_USAGE; }
+    const char *c = argv[1];
+    if (!strcmp(c, "--help") || !strcmp(c, "-h") || !strcmp(c, "help")) { usage(stdout); return 0; }
+    if (!strcmp(c, "--version")) { printf("vtdyn %s\n", vt_version()); return 0; }
+    if (!strcmp(c, "info")) return cmd_info(argc - 1, argv + 1);
+    if (!strcmp(c, "accel")) return cmd_accel(argc - 1, argv + 1);
+    if (!strcmp(c, "bench")) return cmd_bench(argc - 1, argv + 1);
+    if (!strcmp(c, "generate")) return cmd_generate(argc - 1, argv + 1);
+    if (!strcmp(c, "demo")) return cmd_demo(argc - 1, argv + 1);
+    fprintf(stderr, "vtdyn: unknown command '%s'\n", c);
+    usage(stderr);
+    return EXIT_USAGE;
+}

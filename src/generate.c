@@ -1,0 +1,151 @@
+/* `vtdyn generate` (cli.md): (kind, n, options) => scene JSON text. Deterministic: the same options
+ * give the same bytes (a portable PRNG, numbers printed with 17 significant digits). */
+#include "internal.h"
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+typedef struct {
+    char *s;
+    size_t len, cap;
+    int oom;
+} sbuf;
+
+static void put(sbuf *b, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+static void put(sbuf *b, const char *fmt, ...) {
+    if (b->oom) return;
+    for (;;) {
+        va_list ap;
+        va_start(ap, fmt);
+        int n = vsnprintf(b->s + b->len, b->cap - b->len, fmt, ap);
+        va_end(ap);
+        if (n < 0) { b->oom = 1; return; }
+        if ((size_t)n < b->cap - b->len) { b->len += (size_t)n; return; }
+        size_t cap = 2 * b->cap + (size_t)n + 64;
+        char *p = realloc(b->s, cap);
+        if (!p) { b->oom = 1; return; }
+        b->s = p;
+        b->cap = cap;
+    }
+}
+
+static void putv(sbuf *b, const double *x, int n) {
+    put(b, "[");
+    for (int k = 0; k < n; k++) put(b, "%s%.17g", k ? ", " : "", x[k]);
+    put(b, "]");
+}
+
+static unsigned long long splitmix(unsigned long long *s) {
+    unsigned long long z = (*s += 0x9E3779B97F4A7C15ULL);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+    return z ^ (z >> 31);
+}
+
+/* quaternion of a rotation vector */
+static void rotvec_quat(const double r[3], double q[4]) {
+    double th = sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]);
+    if (th == 0) { q[0] = 1; q[1] = q[2] = q[3] = 0; return; }
+    double s = sin(th / 2) / th;
+    q[0] = cos(th / 2); q[1] = r[0] * s; q[2] = r[1] * s; q[3] = r[2] * s;
+}
+
+static const vt_joint_type mixed_cycle[] = {VT_JOINT_REVOLUTE, VT_JOINT_REVOLUTE, VT_JOINT_SPHERICAL,
+                                            VT_JOINT_PRISMATIC, VT_JOINT_UNIVERSAL, VT_JOINT_REVOLUTE,
+                                            VT_JOINT_CYLINDRICAL, VT_JOINT_PLANAR};
+
+char *vt_generate(const vt_generate_options *o, vt_error *err) {
+    const char *kind = o->kind ? o->kind : "chain";
+    const char *joint = o->joint ? o->joint : "revolute";
+    int n = o->n;
+    if (n < 1 || n > 10000000) { vt__fail(err, VT_E_INPUT, "--n: must be between 1 and 10^7 (got %d)", n); return NULL; }
+    int k_chain = !strcmp(kind, "chain"), k_bin = !strcmp(kind, "binary"), k_rand = !strcmp(kind, "random"),
+        k_comb = !strcmp(kind, "comb");
+    if (!(k_chain || k_bin || k_rand || k_comb)) {
+        vt__fail(err, VT_E_INPUT, "generate: unknown kind '%s' (chain, binary, random, comb)", kind);
+        return NULL;
+    }
+    int j_rev = !strcmp(joint, "revolute"), j_sph = !strcmp(joint, "spherical"), j_pri = !strcmp(joint, "prismatic"),
+        j_mix = !strcmp(joint, "mixed");
+    if (!(j_rev || j_sph || j_pri || j_mix)) {
+        vt__fail(err, VT_E_INPUT, "--joint: unknown joint '%s' (revolute, spherical, prismatic, mixed)", joint);
+        return NULL;
+    }
+    if (o->loops > 0) {
+        vt__fail(err, VT_E_UNSUPPORTED, "--loops: cut joints are not implemented in this version");
+        return NULL;
+    }
+    if (o->flex > 0) {
+        vt__fail(err, VT_E_UNSUPPORTED, "--flex: modal bodies are not implemented in this version");
+        return NULL;
+    }
+    if (o->loops < 0 || o->flex < 0) { vt__fail(err, VT_E_INPUT, "--loops, --flex: must be >= 0"); return NULL; }
+    unsigned long long seed = o->seed;
+    sbuf b = {0};
+    const double L = 0.1, mass = 1.0, Iy = mass * L * L / 12;
+    put(&b, "{\n  \"name\": \"%s %s n=%d%s seed=%llu\",\n  \"gravity\": [0, 0, -9.81],\n  \"bodies\": [\n", kind,
+        joint, n, o->free_base ? " free-base" : "", seed);
+    int kv = 0; /* velocity coordinates so far */
+    for (int i = 0; i < n && !b.oom; i++) {
+        int parent;
+        if (k_chain) parent = i - 1;
+        else if (k_bin) parent = i == 0 ? -1 : (i - 1) / 2;
+        else if (k_rand) parent = i == 0 ? -1 : (int)(splitmix(&seed) % (unsigned long long)i);
+        else parent = (i % 3 == 0) ? (i >= 3 ? i - 3 : -1) : i - 1; /* comb: spine every third body */
+        vt_joint_type t = j_rev ? VT_JOINT_REVOLUTE : j_sph ? VT_JOINT_SPHERICAL : j_pri ? VT_JOINT_PRISMATIC
+                                                                                     : mixed_cycle[i % 8];
+        if (i == 0 && o->free_base) t = VT_JOINT_FREE;
+        int nv = vt_joint_type_nv(t, 0);
+        double q[7], v[6];
+        for (int c = 0; c < nv; c++) v[c] = 0.2 * cos(kv + c + 1);
+        if (t == VT_JOINT_SPHERICAL) {
+            double r[3] = {0.1 * sin(kv + 1), 0.1 * sin(kv + 2), 0.1 * sin(kv + 3)};
+            rotvec_quat(r, q);
+        } else if (t == VT_JOINT_FREE) {
+            for (int c = 0; c < 3; c++) q[c] = 0.1 * sin(kv + c + 1);
+            double r[3] = {0.1 * sin(kv + 4), 0.1 * sin(kv + 5), 0.1 * sin(kv + 6)};
+            rotvec_quat(r, q + 3);
+        } else {
+            for (int c = 0; c < nv; c++) q[c] = 0.1 * sin(kv + c + 1);
+        }
+        kv += nv;
+        double com[3] = {L / 2, 0, 0}, inertia[6] = {1e-5, Iy, Iy, 0, 0, 0};
+        double xyz[3] = {parent < 0 ? 0 : L, 0, 0};
+        put(&b, "    {\"name\": \"b%d\", \"mass\": 1, \"com\": ", i);
+        putv(&b, com, 3);
+        put(&b, ", \"inertia\": ");
+        putv(&b, inertia, 6);
+        put(&b, ",\n     \"joint\": {\"type\": \"%s\", \"parent\": ", vt_joint_type_name(t));
+        if (parent < 0) put(&b, "\"world\"");
+        else put(&b, "\"b%d\"", parent);
+        put(&b, ", \"origin\": {\"xyz\": ");
+        putv(&b, xyz, 3);
+        put(&b, "}");
+        static const double ey[3] = {0, 1, 0}, ez[3] = {0, 0, 1}, ex[3] = {1, 0, 0};
+        if (t == VT_JOINT_REVOLUTE || t == VT_JOINT_CYLINDRICAL) {
+            put(&b, ", \"axis\": ");
+            putv(&b, i % 2 == 0 ? ey : ez, 3);
+        } else if (t == VT_JOINT_PRISMATIC) {
+            put(&b, ", \"axis\": ");
+            putv(&b, ex, 3);
+        } else if (t == VT_JOINT_UNIVERSAL) {
+            put(&b, ", \"axis1\": ");
+            putv(&b, ey, 3);
+            put(&b, ", \"axis2\": ");
+            putv(&b, ez, 3);
+        }
+        put(&b, ", \"q\": ");
+        putv(&b, q, vt_joint_type_nq(t, 0));
+        put(&b, ", \"v\": ");
+        putv(&b, v, nv);
+        put(&b, "}}%s\n", i + 1 < n ? "," : "");
+    }
+    put(&b, "  ]\n}\n");
+    if (b.oom) {
+        free(b.s);
+        vt__fail(err, VT_E_NOMEM, "out of memory");
+        return NULL;
+    }
+    return b.s;
+}

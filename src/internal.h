@@ -1,0 +1,161 @@
+/* Private layouts of the builder, the compiled model and the per-instance data. */
+#ifndef VT_INTERNAL_H
+#define VT_INTERNAL_H
+
+#include "vtdyn/vtdyn.h"
+#include "spatial.h"
+#include <stdarg.h>
+
+#define VT_HIDDEN __attribute__((visibility("hidden")))
+
+/* error helpers (error.c) */
+VT_HIDDEN vt_status vt__fail(vt_error *err, vt_status code, const char *fmt, ...)
+    __attribute__((format(printf, 3, 4)));
+VT_HIDDEN char *vt__strdup(const char *s);
+
+/* ---- builder ---------------------------------------------------------------------------- */
+typedef struct {
+    char *name;      /* loop name */
+    int type;        /* VT_LOOP_* */
+    char *body[2];   /* a, b: body names or "world" */
+    double xyz[2][3], rpy[2][3];
+    double length;
+} vt_loop_desc;
+enum { VT_LOOP_BALL = 0, VT_LOOP_HINGE, VT_LOOP_WELD, VT_LOOP_DISTANCE };
+
+typedef struct {
+    vt_body_desc d;  /* strings below are owned copies */
+    int nm;          /* modal coordinates (flex); parsed but not yet supported by the passes */
+} vt_body_rec;
+
+typedef struct {
+    int present;
+    double t_end, dt, rtol, atol;
+    char integrator[32];
+    char stab_method[32];
+    double alpha, beta;
+    int output_every;
+} vt_sim_desc;
+
+struct vt_builder {
+    char *name;
+    double gravity[3];
+    int effects;
+    int nbodies, cap;
+    vt_body_rec *bodies;
+    int nloops, loopcap;
+    vt_loop_desc *loops;
+    vt_sim_desc sim;
+};
+VT_HIDDEN int vt__builder_add_loop(vt_builder *b, const vt_loop_desc *l, vt_error *err);
+
+/* Semantic check of one body description; `where` prefixes messages (a JSON path or a body). */
+VT_HIDDEN vt_status vt__validate_body(const vt_body_desc *d, const char *where, vt_error *err);
+
+/* ---- model ------------------------------------------------------------------------------- */
+/* Kernel kinds: one per joint class that pays for its own code (passes.c). */
+enum {
+    VT_K_FIXED = 0, /* 0 dof */
+    VT_K_REV,       /* 1 dof rotation: M'_i scalar, N'_ii a 6-vector */
+    VT_K_PRI,       /* 1 dof translation */
+    VT_K_MULTI,     /* 2..6 dof chain of primitives (universal, planar, cylindrical, compound) */
+    VT_K_SPH,       /* spherical: T_ii = [0; E3] */
+    VT_K_FREE,      /* free: T_ii = E6 */
+    VT_K_COUNT
+};
+
+/* per body, in pass (seed) order: what the passes read */
+typedef struct {
+    int parent;          /* pass index, -1: the world (frame N) */
+    int kind;
+    int nq, nv;
+    int qoff, voff;      /* into q and v/qdd/tau (layout order) */
+    int dof;             /* pass-order dof offset: S, U, a' */
+    int d2;              /* offset of the nv x nv factor of M'_i */
+    int child_begin, nchild; /* into model->children (pass indices, scene order) */
+    double p0[3], R0[9]; /* joint input frame in the parent */
+    double axis[3];      /* REV, PRI */
+    double RK[9], RK2[9];/* REV: R0 [a]x and R0 [a]x^2 (Rodrigues about a, premultiplied by R0) */
+    double R0a[3];       /* PRI: R0 a */
+    double mass, mc[3];  /* m, m c */
+    sym6 M;              /* M_i in body coordinates */
+} vt_pbody;
+
+/* joint geometry for the generic kinematics (joints_t.h), pass order */
+typedef struct {
+    int type;
+    int nprim;
+    int prim_kind[6];
+    double prim_axis[6][3];
+} vt_jgeom;
+
+typedef struct {
+    int kind, begin, end; /* a run of consecutive pass-order bodies sharing a kernel */
+} vt_run;
+
+typedef struct {
+    int v, q;            /* indices into v and q (layout order) */
+    double k, d, qref;
+} vt_spring;
+
+typedef struct {
+    int body;            /* pass index */
+    double force[3], torque[3];
+} vt_applied;
+
+struct vt_model {
+    char *name;
+    int n, nq, nv;
+    int ndof2;           /* sum of nv^2 */
+    double gravity[3];
+    int effects;         /* effects that are on (as switched) */
+    int plan;            /* effects the plan computes (on and present) */
+    int need_world_rot;  /* gravity or applied body forces */
+    /* scene order */
+    char **body_name, **joint_name;
+    vt_layout *layout;
+    int *pass_of_scene, *scene_of_pass;
+    double *q0, *v0, *tau0;   /* initial state (layout order) */
+    double *com;              /* 3 per body, pass order */
+    /* pass order */
+    vt_pbody *pb;
+    vt_jgeom *jg;
+    int *children;
+    vt_run *runs;
+    int nruns;
+    int *subtree_size;
+    int *seed_number;         /* scene index -> 1-based seed number */
+    /* force elements */
+    vt_spring *springs;
+    int nsprings;
+    vt_applied *applied;
+    int napplied;
+    /* topology */
+    vt_topology_summary topo;
+    int *branch_first, *branch_len; /* pass indices */
+};
+
+/* ---- data -------------------------------------------------------------------------------- */
+struct vt_data {
+    const vt_model *m;
+    double *q, *v, *tau, *qdd;
+    double *tau_eff;     /* tau + springs (layout order) */
+    /* pass order workspace */
+    double *El, *rl;     /* R_{i,i-1} as (E, r): body i's frame in its parent's */
+    double *Ew, *rw;     /* world pose */
+    double *vel, *bias;  /* v_i (Eq. 6), b_i (Eq. 8) */
+    double *pcon;        /* X^T (p_i - M*_i a_i): articulated bias handed to the parent */
+    sym6 *con;           /* R^T M*_i A_{i,i-1}: articulated inertia handed to the parent, Eq. (34) */
+    double *acc;         /* v_dot_i */
+    double *fext;        /* applied body loads in body coordinates (bodies that have them) */
+    double *S, *U;       /* per dof: T_ii columns (MULTI, SPH), U = M*_i T_ii */
+    double *L;           /* per body nv x nv: Cholesky factor of M'_i (or 1/M'_i for 1 dof) */
+    double *apr;         /* a'_i, Eq. (28) */
+    int have_world_pos;
+};
+
+/* stages */
+VT_HIDDEN void vt__joint_forces(const vt_model *m, vt_data *d);
+VT_HIDDEN void vt__kinematics_pass(const vt_model *m, vt_data *d, int want_vel, int want_world);
+
+#endif

@@ -1,0 +1,24 @@
+/* Generic joint kinematics in double and long double (joints_t.h). */
+#ifndef VT_JOINTS_H
+#define VT_JOINTS_H
+#include "internal.h"
+
+#define VT_REAL double
+#define VT_SFX(name) name
+#define VT_SQRT sqrt
+#include "joints_t.h"
+#undef VT_REAL
+#undef VT_SFX
+#undef VT_SQRT
+
+#define VT_REAL long double
+#define VT_SFX(name) name##_l
+#define VT_SQRT sqrtl
+#include "joints_t.h"
+#undef VT_REAL
+#undef VT_SFX
+#undef VT_SQRT
+
+VT_HIDDEN void vt__joint_geometry(const vt_body_desc *d, vt_jgeom *g);
+VT_HIDDEN void vt__sym3_eig(const double S[6], double lam[3]);
+#endif

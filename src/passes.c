@@ -1,0 +1,382 @@
+/* The seed's steps 1, 2 and 8 for rigid trees, one kernel per joint kind (compile-time runs).
+ *
+ * Step 2 is written in the articulated-bias form of ERRATA.md: p_i = f_i + sum_j R_ji^T (p_j - M*_j a_j)
+ * and a'_i = N'_ii (p_i - M*_i b_i) replace Eqs. 20, 28 and 35 (same algebra, no cancellation between
+ * f*_i and the g*_j). M*_i is kept in symmetric storage, so it is symmetric by construction.
+ * Each body hands its parent R^T M* A (Eq. 34's summand) and R^T (p - M* a); the parent adds its
+ * children's in the fixed order of its child set S_{i+1}: the grouping of every sum depends on the
+ * topology alone. */
+#include "joints.h"
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+static const double zero6[6] = {0, 0, 0, 0, 0, 0};
+static const double eye3[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+
+/* step 0: (tau, q, v) => tau_eff: applied joint forces plus joint spring-dampers */
+void vt__joint_forces(const vt_model *m, vt_data *d) {
+    if (m->plan & VT_EFFECT_APPLIED) memcpy(d->tau_eff, d->tau, (size_t)m->nv * sizeof(double));
+    else memset(d->tau_eff, 0, (size_t)m->nv * sizeof(double));
+    if (m->plan & VT_EFFECT_SPRINGS)
+        for (int s = 0; s < m->nsprings; s++) {
+            const vt_spring *sp = &m->springs[s];
+            d->tau_eff[sp->v] += -sp->k * (d->q[sp->q] - sp->qref) - sp->d * d->v[sp->v];
+        }
+}
+
+/* local pose of body k's frame in its parent's: R_{i,i-1} as (E, r). Writes T_ii (MULTI) and
+ * T_dot_ii v' (MULTI, into cd) where asked. */
+static inline void local_pose(const vt_model *m, vt_data *d, int kind, int k, double *cd) {
+    const vt_pbody *P = &m->pb[k];
+    const double *q = d->q + P->qoff;
+    double *E = d->El + 9 * k, *r = d->rl + 3 * k;
+    switch (kind) {
+    case VT_K_REV: { /* R0 Rot(a, q) = R0 + sin q R0[a]x + (1 - cos q) R0[a]x^2 */
+        double s = sin(q[0]), c1 = 1 - cos(q[0]);
+        for (int t = 0; t < 9; t++) E[t] = P->R0[t] + s * P->RK[t] + c1 * P->RK2[t];
+        r[0] = P->p0[0]; r[1] = P->p0[1]; r[2] = P->p0[2];
+        break;
+    }
+    case VT_K_PRI:
+        memcpy(E, P->R0, 9 * sizeof(double));
+        for (int t = 0; t < 3; t++) r[t] = P->p0[t] + P->R0a[t] * q[0];
+        break;
+    case VT_K_FIXED:
+        memcpy(E, P->R0, 9 * sizeof(double));
+        memcpy(r, P->p0, 3 * sizeof(double));
+        break;
+    default: { /* MULTI, SPH, FREE: the generic joint kinematics, then the input frame */
+        double Ej[9], rj[3], t[3];
+        const double *qd = cd ? d->v + P->voff : NULL;
+        double Sdummy[36];
+        double *S = (kind == VT_K_MULTI) ? d->S + 6 * P->dof : Sdummy;
+        joint_kin(&m->jg[k], q, qd, Ej, rj, S, cd);
+        m3_mul(P->R0, Ej, E);
+        m3_mulv(P->R0, rj, t);
+        r[0] = P->p0[0] + t[0]; r[1] = P->p0[1] + t[1]; r[2] = P->p0[2] + t[2];
+        break;
+    }
+    }
+}
+
+/* step 1: (q, v) => (R_{i,i-1}, T_ii, v_i by Eq. 6, b_i by Eq. 8, world rotations) */
+void vt__kinematics_pass(const vt_model *m, vt_data *d, int want_vel, int want_world) {
+    for (int ru = 0; ru < m->nruns; ru++) {
+        const vt_run *R = &m->runs[ru];
+        const int kind = R->kind;
+        for (int k = R->begin; k < R->end; k++) {
+            const vt_pbody *P = &m->pb[k];
+            double cd[6] = {0, 0, 0, 0, 0, 0};
+            local_pose(m, d, kind, k, (want_vel && kind == VT_K_MULTI) ? cd : NULL);
+            const double *E = d->El + 9 * k, *r = d->rl + 3 * k;
+            if (want_world) {
+                const double *Ep = P->parent >= 0 ? d->Ew + 9 * P->parent : eye3;
+                m3_mul(Ep, E, d->Ew + 9 * k);
+            }
+            if (!want_vel) continue;
+            const double *vp = P->parent >= 0 ? d->vel + 6 * P->parent : zero6;
+            const double *qd = d->v + P->voff;
+            double *v = d->vel + 6 * k, *b = d->bias + 6 * k;
+            double sq[6] = {0, 0, 0, 0, 0, 0}; /* T_ii v'_i */
+            sv_xform_motion(E, r, vp, v);
+            switch (kind) {
+            case VT_K_REV:
+                sq[3] = P->axis[0] * qd[0]; sq[4] = P->axis[1] * qd[0]; sq[5] = P->axis[2] * qd[0];
+                break;
+            case VT_K_PRI:
+                sq[0] = P->axis[0] * qd[0]; sq[1] = P->axis[1] * qd[0]; sq[2] = P->axis[2] * qd[0];
+                break;
+            case VT_K_MULTI: {
+                const double *S = d->S + 6 * P->dof;
+                for (int j = 0; j < P->nv; j++)
+                    for (int c = 0; c < 6; c++) sq[c] += S[6 * j + c] * qd[j];
+                break;
+            }
+            case VT_K_SPH: sq[3] = qd[0]; sq[4] = qd[1]; sq[5] = qd[2]; break;
+            case VT_K_FREE: for (int c = 0; c < 6; c++) sq[c] = qd[c]; break;
+            default: break;
+            }
+            for (int c = 0; c < 6; c++) v[c] += sq[c];
+            /* b_i = R_dot v_{i-1} + T_dot v' = v_i x (T_ii v'_i) + T_dot_ii v'_i */
+            double t[6];
+            sv_crm(v, sq, t);
+            for (int c = 0; c < 6; c++) b[c] = t[c] + cd[c];
+        }
+    }
+}
+
+/* Cholesky of a symmetric K x K (upper triangle of A read), lower factor into L. 0 if not PD. */
+static inline int chol(int K, const double *A, double *L) {
+    for (int j = 0; j < K; j++) {
+        double s = A[j * K + j];
+        for (int t = 0; t < j; t++) s -= L[j * K + t] * L[j * K + t];
+        if (!(s > 0)) return 0;
+        L[j * K + j] = sqrt(s);
+        for (int i = j + 1; i < K; i++) {
+            double x = A[j * K + i];
+            for (int t = 0; t < j; t++) x -= L[i * K + t] * L[j * K + t];
+            L[i * K + j] = x / L[j * K + j];
+        }
+        for (int i = 0; i < j; i++) L[i * K + j] = 0;
+    }
+    return 1;
+}
+/* x <- (L L^T)^-1 x */
+static inline void chol_solve(int K, const double *L, double *x) {
+    for (int i = 0; i < K; i++) {
+        double s = x[i];
+        for (int t = 0; t < i; t++) s -= L[i * K + t] * x[t];
+        x[i] = s / L[i * K + i];
+    }
+    for (int i = K - 1; i >= 0; i--) {
+        double s = x[i];
+        for (int t = i + 1; t < K; t++) s -= L[t * K + i] * x[t];
+        x[i] = s / L[i * K + i];
+    }
+}
+
+static vt_status singular(const vt_model *m, int k, vt_error *err) {
+    int i = m->scene_of_pass[k];
+    return vt__fail(err, VT_E_SINGULAR,
+                    "joint '%s' (body '%s'): the articulated inertia M'_i (Eq. 36) is singular: the joint "
+                    "moves no inertia (massless subtree?)",
+                    m->joint_name[i], m->body_name[i]);
+}
+
+/* step 2: (R_{i,i-1}, T_ii, b_i, M_i, f_i) => (M*_i, M'_i factor, N'_ii via U, a'_i, and the parent's
+ * shares R^T M* A and R^T (p - M* a)), Eqs. 34, 36, 29, 28, 27 */
+static vt_status backward_pass(const vt_model *m, vt_data *d, vt_error *err) {
+    const int vel = (m->plan & VT_EFFECT_VELOCITY) != 0;
+    const int grav = (m->plan & VT_EFFECT_GRAVITY) != 0;
+    const int app = m->napplied > 0;
+    const double *g = m->gravity;
+    for (int ru = m->nruns - 1; ru >= 0; ru--) {
+        const vt_run *R = &m->runs[ru];
+        const int kind = R->kind;
+        for (int k = R->end - 1; k >= R->begin; k--) {
+            const vt_pbody *P = &m->pb[k];
+            sym6 Ms = P->M;   /* M*_i, Eq. (34) */
+            double p[6] = {0, 0, 0, 0, 0, 0}; /* p_i: f_i plus the children's articulated bias */
+            const double *v = d->vel + 6 * k, *b = d->bias + 6 * k;
+            if (vel) { /* f_inertial = -v x* (M v) */
+                double h[6], t[6];
+                sym6_mulv(&P->M, v, h);
+                sv_crf(v, h, t);
+                for (int c = 0; c < 6; c++) p[c] = -t[c];
+            }
+            if (grav) { /* m g_b at the centre of mass: torque mc x g_b */
+                double gb[3], t[3];
+                m3t_mulv(d->Ew + 9 * k, g, gb);
+                const double m0 = P->mass;
+                v3_cross(P->mc, gb, t);
+                p[0] += m0 * gb[0]; p[1] += m0 * gb[1]; p[2] += m0 * gb[2];
+                p[3] += t[0]; p[4] += t[1]; p[5] += t[2];
+            }
+            if (app)
+                for (int c = 0; c < 6; c++) p[c] += d->fext[6 * k + c];
+            for (int c = 0; c < P->nchild; c++) {
+                int j = m->children[P->child_begin + c];
+                sym6_add(&Ms, &d->con[j]);
+                const double *pj = d->pcon + 6 * j;
+                for (int t = 0; t < 6; t++) p[t] += pj[t];
+            }
+            const double *tq = d->tau_eff + P->voff;
+            double Mb[6] = {0, 0, 0, 0, 0, 0};
+            if (vel) sym6_mulv(&Ms, b, Mb);
+            double pa[6]; /* p_i - M*_i a_i, a_i = b_i + T_ii a'_i (Eq. 32) */
+            sym6 *Ia = &d->con[k];
+            switch (kind) {
+            case VT_K_REV: case VT_K_PRI: {
+                const double *a = P->axis;
+                double *u = d->U + 6 * P->dof; /* M*_i T_ii */
+                double col[6] = {0, 0, 0, 0, 0, 0};
+                if (kind == VT_K_REV) { col[3] = a[0]; col[4] = a[1]; col[5] = a[2]; }
+                else { col[0] = a[0]; col[1] = a[1]; col[2] = a[2]; }
+                sym6_mulv(&Ms, col, u);
+                double D = kind == VT_K_REV ? a[0] * u[3] + a[1] * u[4] + a[2] * u[5]
+                                            : a[0] * u[0] + a[1] * u[1] + a[2] * u[2]; /* M'_i, Eq. 36 */
+                if (!(D > 0) || !isfinite(D)) return singular(m, k, err);
+                double Dinv = 1.0 / D;
+                double sp = kind == VT_K_REV ? a[0] * p[3] + a[1] * p[4] + a[2] * p[5]
+                                             : a[0] * p[0] + a[1] * p[1] + a[2] * p[2];
+                double rhs = tq[0] + sp;
+                if (vel) rhs -= u[0] * b[0] + u[1] * b[1] + u[2] * b[2] + u[3] * b[3] + u[4] * b[4] + u[5] * b[5];
+                double ap = rhs * Dinv; /* a'_i, Eq. 28 */
+                d->L[P->d2] = Dinv;
+                d->apr[P->dof] = ap;
+                if (P->parent < 0) break;
+                for (int c = 0; c < 6; c++) pa[c] = p[c] - Mb[c] - u[c] * ap;
+                *Ia = Ms;
+                sym6_sub_outer(Ia, u, Dinv);
+                break;
+            }
+            case VT_K_MULTI: case VT_K_SPH: {
+                const int K = P->nv;
+                const double *S = d->S + 6 * P->dof;
+                double *U = d->U + 6 * P->dof, *L = d->L + P->d2;
+                double Dm[36], rhs[6];
+                for (int j = 0; j < K; j++) sym6_mulv(&Ms, S + 6 * j, U + 6 * j);
+                for (int i = 0; i < K; i++)
+                    for (int j = i; j < K; j++) {
+                        const double *s = S + 6 * i, *u = U + 6 * j;
+                        Dm[i * K + j] = s[0] * u[0] + s[1] * u[1] + s[2] * u[2] + s[3] * u[3] + s[4] * u[4] + s[5] * u[5];
+                    }
+                if (!chol(K, Dm, L)) return singular(m, k, err);
+                for (int i = 0; i < K; i++) {
+                    const double *s = S + 6 * i, *u = U + 6 * i;
+                    double x = tq[i];
+                    for (int c = 0; c < 6; c++) x += s[c] * p[c];
+                    if (vel)
+                        for (int c = 0; c < 6; c++) x -= u[c] * b[c];
+                    rhs[i] = x;
+                }
+                chol_solve(K, L, rhs);
+                for (int i = 0; i < K; i++) d->apr[P->dof + i] = rhs[i];
+                if (P->parent < 0) break;
+                for (int c = 0; c < 6; c++) {
+                    double x = p[c] - Mb[c];
+                    for (int i = 0; i < K; i++) x -= U[6 * i + c] * rhs[i];
+                    pa[c] = x;
+                }
+                /* M* - U M'^-1 U^T = M* - Y^T Y with Y = L^-1 U^T */
+                double Y[36];
+                for (int i = 0; i < K; i++)
+                    for (int c = 0; c < 6; c++) {
+                        double x = U[6 * i + c];
+                        for (int t = 0; t < i; t++) x -= L[i * K + t] * Y[6 * t + c];
+                        Y[6 * i + c] = x / L[i * K + i];
+                    }
+                *Ia = Ms;
+                for (int i = 0; i < K; i++) sym6_sub_outer(Ia, Y + 6 * i, 1.0);
+                break;
+            }
+            case VT_K_FREE: {
+                /* T_ii = E6: M'_i = M*_i, and nothing is handed to the parent (A' = -R exactly) */
+                double *L = d->L + P->d2, Dm[36], rhs[6];
+                for (int c = 0; c < 6; c++) {
+                    double col[6];
+                    sym6_col(&Ms, c, col);
+                    for (int r2 = 0; r2 <= c; r2++) Dm[r2 * 6 + c] = col[r2];
+                }
+                if (!chol(6, Dm, L)) return singular(m, k, err);
+                for (int c = 0; c < 6; c++) rhs[c] = tq[c] + p[c] - Mb[c];
+                chol_solve(6, L, rhs);
+                for (int c = 0; c < 6; c++) d->apr[P->dof + c] = rhs[c];
+                /* con[k] stays zero; p - M* a = -tau exactly: the joint force's reaction on the parent */
+                if (P->parent < 0) continue;
+                if (m->plan & VT_EFFECT_APPLIED || m->plan & VT_EFFECT_SPRINGS) {
+                    double mt[6];
+                    for (int c = 0; c < 6; c++) mt[c] = -tq[c];
+                    sv_xform_force_T(d->El + 9 * k, d->rl + 3 * k, mt, d->pcon + 6 * k);
+                }
+                continue;
+            }
+            default: /* FIXED: b_i = 0, the whole M*_i goes to the parent */
+                if (P->parent < 0) break;
+                for (int c = 0; c < 6; c++) pa[c] = p[c];
+                *Ia = Ms;
+                break;
+            }
+            if (P->parent < 0) continue;
+            const double *E = d->El + 9 * k, *r = d->rl + 3 * k;
+            sym6 tmp = *Ia;
+            sym6_to_parent(E, r, &tmp, Ia);
+            sv_xform_force_T(E, r, pa, d->pcon + 6 * k);
+        }
+    }
+    return VT_OK;
+}
+
+/* step 8: (A'_{i,i-1}, a'_i, v_dot_{i-1}) => v'_dot_i (Eq. 25), v_dot_i (Eq. 7):
+ * v'_dot_i = a'_i - M'^-1 U^T (R_{i,i-1} v_dot_{i-1}),  v_dot_i = R_{i,i-1} v_dot_{i-1} + T_ii v'_dot_i + b_i */
+static void forward_pass(const vt_model *m, vt_data *d) {
+    const int vel = (m->plan & VT_EFFECT_VELOCITY) != 0;
+    for (int ru = 0; ru < m->nruns; ru++) {
+        const vt_run *R = &m->runs[ru];
+        const int kind = R->kind;
+        for (int k = R->begin; k < R->end; k++) {
+            const vt_pbody *P = &m->pb[k];
+            const double *b = vel ? d->bias + 6 * k : zero6;
+            const double *ap = P->parent >= 0 ? d->acc + 6 * P->parent : zero6;
+            double *acc = d->acc + 6 * k, *qdd = d->qdd + P->voff;
+            double x[6]; /* R_{i,i-1} v_dot_{i-1} */
+            sv_xform_motion(d->El + 9 * k, d->rl + 3 * k, ap, x);
+            switch (kind) {
+            case VT_K_REV: case VT_K_PRI: {
+                const double *u = d->U + 6 * P->dof, *a = P->axis;
+                double z = u[0] * x[0] + u[1] * x[1] + u[2] * x[2] + u[3] * x[3] + u[4] * x[4] + u[5] * x[5];
+                double qa = d->apr[P->dof] - d->L[P->d2] * z;
+                qdd[0] = qa;
+                for (int c = 0; c < 6; c++) acc[c] = x[c] + b[c];
+                if (kind == VT_K_REV) { acc[3] += a[0] * qa; acc[4] += a[1] * qa; acc[5] += a[2] * qa; }
+                else { acc[0] += a[0] * qa; acc[1] += a[1] * qa; acc[2] += a[2] * qa; }
+                break;
+            }
+            case VT_K_MULTI: case VT_K_SPH: {
+                const int K = P->nv;
+                const double *U = d->U + 6 * P->dof, *S = d->S + 6 * P->dof, *L = d->L + P->d2;
+                double z[6];
+                for (int i = 0; i < K; i++) {
+                    const double *u = U + 6 * i;
+                    z[i] = u[0] * x[0] + u[1] * x[1] + u[2] * x[2] + u[3] * x[3] + u[4] * x[4] + u[5] * x[5];
+                }
+                chol_solve(K, L, z);
+                for (int c = 0; c < 6; c++) acc[c] = x[c] + b[c];
+                for (int i = 0; i < K; i++) {
+                    double qa = d->apr[P->dof + i] - z[i];
+                    qdd[i] = qa;
+                    for (int c = 0; c < 6; c++) acc[c] += S[6 * i + c] * qa;
+                }
+                break;
+            }
+            case VT_K_FREE: /* T_ii = E6, M'^-1 U^T = E6 */
+                for (int c = 0; c < 6; c++) {
+                    double a1 = d->apr[P->dof + c];
+                    qdd[c] = a1 - x[c];
+                    acc[c] = a1 + b[c];
+                }
+                break;
+            default:
+                for (int c = 0; c < 6; c++) acc[c] = x[c] + b[c];
+                break;
+            }
+        }
+    }
+}
+
+/* applied body loads in body coordinates: force at the centre of mass, torque, both given in world
+ * axes (model.md) */
+static void applied_loads(const vt_model *m, vt_data *d) {
+    for (int a = 0; a < m->napplied; a++) {
+        const vt_applied *A = &m->applied[a];
+        const double *E = d->Ew + 9 * A->body, *c = m->com + 3 * A->body;
+        double *f = d->fext + 6 * A->body, t[3], tq[3];
+        m3t_mulv(E, A->force, f);
+        m3t_mulv(E, A->torque, tq);
+        v3_cross(c, f, t);
+        f[3] = t[0] + tq[0]; f[4] = t[1] + tq[1]; f[5] = t[2] + tq[2];
+    }
+}
+
+vt_status vt_forward(const vt_model *m, vt_data *d, vt_error *err) {
+    const int vel = (m->plan & VT_EFFECT_VELOCITY) != 0;
+    vt__joint_forces(m, d);
+    vt__kinematics_pass(m, d, vel, m->need_world_rot);
+    d->have_world_pos = 0;
+    if (m->napplied) applied_loads(m, d);
+    vt_status st = backward_pass(m, d, err);
+    if (st != VT_OK) return st;
+    forward_pass(m, d);
+    /* output guard: never hand out a non-finite number as a result */
+    for (int k = 0; k < m->nv; k++)
+        if (!isfinite(d->qdd[k])) {
+            int body = 0;
+            for (int i = 0; i < m->n; i++)
+                if (k >= m->layout[i].v_offset && k < m->layout[i].v_offset + m->layout[i].nv) body = i;
+            return vt__fail(err, VT_E_NUMERIC,
+                            "joint '%s': the acceleration is not finite (ill-posed or overflowing state)",
+                            m->joint_name[body]);
+        }
+    return VT_OK;
+}

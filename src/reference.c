@@ -1,0 +1,104 @@
+/* The dense reference solver: (q, v, tau) => qdd by H qdd = tau_eff - C, H = T^T M T
+ * (composite rigid bodies), C by Newton-Euler; Cholesky by LAPACK in double, by hand in long
+ * double. O(n^2) to assemble, O(n^3) to solve: for checking the O(n) passes, never for speed. */
+#include "joints.h"
+#include <lapacke.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define VT_REAL double
+#define VT_SFX(name) name
+#include "reference_t.h"
+#undef VT_REAL
+#undef VT_SFX
+#define VT_REAL long double
+#define VT_SFX(name) name##_l
+#include "reference_t.h"
+#undef VT_REAL
+#undef VT_SFX
+
+static int chol_solve_l(int n, long double *H, long double *b) {
+    for (int j = 0; j < n; j++) {
+        long double s = H[(size_t)j * n + j];
+        for (int k = 0; k < j; k++) s -= H[(size_t)j * n + k] * H[(size_t)j * n + k];
+        if (!(s > 0)) return j + 1;
+        s = sqrtl(s);
+        H[(size_t)j * n + j] = s;
+        for (int i = j + 1; i < n; i++) {
+            long double x = H[(size_t)i * n + j];
+            for (int k = 0; k < j; k++) x -= H[(size_t)i * n + k] * H[(size_t)j * n + k];
+            H[(size_t)i * n + j] = x / s;
+        }
+    }
+    for (int i = 0; i < n; i++) {
+        long double s = b[i];
+        for (int k = 0; k < i; k++) s -= H[(size_t)i * n + k] * b[k];
+        b[i] = s / H[(size_t)i * n + i];
+    }
+    for (int i = n - 1; i >= 0; i--) {
+        long double s = b[i];
+        for (int k = i + 1; k < n; k++) s -= H[(size_t)k * n + i] * b[k];
+        b[i] = s / H[(size_t)i * n + i];
+    }
+    return 0;
+}
+
+static int dof_body(const vt_model *m, int dof) {
+    for (int i = 0; i < m->n; i++)
+        if (dof >= m->layout[i].v_offset && dof < m->layout[i].v_offset + m->layout[i].nv) return i;
+    return 0;
+}
+
+vt_status vt_reference_forward(const vt_model *m, const vt_data *d, int precision, double *qdd,
+                               double *body_acc, vt_error *err) {
+    const int n = m->n, nv = m->nv;
+    int info = 0;
+    if (precision == 0) {
+        ref_ws w;
+        if (!ref_ws_alloc(&w, n, nv)) { ref_ws_free(&w); return vt__fail(err, VT_E_NOMEM, "out of memory"); }
+        ref_assemble(m, d, &w);
+        if (nv > 0) info = LAPACKE_dposv(LAPACK_ROW_MAJOR, 'L', nv, 1, w.H, nv, w.rhs, 1);
+        if (info == 0) {
+            ref_body_acc(m, &w, w.rhs);
+            if (qdd) memcpy(qdd, w.rhs, (size_t)nv * sizeof(double));
+            if (body_acc)
+                for (int i = 0; i < n; i++) memcpy(body_acc + 6 * i, w.acc + 6 * m->pass_of_scene[i], 6 * sizeof(double));
+        }
+        ref_ws_free(&w);
+    } else {
+        ref_ws_l w;
+        if (!ref_ws_alloc_l(&w, n, nv)) { ref_ws_free_l(&w); return vt__fail(err, VT_E_NOMEM, "out of memory"); }
+        ref_assemble_l(m, d, &w);
+        info = nv > 0 ? chol_solve_l(nv, w.H, w.rhs) : 0;
+        if (info == 0) {
+            ref_body_acc_l(m, &w, w.rhs);
+            if (qdd) for (int k = 0; k < nv; k++) qdd[k] = (double)w.rhs[k];
+            if (body_acc)
+                for (int i = 0; i < n; i++)
+                    for (int c = 0; c < 6; c++) body_acc[6 * i + c] = (double)w.acc[6 * m->pass_of_scene[i] + c];
+        }
+        ref_ws_free_l(&w);
+    }
+    if (info != 0) {
+        int i = dof_body(m, info > 0 ? info - 1 : 0);
+        return vt__fail(err, VT_E_SINGULAR,
+                        "joint '%s' (body '%s'): the joint-space mass matrix is singular (reference solver)",
+                        m->joint_name[i], m->body_name[i]);
+    }
+    if (qdd)
+        for (int k = 0; k < nv; k++)
+            if (!isfinite(qdd[k]))
+                return vt__fail(err, VT_E_NUMERIC, "joint '%s': the acceleration is not finite",
+                                m->joint_name[dof_body(m, k)]);
+    return VT_OK;
+}
+
+vt_status vt_reference_mass_matrix(const vt_model *m, const vt_data *d, double *H, vt_error *err) {
+    ref_ws w;
+    if (!ref_ws_alloc(&w, m->n, m->nv)) { ref_ws_free(&w); return vt__fail(err, VT_E_NOMEM, "out of memory"); }
+    ref_assemble(m, d, &w);
+    memcpy(H, w.H, (size_t)m->nv * m->nv * sizeof(double));
+    ref_ws_free(&w);
+    return VT_OK;
+}

@@ -1,0 +1,385 @@
+/* Compiling a builder into a model: (vt_builder) => (vt_model: seed numbering, child sets S_{i+1},
+ * branches, kernel runs, force-element lists, effect plan). Runs once; the model is read-only after. */
+#include "joints.h"
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* name -> index, open addressing */
+typedef struct {
+    int cap;
+    int *slot;
+    char *const *names;
+} name_map;
+
+static unsigned long hash_str(const char *s) {
+    unsigned long h = 1469598103934665603UL;
+    while (*s) h = (h ^ (unsigned char)*s++) * 1099511628211UL;
+    return h;
+}
+
+static int map_init(name_map *mp, char *const *names, int n) {
+    mp->cap = 16;
+    while (mp->cap < 2 * n + 2) mp->cap *= 2;
+    mp->slot = malloc((size_t)mp->cap * sizeof(int));
+    if (!mp->slot) return -1;
+    for (int k = 0; k < mp->cap; k++) mp->slot[k] = -1;
+    mp->names = names;
+    for (int i = 0; i < n; i++) {
+        unsigned long h = hash_str(names[i]) & (unsigned long)(mp->cap - 1);
+        while (mp->slot[h] >= 0) h = (h + 1) & (unsigned long)(mp->cap - 1);
+        mp->slot[h] = i;
+    }
+    return 0;
+}
+
+static int map_find(const name_map *mp, const char *s) {
+    unsigned long h = hash_str(s) & (unsigned long)(mp->cap - 1);
+    while (mp->slot[h] >= 0) {
+        if (strcmp(mp->names[mp->slot[h]], s) == 0) return mp->slot[h];
+        h = (h + 1) & (unsigned long)(mp->cap - 1);
+    }
+    return -1;
+}
+
+void vt_model_free(vt_model *m) {
+    if (!m) return;
+    if (m->body_name)
+        for (int i = 0; i < m->n; i++) { free(m->body_name[i]); free(m->joint_name[i]); }
+    free(m->body_name); free(m->joint_name); free(m->layout);
+    free(m->pass_of_scene); free(m->scene_of_pass);
+    free(m->q0); free(m->v0); free(m->tau0); free(m->com);
+    free(m->pb); free(m->jg); free(m->children); free(m->runs);
+    free(m->subtree_size); free(m->seed_number);
+    free(m->springs); free(m->applied);
+    free(m->branch_first); free(m->branch_len);
+    free(m->name);
+    free(m);
+}
+
+static int joint_kind(const vt_jgeom *g) {
+    switch (g->type) {
+    case VT_JOINT_FIXED: return VT_K_FIXED;
+    case VT_JOINT_SPHERICAL: return VT_K_SPH;
+    case VT_JOINT_FREE: return VT_K_FREE;
+    default:
+        if (g->nprim == 1) return g->prim_kind[0] == VT_PRIM_ROTATION ? VT_K_REV : VT_K_PRI;
+        return VT_K_MULTI;
+    }
+}
+
+/* Parents resolved, cycles reported with the bodies in them. parent[i] = scene index or -1. */
+static vt_status resolve_parents(const vt_builder *b, int *parent, vt_error *err) {
+    int n = b->nbodies;
+    char **names = malloc((size_t)n * sizeof *names);
+    if (!names) return vt__fail(err, VT_E_NOMEM, "out of memory");
+    for (int i = 0; i < n; i++) names[i] = (char *)b->bodies[i].d.name;
+    name_map mp;
+    if (map_init(&mp, names, n)) { free(names); return vt__fail(err, VT_E_NOMEM, "out of memory"); }
+    vt_status st = VT_OK;
+    for (int i = 0; i < n && st == VT_OK; i++) {
+        const char *p = b->bodies[i].d.parent;
+        if (strcmp(p, "world") == 0) { parent[i] = -1; continue; }
+        parent[i] = map_find(&mp, p);
+        if (parent[i] < 0)
+            st = vt__fail(err, VT_E_INPUT, "bodies[%d].joint.parent: unknown body '%s'", i, p);
+        else if (parent[i] == i)
+            st = vt__fail(err, VT_E_INPUT, "bodies[%d].joint.parent: '%s' is its own parent", i, p);
+    }
+    for (int i = 0; i < b->nloops && st == VT_OK; i++)
+        for (int e = 0; e < 2 && st == VT_OK; e++) {
+            const char *s = b->loops[i].body[e];
+            if (strcmp(s, "world") != 0 && map_find(&mp, s) < 0)
+                st = vt__fail(err, VT_E_INPUT, "loops[%d].%s.body: unknown body '%s'", i, e ? "b" : "a", s);
+        }
+    free(mp.slot);
+    if (st != VT_OK) { free(names); return st; }
+    /* cycle detection: 0 unvisited, 1 on the current walk, 2 reaches the world */
+    unsigned char *state = calloc((size_t)n, 1);
+    if (!state) { free(names); return vt__fail(err, VT_E_NOMEM, "out of memory"); }
+    for (int i = 0; i < n && st == VT_OK; i++) {
+        int j = i;
+        while (j >= 0 && state[j] == 0) { state[j] = 1; j = parent[j]; }
+        if (j >= 0 && state[j] == 1) { /* j is on a cycle */
+            char msg[600];
+            size_t len = 0;
+            int k = j, count = 0;
+            do {
+                len += (size_t)snprintf(msg + len, sizeof msg - len > 0 ? sizeof msg - len : 0, "%s -> ",
+                                        names[k]);
+                if (len >= sizeof msg - 1) break;
+                k = parent[k];
+                count++;
+            } while (k != j && count < 64);
+            if (len < sizeof msg) snprintf(msg + len, sizeof msg - len, "%s", names[j]);
+            st = vt__fail(err, VT_E_INPUT, "bodies[%d].joint.parent: the joints form a cycle: %s", j, msg);
+        }
+        for (int t = i; t >= 0 && state[t] == 1; t = parent[t]) state[t] = 2;
+    }
+    free(state);
+    free(names);
+    return st;
+}
+
+vt_model *vt_compile(const vt_builder *b, vt_error *err) {
+    int n = b->nbodies;
+    if (n < 1) { vt__fail(err, VT_E_INPUT, "bodies: at least one body is required"); return NULL; }
+    for (int i = 0; i < n; i++)
+        if (b->bodies[i].nm > 0) {
+            vt__fail(err, VT_E_UNSUPPORTED,
+                     "bodies[%d].flex: modal (nonrigid) bodies are not implemented in this version", i);
+            return NULL;
+        }
+    if (b->nloops > 0 && (b->effects & VT_EFFECT_LOOPS)) {
+        /* still check the names so that a bad scene is reported as such */
+        int *par = malloc((size_t)n * sizeof *par);
+        if (par && resolve_parents(b, par, err) != VT_OK) { free(par); return NULL; }
+        free(par);
+        vt__fail(err, VT_E_UNSUPPORTED,
+                 "loops: cut joints are not implemented in this version (switch them off with "
+                 "--effect loops=off)");
+        return NULL;
+    }
+    vt_model *m = calloc(1, sizeof *m);
+    int *parent = malloc((size_t)n * sizeof *parent);
+    int *nch = calloc((size_t)n + 1, sizeof *nch);
+    int *cbeg = malloc((size_t)(n + 2) * sizeof *cbeg);
+    int *clist = malloc((size_t)n * sizeof *clist);
+    int *stack = malloc((size_t)n * sizeof *stack);
+    if (!m || !parent || !nch || !cbeg || !clist || !stack) goto nomem;
+    if (resolve_parents(b, parent, err) != VT_OK) goto fail;
+
+    m->n = n;
+    m->name = vt__strdup(b->name ? b->name : "");
+    memcpy(m->gravity, b->gravity, sizeof m->gravity);
+    m->effects = b->effects;
+    m->body_name = calloc((size_t)n, sizeof(char *));
+    m->joint_name = calloc((size_t)n, sizeof(char *));
+    m->layout = calloc((size_t)n, sizeof *m->layout);
+    m->pass_of_scene = malloc((size_t)n * sizeof(int));
+    m->scene_of_pass = malloc((size_t)n * sizeof(int));
+    m->pb = calloc((size_t)n, sizeof *m->pb);
+    m->jg = calloc((size_t)n, sizeof *m->jg);
+    m->children = malloc((size_t)n * sizeof(int));
+    m->runs = malloc((size_t)n * sizeof *m->runs);
+    m->subtree_size = malloc((size_t)n * sizeof(int));
+    m->seed_number = malloc((size_t)n * sizeof(int));
+    m->com = malloc((size_t)n * 3 * sizeof(double));
+    m->branch_first = malloc((size_t)n * sizeof(int));
+    m->branch_len = malloc((size_t)n * sizeof(int));
+    if (!m->body_name || !m->joint_name || !m->layout || !m->pass_of_scene || !m->scene_of_pass || !m->pb ||
+        !m->jg || !m->children || !m->runs || !m->subtree_size || !m->seed_number || !m->com ||
+        !m->branch_first || !m->branch_len)
+        goto nomem;
+
+    /* layout in scene order */
+    int nq = 0, nv = 0;
+    for (int i = 0; i < n; i++) {
+        const vt_body_desc *d = &b->bodies[i].d;
+        m->body_name[i] = vt__strdup(d->name);
+        m->joint_name[i] = vt__strdup(d->joint_name);
+        if (!m->body_name[i] || !m->joint_name[i]) goto nomem;
+        vt_layout *L = &m->layout[i];
+        L->body = m->body_name[i];
+        L->joint = m->joint_name[i];
+        L->type = d->joint;
+        L->parent = parent[i];
+        L->nq = vt_joint_type_nq(d->joint, d->nprim);
+        L->nv = vt_joint_type_nv(d->joint, d->nprim);
+        L->nm = 0;
+        L->q_offset = nq;
+        L->v_offset = nv;
+        nq += L->nq;
+        nv += L->nv;
+    }
+    m->nq = nq;
+    m->nv = nv;
+
+    /* children in scene order (CSR over parent+1, slot 0 = the world) */
+    for (int i = 0; i < n; i++) nch[parent[i] + 1]++;
+    cbeg[0] = 0;
+    for (int k = 0; k <= n; k++) cbeg[k + 1] = cbeg[k] + nch[k];
+    {
+        int *fill = calloc((size_t)n + 1, sizeof(int));
+        if (!fill) goto nomem;
+        for (int i = 0; i < n; i++) {
+            int p = parent[i] + 1;
+            clist[cbeg[p] + fill[p]++] = i;
+        }
+        free(fill);
+    }
+    /* numbering by paths (Fig. 2): depth-first preorder from the world, children in scene order */
+    {
+        int sp = 0, k = 0;
+        for (int c = cbeg[1] - 1; c >= cbeg[0]; c--) stack[sp++] = clist[c];
+        while (sp) {
+            int i = stack[--sp];
+            m->pass_of_scene[i] = k;
+            m->scene_of_pass[k++] = i;
+            for (int c = cbeg[i + 2] - 1; c >= cbeg[i + 1]; c--) stack[sp++] = clist[c];
+        }
+    }
+    for (int i = 0; i < n; i++) m->seed_number[i] = m->pass_of_scene[i] + 1;
+
+    /* pass-order bodies */
+    int dof = 0, d2 = 0, ci = 0;
+    for (int k = 0; k < n; k++) {
+        int i = m->scene_of_pass[k];
+        const vt_body_desc *d = &b->bodies[i].d;
+        vt_pbody *P = &m->pb[k];
+        vt_jgeom *g = &m->jg[k];
+        vt__joint_geometry(d, g);
+        P->parent = parent[i] < 0 ? -1 : m->pass_of_scene[parent[i]];
+        P->kind = joint_kind(g);
+        P->nq = m->layout[i].nq;
+        P->nv = m->layout[i].nv;
+        P->qoff = m->layout[i].q_offset;
+        P->voff = m->layout[i].v_offset;
+        P->dof = dof;
+        P->d2 = d2;
+        dof += P->nv;
+        d2 += P->nv * P->nv;
+        P->child_begin = ci;
+        P->nchild = nch[i + 1];
+        for (int c = cbeg[i + 1]; c < cbeg[i + 2]; c++) m->children[ci++] = m->pass_of_scene[clist[c]];
+        memcpy(P->p0, d->origin_xyz, sizeof P->p0);
+        rpy_to_mat(d->origin_rpy, P->R0);
+        if (g->nprim >= 1) memcpy(P->axis, g->prim_axis[0], sizeof P->axis);
+        if (P->kind == VT_K_REV) {
+            const double *a = P->axis;
+            double K[9] = {0, -a[2], a[1], a[2], 0, -a[0], -a[1], a[0], 0}, K2[9];
+            m3_mul(K, K, K2);
+            m3_mul(P->R0, K, P->RK);
+            m3_mul(P->R0, K2, P->RK2);
+        }
+        if (P->kind == VT_K_PRI) m3_mulv(P->R0, P->axis, P->R0a);
+        /* M_i: I_o = I_c + m (c.c E3 - c c^T) */
+        double mass = d->mass, c[3] = {d->com[0], d->com[1], d->com[2]};
+        double cc = v3_dot(c, c);
+        double Io[6] = {d->inertia[0] + mass * (cc - c[0] * c[0]), d->inertia[1] + mass * (cc - c[1] * c[1]),
+                        d->inertia[2] + mass * (cc - c[2] * c[2]), d->inertia[3] - mass * c[0] * c[1],
+                        d->inertia[4] - mass * c[0] * c[2], d->inertia[5] - mass * c[1] * c[2]};
+        double mc[3] = {mass * c[0], mass * c[1], mass * c[2]};
+        sym6_rigid(mass, mc, Io, &P->M);
+        P->mass = mass;
+        memcpy(P->mc, mc, sizeof mc);
+        memcpy(m->com + 3 * k, c, sizeof c);
+    }
+    m->ndof2 = d2;
+    /* subtree sizes (reverse preorder) */
+    for (int k = n - 1; k >= 0; k--) {
+        m->subtree_size[k] = 1;
+        for (int c = 0; c < m->pb[k].nchild; c++) m->subtree_size[k] += m->subtree_size[m->children[m->pb[k].child_begin + c]];
+    }
+    /* kernel runs */
+    m->nruns = 0;
+    for (int k = 0; k < n; k++) {
+        if (m->nruns == 0 || m->runs[m->nruns - 1].kind != m->pb[k].kind) {
+            m->runs[m->nruns].kind = m->pb[k].kind;
+            m->runs[m->nruns].begin = k;
+            m->nruns++;
+        }
+        m->runs[m->nruns - 1].end = k + 1;
+    }
+    /* branches: maximal unbranched paths, contiguous in preorder */
+    {
+        vt_topology_summary *T = &m->topo;
+        memset(T, 0, sizeof *T);
+        int *depth = stack; /* reuse */
+        for (int k = 0; k < n; k++) {
+            const vt_pbody *P = &m->pb[k];
+            depth[k] = P->parent < 0 ? 1 : depth[P->parent] + 1;
+            if (depth[k] > T->depth) T->depth = depth[k];
+            if (P->parent < 0) T->nroots++;
+            if (P->nchild == 0) T->nleaves++;
+            if (P->nchild > T->max_children) T->max_children = P->nchild;
+            if (P->parent < 0 || m->pb[P->parent].nchild != 1) {
+                int len = 1, j = k;
+                while (m->pb[j].nchild == 1) { j++; len++; }
+                m->branch_first[T->nbranches] = k;
+                m->branch_len[T->nbranches] = len;
+                T->nbranches++;
+            }
+        }
+    }
+    /* initial state, quaternions normalised (scene.md) */
+    m->q0 = calloc((size_t)nq + 1, sizeof(double));
+    m->v0 = calloc((size_t)nv + 1, sizeof(double));
+    m->tau0 = calloc((size_t)nv + 1, sizeof(double));
+    m->springs = malloc(((size_t)nv + 1) * sizeof *m->springs);
+    m->applied = malloc(((size_t)n + 1) * sizeof *m->applied);
+    if (!m->q0 || !m->v0 || !m->tau0 || !m->springs || !m->applied) goto nomem;
+    for (int i = 0; i < n; i++) {
+        const vt_body_desc *d = &b->bodies[i].d;
+        const vt_layout *L = &m->layout[i];
+        memcpy(m->q0 + L->q_offset, d->q, (size_t)L->nq * sizeof(double));
+        memcpy(m->v0 + L->v_offset, d->v, (size_t)L->nv * sizeof(double));
+        memcpy(m->tau0 + L->v_offset, d->tau, (size_t)L->nv * sizeof(double));
+        if (d->joint == VT_JOINT_SPHERICAL || d->joint == VT_JOINT_FREE) {
+            double *qt = m->q0 + L->q_offset + (d->joint == VT_JOINT_FREE ? 3 : 0);
+            double s = sqrt(qt[0] * qt[0] + qt[1] * qt[1] + qt[2] * qt[2] + qt[3] * qt[3]);
+            for (int k = 0; k < 4; k++) qt[k] /= s;
+        } else {
+            for (int k = 0; k < L->nq; k++)
+                if (d->spring_k[k] != 0 || d->spring_d[k] != 0) {
+                    vt_spring *s = &m->springs[m->nsprings++];
+                    s->q = L->q_offset + k;
+                    s->v = L->v_offset + k;
+                    s->k = d->spring_k[k];
+                    s->d = d->spring_d[k];
+                    s->qref = d->spring_qref[k];
+                }
+        }
+    }
+    for (int k = 0; k < n; k++) { /* applied body loads, pass order */
+        const vt_body_desc *d = &b->bodies[m->scene_of_pass[k]].d;
+        int any = 0;
+        for (int c = 0; c < 3; c++) any |= d->force[c] != 0 || d->torque[c] != 0;
+        if (!any) continue;
+        vt_applied *a = &m->applied[m->napplied++];
+        a->body = k;
+        memcpy(a->force, d->force, sizeof a->force);
+        memcpy(a->torque, d->torque, sizeof a->torque);
+    }
+    /* the plan: effects that are on and have something to act on */
+    m->plan = 0;
+    int e = m->effects;
+    if ((e & VT_EFFECT_GRAVITY) && (m->gravity[0] != 0 || m->gravity[1] != 0 || m->gravity[2] != 0))
+        m->plan |= VT_EFFECT_GRAVITY;
+    if (e & VT_EFFECT_VELOCITY) m->plan |= VT_EFFECT_VELOCITY;
+    if ((e & VT_EFFECT_SPRINGS) && m->nsprings > 0) m->plan |= VT_EFFECT_SPRINGS;
+    if (e & VT_EFFECT_APPLIED) m->plan |= VT_EFFECT_APPLIED;
+    if (!(m->plan & VT_EFFECT_APPLIED)) m->napplied = 0;
+    m->need_world_rot = (m->plan & VT_EFFECT_GRAVITY) || m->napplied > 0;
+
+    free(parent); free(nch); free(cbeg); free(clist); free(stack);
+    return m;
+nomem:
+    vt__fail(err, VT_E_NOMEM, "out of memory");
+fail:
+    free(parent); free(nch); free(cbeg); free(clist); free(stack);
+    vt_model_free(m);
+    return NULL;
+}
+
+/* ---- queries -------------------------------------------------------------------------------- */
+int vt_model_nbodies(const vt_model *m) { return m->n; }
+int vt_model_nq(const vt_model *m) { return m->nq; }
+int vt_model_nv(const vt_model *m) { return m->nv; }
+int vt_model_effects(const vt_model *m) { return m->plan; }
+const char *vt_model_name(const vt_model *m) { return m->name; }
+void vt_model_layout(const vt_model *m, int body, vt_layout *out) { *out = m->layout[body]; }
+int vt_model_body_index(const vt_model *m, const char *name) {
+    for (int i = 0; i < m->n; i++)
+        if (strcmp(m->body_name[i], name) == 0) return i;
+    return -1;
+}
+void vt_model_topology(const vt_model *m, vt_topology_summary *out) { *out = m->topo; }
+void vt_model_branch(const vt_model *m, int k, int *first, int *len, int *subtree) {
+    int f = m->branch_first[k];
+    if (first) *first = m->scene_of_pass[f];
+    if (len) *len = m->branch_len[k];
+    if (subtree) *subtree = m->subtree_size[f];
+}
+int vt_model_seed_number(const vt_model *m, int body) { return m->seed_number[body]; }
