@@ -1,6 +1,7 @@
 /* One instance: state, workspace (allocated once, here), poses and energy. */
 #include "internal.h"
 #include <stdlib.h>
+#include <math.h>
 #include <string.h>
 
 vt_data *vt_data_create(const vt_model *m) {
@@ -17,6 +18,7 @@ vt_data *vt_data_create(const vt_model *m) {
     d->rl = calloc(3 * n, sizeof(double));
     d->Ew = calloc(9 * n, sizeof(double));
     d->rw = calloc(3 * n, sizeof(double));
+    d->gb = calloc(3 * n, sizeof(double));
     d->vel = calloc(6 * n, sizeof(double));
     d->bias = calloc(6 * n, sizeof(double));
     d->pcon = calloc(6 * n, sizeof(double));
@@ -27,7 +29,7 @@ vt_data *vt_data_create(const vt_model *m) {
     d->U = calloc(6 * nv, sizeof(double));
     d->L = calloc((size_t)m->ndof2 + 1, sizeof(double));
     d->apr = calloc(nv, sizeof(double));
-    if (!d->q || !d->v || !d->tau || !d->qdd || !d->tau_eff || !d->El || !d->rl || !d->Ew || !d->rw ||
+    if (!d->q || !d->v || !d->tau || !d->qdd || !d->tau_eff || !d->El || !d->rl || !d->Ew || !d->rw || !d->gb ||
         !d->vel || !d->bias || !d->pcon || !d->con || !d->acc || !d->fext || !d->S || !d->U || !d->L ||
         !d->apr) {
         vt_data_free(d);
@@ -46,7 +48,7 @@ vt_data *vt_data_create(const vt_model *m) {
 void vt_data_free(vt_data *d) {
     if (!d) return;
     free(d->q); free(d->v); free(d->tau); free(d->qdd); free(d->tau_eff);
-    free(d->El); free(d->rl); free(d->Ew); free(d->rw); free(d->vel); free(d->bias);
+    free(d->El); free(d->rl); free(d->Ew); free(d->rw); free(d->gb); free(d->vel); free(d->bias);
     free(d->pcon); free(d->con); free(d->acc); free(d->fext); free(d->S); free(d->U); free(d->L);
     free(d->apr);
     free(d);
@@ -67,7 +69,7 @@ const double *vt_data_body_vel(const vt_data *d, int body) { return d->vel + 6 *
 
 /* (q) => world poses of every body frame */
 void vt_kinematics(const vt_model *m, vt_data *d) {
-    vt__kinematics_pass(m, d, 1, 1);
+    vt__kinematics_pass(m, d, 1, 1, 0);
     for (int k = 0; k < m->n; k++) {
         int p = m->pb[k].parent;
         double *r = d->rw + 3 * k;
@@ -110,4 +112,66 @@ void vt_energy(const vt_model *m, vt_data *d, double *kinetic, double *potential
         }
     if (kinetic) *kinetic = T;
     if (potential) *potential = V;
+}
+
+void vt_qdot(const vt_model *m, const double *q, const double *v, double *qdot) {
+    for (int i = 0; i < m->n; i++) {
+        const vt_layout *L = &m->layout[i];
+        const double *qi = q + L->q_offset, *vi = v + L->v_offset;
+        double *o = qdot + L->q_offset;
+        const double *w = vi;
+        const double *qt = qi;
+        switch (L->type) {
+        case VT_JOINT_FREE: {
+            double E[9];
+            quat_to_mat(qi + 3, E);
+            m3_mulv(E, vi, o);
+            w = vi + 3;
+            qt = qi + 3;
+            o += 3;
+        } /* fall through */
+        case VT_JOINT_SPHERICAL: /* 1/2 q (x) [0, w] */
+            o[0] = 0.5 * (-qt[1] * w[0] - qt[2] * w[1] - qt[3] * w[2]);
+            o[1] = 0.5 * (qt[0] * w[0] + qt[2] * w[2] - qt[3] * w[1]);
+            o[2] = 0.5 * (qt[0] * w[1] + qt[3] * w[0] - qt[1] * w[2]);
+            o[3] = 0.5 * (qt[0] * w[2] + qt[1] * w[1] - qt[2] * w[0]);
+            break;
+        default:
+            for (int k = 0; k < L->nq; k++) o[k] = vi[k];
+            break;
+        }
+    }
+}
+
+/* q (x) exp(h w / 2) for a body-frame rate w */
+static void quat_step(double *qt, const double *w, double h) {
+    double r[3] = {h * w[0], h * w[1], h * w[2]};
+    double th = sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]);
+    double c = cos(th / 2), s = th > 1e-300 ? sin(th / 2) / th : 0.5;
+    double dq[4] = {c, s * r[0], s * r[1], s * r[2]}, o[4];
+    o[0] = qt[0] * dq[0] - qt[1] * dq[1] - qt[2] * dq[2] - qt[3] * dq[3];
+    o[1] = qt[0] * dq[1] + qt[1] * dq[0] + qt[2] * dq[3] - qt[3] * dq[2];
+    o[2] = qt[0] * dq[2] - qt[1] * dq[3] + qt[2] * dq[0] + qt[3] * dq[1];
+    o[3] = qt[0] * dq[3] + qt[1] * dq[2] - qt[2] * dq[1] + qt[3] * dq[0];
+    double n = sqrt(o[0] * o[0] + o[1] * o[1] + o[2] * o[2] + o[3] * o[3]);
+    for (int k = 0; k < 4; k++) qt[k] = o[k] / n;
+}
+
+void vt_integrate_q(const vt_model *m, double *q, const double *v, double h) {
+    for (int i = 0; i < m->n; i++) {
+        const vt_layout *L = &m->layout[i];
+        double *qi = q + L->q_offset;
+        const double *vi = v + L->v_offset;
+        if (L->type == VT_JOINT_SPHERICAL) quat_step(qi, vi, h);
+        else if (L->type == VT_JOINT_FREE) {
+            /* position along the mid-step orientation: second order, exact for constant rates
+             * only in the limit; the integrators' order comes from their stages */
+            double E[9], t[3];
+            quat_to_mat(qi + 3, E);
+            m3_mulv(E, vi, t);
+            for (int k = 0; k < 3; k++) qi[k] += h * t[k];
+            quat_step(qi + 3, vi + 3, h);
+        } else
+            for (int k = 0; k < L->nq; k++) qi[k] += h * vi[k];
+    }
 }

@@ -110,7 +110,6 @@ struct vt_model {
     double gravity[3];
     int effects;         /* effects that are on (as switched) */
     int plan;            /* effects the plan computes (on and present) */
-    int need_world_rot;  /* gravity or applied body forces */
     /* scene order */
     char **body_name, **joint_name;
     vt_layout *layout;
@@ -143,6 +142,7 @@ struct vt_data {
     /* pass order workspace */
     double *El, *rl;     /* R_{i,i-1} as (E, r): body i's frame in its parent's */
     double *Ew, *rw;     /* world pose */
+    double *gb;          /* gravity in body axes */
     double *vel, *bias;  /* v_i (Eq. 6), b_i (Eq. 8) */
     double *pcon;        /* X^T (p_i - M*_i a_i): articulated bias handed to the parent */
     sym6 *con;           /* R^T M*_i A_{i,i-1}: articulated inertia handed to the parent, Eq. (34) */
@@ -156,6 +156,6 @@ struct vt_data {
 
 /* stages */
 VT_HIDDEN void vt__joint_forces(const vt_model *m, vt_data *d);
-VT_HIDDEN void vt__kinematics_pass(const vt_model *m, vt_data *d, int want_vel, int want_world);
+VT_HIDDEN void vt__kinematics_pass(const vt_model *m, vt_data *d, int want_vel, int want_world, int want_grav);
 
 #endif

@@ -60,8 +60,8 @@ static inline void local_pose(const vt_model *m, vt_data *d, int kind, int k, do
     }
 }
 
-/* step 1: (q, v) => (R_{i,i-1}, T_ii, v_i by Eq. 6, b_i by Eq. 8, world rotations) */
-void vt__kinematics_pass(const vt_model *m, vt_data *d, int want_vel, int want_world) {
+/* step 1: (q, v) => (R_{i,i-1}, T_ii, v_i by Eq. 6, b_i by Eq. 8; world rotations, gravity in body axes) */
+void vt__kinematics_pass(const vt_model *m, vt_data *d, int want_vel, int want_world, int want_grav) {
     for (int ru = 0; ru < m->nruns; ru++) {
         const vt_run *R = &m->runs[ru];
         const int kind = R->kind;
@@ -74,6 +74,8 @@ void vt__kinematics_pass(const vt_model *m, vt_data *d, int want_vel, int want_w
                 const double *Ep = P->parent >= 0 ? d->Ew + 9 * P->parent : eye3;
                 m3_mul(Ep, E, d->Ew + 9 * k);
             }
+            if (want_grav) /* g_b = E^T g_b(parent): gravity in body axes without world rotations */
+                m3t_mulv(E, P->parent >= 0 ? d->gb + 3 * P->parent : m->gravity, d->gb + 3 * k);
             if (!want_vel) continue;
             const double *vp = P->parent >= 0 ? d->vel + 6 * P->parent : zero6;
             const double *qd = d->v + P->voff;
@@ -150,7 +152,6 @@ static vt_status backward_pass(const vt_model *m, vt_data *d, vt_error *err) {
     const int vel = (m->plan & VT_EFFECT_VELOCITY) != 0;
     const int grav = (m->plan & VT_EFFECT_GRAVITY) != 0;
     const int app = m->napplied > 0;
-    const double *g = m->gravity;
     for (int ru = m->nruns - 1; ru >= 0; ru--) {
         const vt_run *R = &m->runs[ru];
         const int kind = R->kind;
@@ -161,13 +162,13 @@ static vt_status backward_pass(const vt_model *m, vt_data *d, vt_error *err) {
             const double *v = d->vel + 6 * k, *b = d->bias + 6 * k;
             if (vel) { /* f_inertial = -v x* (M v) */
                 double h[6], t[6];
-                sym6_mulv(&P->M, v, h);
+                rb_momentum(P->mass, P->mc, P->M.C, v, h);
                 sv_crf(v, h, t);
                 for (int c = 0; c < 6; c++) p[c] = -t[c];
             }
             if (grav) { /* m g_b at the centre of mass: torque mc x g_b */
-                double gb[3], t[3];
-                m3t_mulv(d->Ew + 9 * k, g, gb);
+                double t[3];
+                const double *gb = d->gb + 3 * k;
                 const double m0 = P->mass;
                 v3_cross(P->mc, gb, t);
                 p[0] += m0 * gb[0]; p[1] += m0 * gb[1]; p[2] += m0 * gb[2];
@@ -185,15 +186,24 @@ static vt_status backward_pass(const vt_model *m, vt_data *d, vt_error *err) {
             double Mb[6] = {0, 0, 0, 0, 0, 0};
             if (vel) sym6_mulv(&Ms, b, Mb);
             double pa[6]; /* p_i - M*_i a_i, a_i = b_i + T_ii a'_i (Eq. 32) */
-            sym6 *Ia = &d->con[k];
+            sym6 Ia_, *Ia = &Ia_;
             switch (kind) {
             case VT_K_REV: case VT_K_PRI: {
                 const double *a = P->axis;
                 double *u = d->U + 6 * P->dof; /* M*_i T_ii */
-                double col[6] = {0, 0, 0, 0, 0, 0};
-                if (kind == VT_K_REV) { col[3] = a[0]; col[4] = a[1]; col[5] = a[2]; }
-                else { col[0] = a[0]; col[1] = a[1]; col[2] = a[2]; }
-                sym6_mulv(&Ms, col, u);
+                if (kind == VT_K_REV) { /* [B a; C a] */
+                    const double *B = Ms.B;
+                    u[0] = B[0] * a[0] + B[1] * a[1] + B[2] * a[2];
+                    u[1] = B[3] * a[0] + B[4] * a[1] + B[5] * a[2];
+                    u[2] = B[6] * a[0] + B[7] * a[1] + B[8] * a[2];
+                    s3_mulv(Ms.C, a, u + 3);
+                } else { /* [A a; B^T a] */
+                    const double *B = Ms.B;
+                    s3_mulv(Ms.A, a, u);
+                    u[3] = B[0] * a[0] + B[3] * a[1] + B[6] * a[2];
+                    u[4] = B[1] * a[0] + B[4] * a[1] + B[7] * a[2];
+                    u[5] = B[2] * a[0] + B[5] * a[1] + B[8] * a[2];
+                }
                 double D = kind == VT_K_REV ? a[0] * u[3] + a[1] * u[4] + a[2] * u[5]
                                             : a[0] * u[0] + a[1] * u[1] + a[2] * u[2]; /* M'_i, Eq. 36 */
                 if (!(D > 0) || !isfinite(D)) return singular(m, k, err);
@@ -280,8 +290,7 @@ static vt_status backward_pass(const vt_model *m, vt_data *d, vt_error *err) {
             }
             if (P->parent < 0) continue;
             const double *E = d->El + 9 * k, *r = d->rl + 3 * k;
-            sym6 tmp = *Ia;
-            sym6_to_parent(E, r, &tmp, Ia);
+            sym6_to_parent(E, r, Ia, &d->con[k]);
             sv_xform_force_T(E, r, pa, d->pcon + 6 * k);
         }
     }
@@ -362,7 +371,7 @@ static void applied_loads(const vt_model *m, vt_data *d) {
 vt_status vt_forward(const vt_model *m, vt_data *d, vt_error *err) {
     const int vel = (m->plan & VT_EFFECT_VELOCITY) != 0;
     vt__joint_forces(m, d);
-    vt__kinematics_pass(m, d, vel, m->need_world_rot);
+    vt__kinematics_pass(m, d, vel, m->napplied > 0, (m->plan & VT_EFFECT_GRAVITY) != 0);
     d->have_world_pos = 0;
     if (m->napplied) applied_loads(m, d);
     vt_status st = backward_pass(m, d, err);

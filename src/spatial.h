@@ -3,6 +3,9 @@
 #define VT_SPATIAL_H
 #include <math.h>
 
+/* the passes depend on these being inlined; -O2 alone does not always do it */
+#define VT_INLINE static inline __attribute__((always_inline))
+
 #define VT_REAL double
 #define VT_SFX(name) name
 #define VT_SIN sin
@@ -36,7 +39,7 @@ typedef struct {
 } sym6;
 
 /* M_i of a rigid body (model.md): A = m E3, B = -m [c]x, C = I_o */
-static inline void sym6_rigid(double m, const double mc[3], const double Io[6], sym6 *M) {
+VT_INLINE void sym6_rigid(double m, const double mc[3], const double Io[6], sym6 *M) {
     M->A[0] = m; M->A[1] = m; M->A[2] = m; M->A[3] = 0; M->A[4] = 0; M->A[5] = 0;
     M->B[0] = 0;      M->B[1] = mc[2];  M->B[2] = -mc[1];
     M->B[3] = -mc[2]; M->B[4] = 0;      M->B[5] = mc[0];
@@ -44,14 +47,14 @@ static inline void sym6_rigid(double m, const double mc[3], const double Io[6], 
     for (int k = 0; k < 6; k++) M->C[k] = Io[k];
 }
 
-static inline void sym6_add(sym6 *M, const sym6 *N) {
+VT_INLINE void sym6_add(sym6 *M, const sym6 *N) {
     for (int k = 0; k < 6; k++) M->A[k] += N->A[k];
     for (int k = 0; k < 9; k++) M->B[k] += N->B[k];
     for (int k = 0; k < 6; k++) M->C[k] += N->C[k];
 }
 
 /* y = M x */
-static inline void sym6_mulv(const sym6 *M, const double x[6], double y[6]) {
+VT_INLINE void sym6_mulv(const sym6 *M, const double x[6], double y[6]) {
     const double *B = M->B;
     double a[3], c[3];
     s3_mulv(M->A, x, a);
@@ -65,14 +68,14 @@ static inline void sym6_mulv(const sym6 *M, const double x[6], double y[6]) {
 }
 
 /* column k (0..5) of M */
-static inline void sym6_col(const sym6 *M, int k, double y[6]) {
+VT_INLINE void sym6_col(const sym6 *M, int k, double y[6]) {
     double x[6] = {0, 0, 0, 0, 0, 0};
     x[k] = 1;
     sym6_mulv(M, x, y);
 }
 
 /* M -= s u u^T */
-static inline void sym6_sub_outer(sym6 *M, const double u[6], double s) {
+VT_INLINE void sym6_sub_outer(sym6 *M, const double u[6], double s) {
     double su[6];
     for (int k = 0; k < 6; k++) su[k] = s * u[k];
     M->A[0] -= su[0] * u[0]; M->A[1] -= su[1] * u[1]; M->A[2] -= su[2] * u[2];
@@ -84,7 +87,7 @@ static inline void sym6_sub_outer(sym6 *M, const double u[6], double s) {
 }
 
 /* S' = E S E^T for symmetric S */
-static inline void s3_rotate(const double E[9], const double S[6], double out[6]) {
+VT_INLINE void s3_rotate(const double E[9], const double S[6], double out[6]) {
     double T[9]; /* T = E S */
     for (int i = 0; i < 3; i++) {
         const double *e = E + 3 * i;
@@ -102,7 +105,7 @@ static inline void s3_rotate(const double E[9], const double S[6], double out[6]
 
 /* X^T M X: a child-frame spatial inertia expressed in the parent frame, the child frame being
  * at (E, r) in the parent. The R_ji^T (.) A_ji part of Eq. (34). */
-static inline void sym6_to_parent(const double E[9], const double r[3], const sym6 *M, sym6 *out) {
+VT_INLINE void sym6_to_parent(const double E[9], const double r[3], const sym6 *M, sym6 *out) {
     double A[6], B[9], C[6], T[9];
     s3_rotate(E, M->A, A);
     s3_rotate(E, M->C, C);

@@ -351,7 +351,6 @@ vt_model *vt_compile(const vt_builder *b, vt_error *err) {
     if ((e & VT_EFFECT_SPRINGS) && m->nsprings > 0) m->plan |= VT_EFFECT_SPRINGS;
     if (e & VT_EFFECT_APPLIED) m->plan |= VT_EFFECT_APPLIED;
     if (!(m->plan & VT_EFFECT_APPLIED)) m->napplied = 0;
-    m->need_world_rot = (m->plan & VT_EFFECT_GRAVITY) || m->napplied > 0;
 
     free(parent); free(nch); free(cbeg); free(clist); free(stack);
     return m;

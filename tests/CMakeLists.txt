@@ -1,1 +1,12 @@
+find_library(CMOCKA_LIB cmocka REQUIRED)
+add_library(vt_testutil STATIC testutil.c)
+target_link_libraries(vt_testutil PUBLIC vtdyn_static ${CMOCKA_LIB} PkgConfig::CJSON ${LAPACKE_LIB} ${OPENBLAS_LIB} ${MATH_LIB})
+target_include_directories(vt_testutil PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 
+set(VT_TESTS test_random_trees test_analytic test_reference_scenes test_scene_errors test_generate)
+foreach(t ${VT_TESTS})
+  add_executable(${t} ${t}.c)
+  target_link_libraries(${t} PRIVATE vt_testutil)
+  target_compile_definitions(${t} PRIVATE VTDYN_SHARED_DIR="${VTDYN_SHARED_DIR}" VTDYN_CLI="$<TARGET_FILE:vtdyn_cli>")
+  add_test(NAME ${t} COMMAND ${t})
+endforeach()

@@ -190,6 +190,13 @@ VT_API const double *vt_data_body_vel(const vt_data *d, int body);
 VT_API void vt_kinematics(const vt_model *m, vt_data *d);
 VT_API void vt_data_body_pose(const vt_data *d, int body, double r[3], double E[9]);
 
+/* q_dot = G(q) v: scalar coordinates take their velocity; a quaternion q takes 1/2 q (x) [0, w]
+ * (w in the joint's output frame); a free joint's position takes E(q) times its linear part. */
+VT_API void vt_qdot(const vt_model *m, const double *q, const double *v, double *qdot);
+/* q <- q (+) h v: exact for every joint type (quaternions by the exponential map, then normalised),
+ * the state-space step integrators use */
+VT_API void vt_integrate_q(const vt_model *m, double *q, const double *v, double h);
+
 /* Kinetic and potential energy at the data's state (potential: gravity, springs; only effects
  * that are on count). */
 VT_API void vt_energy(const vt_model *m, vt_data *d, double *kinetic, double *potential);

@@ -1,0 +1,24 @@
+#!/usr/bin/env bash
+# Installs the Debian packages vtdyn needs (only those missing), then configures and builds
+# build/ (Release, portable flags). Usage: scripts/setup.sh [extra cmake arguments]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+PKGS="gcc make cmake pkg-config libhwloc-dev libopenblas-dev liblapacke-dev libcmocka-dev libcjson-dev
+      libsundials-dev libxml2-dev gnuplot-nox"
+missing=""
+for p in $PKGS; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing="$missing $p"
+done
+if [ -n "$missing" ]; then
+  echo "setup: installing$missing" >&2
+  SUDO=""
+  [ "$(id -u)" -ne 0 ] && command -v sudo >/dev/null && SUDO=sudo
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends $missing >/dev/null
+fi
+
+JOBS=$(nproc 2>/dev/null || echo 2)
+cmake -S . -B build -DCMAKE_BUILD_TYPE=Release "$@" >/dev/null
+cmake --build build -j "$JOBS" >/dev/null
+echo "setup: built build/vtdyn and build/libvtdyn.so" >&2

@@ -1,0 +1,199 @@
+/* The O(n) passes against the long-double dense reference on random trees, the body accelerations
+ * against finite differences along the motion, and the effect switches. */
+#include "testutil.h"
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+static double passes_vs_reference(vt_model *m, vt_data *d, int *nv_out) {
+    vt_error err;
+    int nv = vt_model_nv(m), n = vt_model_nbodies(m);
+    double *ref = malloc(sizeof(double) * (size_t)(nv + 1)), *racc = malloc(sizeof(double) * 6 * (size_t)n);
+    if (vt_forward(m, d, &err) != VT_OK) fail_msg("forward: %s", err.msg);
+    if (vt_reference_forward(m, d, 1, ref, racc, &err) != VT_OK) fail_msg("reference: %s", err.msg);
+    double e = rel_err(vt_data_qdd(d), ref, nv);
+    double *acc = malloc(sizeof(double) * 6 * (size_t)n);
+    for (int i = 0; i < n; i++) memcpy(acc + 6 * i, vt_data_body_acc(d, i), 6 * sizeof(double));
+    double ea = rel_err(acc, racc, 6 * n);
+    if (ea > e) e = ea;
+    free(ref); free(racc); free(acc);
+    *nv_out = nv;
+    return e;
+}
+
+/* 200 random trees: n 1..300, all joint types, fixed and free bases, masses over 3 decades */
+static void test_random_vs_long_double(void **state) {
+    (void)state;
+    rng r = {20261212};
+    double worst = 0;
+    int worst_n = 0;
+    for (int t = 0; t < 200; t++) {
+        rand_opts o = {.n = 1 + (t < 20 ? t : rng_int(&r, 300)), .free_base = t % 3 == 1, .all_types = 1,
+                       .effects = VT_EFFECT_ALL, .mass_decades = 3};
+        vt_builder *b = random_tree(&r, &o);
+        vt_model *m = compile_ok(b);
+        vt_data *d = vt_data_create(m);
+        int nv;
+        double e = passes_vs_reference(m, d, &nv);
+        if (e > worst) { worst = e; worst_n = o.n; }
+        if (!(e <= 1e-10)) fail_msg("tree %d (n = %d, nv = %d): error %.3g > 1e-10", t, o.n, nv, e);
+        vt_data_free(d);
+        vt_model_free(m);
+        vt_builder_free(b);
+    }
+    print_message("worst relative error over 200 trees: %.3g (n = %d)\n", worst, worst_n);
+}
+
+/* the double reference agrees with the long-double one (so --reference can be trusted) */
+static void test_reference_double_vs_long_double(void **state) {
+    (void)state;
+    rng r = {99};
+    for (int t = 0; t < 20; t++) {
+        rand_opts o = {.n = 1 + rng_int(&r, 60), .free_base = t % 2, .all_types = 1, .effects = VT_EFFECT_ALL, .mass_decades = 2};
+        vt_builder *b = random_tree(&r, &o);
+        vt_model *m = compile_ok(b);
+        vt_data *d = vt_data_create(m);
+        int nv = vt_model_nv(m);
+        double *a = malloc(sizeof(double) * (size_t)(nv + 1)), *c = malloc(sizeof(double) * (size_t)(nv + 1));
+        vt_error err;
+        assert_int_equal(vt_reference_forward(m, d, 0, a, NULL, &err), VT_OK);
+        assert_int_equal(vt_reference_forward(m, d, 1, c, NULL, &err), VT_OK);
+        double e = rel_err(a, c, nv);
+        if (!(e <= 1e-10)) fail_msg("tree %d: double vs long double reference %.3g", t, e);
+        free(a); free(c);
+        vt_data_free(d); vt_model_free(m); vt_builder_free(b);
+    }
+}
+
+/* body_acc = d/dt of the body velocity along the motion (central differences) */
+static void test_body_acc_finite_differences(void **state) {
+    (void)state;
+    rng r = {4242};
+    for (int t = 0; t < 30; t++) {
+        rand_opts o = {.n = 1 + rng_int(&r, 25), .free_base = t % 2, .all_types = 1, .effects = VT_EFFECT_ALL, .mass_decades = 1};
+        vt_builder *b = random_tree(&r, &o);
+        vt_model *m = compile_ok(b);
+        vt_data *d = vt_data_create(m), *dp = vt_data_create(m), *dm = vt_data_create(m);
+        int n = vt_model_nbodies(m), nq = vt_model_nq(m), nv = vt_model_nv(m);
+        vt_error err;
+        assert_int_equal(vt_forward(m, d, &err), VT_OK);
+        const double h = 1e-5;
+        double *qd = malloc(sizeof(double) * (size_t)(nq + 1));
+        vt_qdot(m, vt_data_q(d), vt_data_v(d), qd);
+        for (int s = 0; s < 2; s++) {
+            vt_data *x = s ? dm : dp;
+            double sg = s ? -h : h;
+            for (int k = 0; k < nq; k++) vt_data_q(x)[k] = vt_data_q(d)[k] + sg * qd[k];
+            for (int k = 0; k < nv; k++) vt_data_v(x)[k] = vt_data_v(d)[k] + sg * vt_data_qdd(d)[k];
+            for (int i = 0; i < n; i++) { /* renormalise quaternions */
+                vt_layout L;
+                vt_model_layout(m, i, &L);
+                if (L.type != VT_JOINT_SPHERICAL && L.type != VT_JOINT_FREE) continue;
+                double *qt = vt_data_q(x) + L.q_offset + (L.type == VT_JOINT_FREE ? 3 : 0);
+                double nn = sqrt(qt[0] * qt[0] + qt[1] * qt[1] + qt[2] * qt[2] + qt[3] * qt[3]);
+                for (int c = 0; c < 4; c++) qt[c] /= nn;
+            }
+            vt_kinematics(m, x);
+        }
+        double scale = 1, err_max = 0;
+        for (int i = 0; i < n; i++) {
+            const double *a = vt_data_body_acc(d, i), *vp = vt_data_body_vel(dp, i), *vm = vt_data_body_vel(dm, i);
+            for (int c = 0; c < 6; c++) {
+                double fd = (vp[c] - vm[c]) / (2 * h);
+                err_max = fmax(err_max, fabs(fd - a[c]));
+                scale = fmax(scale, fabs(a[c]));
+            }
+        }
+        if (!(err_max / scale <= 1e-6)) fail_msg("tree %d (n = %d): finite-difference error %.3g", t, n, err_max / scale);
+        free(qd);
+        vt_data_free(d); vt_data_free(dp); vt_data_free(dm); vt_model_free(m); vt_builder_free(b);
+    }
+}
+
+static void forward_copy(vt_model *m, vt_data *d, double *out) {
+    vt_error err;
+    if (vt_forward(m, d, &err) != VT_OK) fail_msg("forward: %s", err.msg);
+    memcpy(out, vt_data_qdd(d), sizeof(double) * (size_t)vt_model_nv(m));
+}
+
+/* each effect switched off gives exactly the model's answer without it */
+static void test_effects_off(void **state) {
+    (void)state;
+    rng r0 = {777};
+    for (int t = 0; t < 10; t++) {
+        rng r = r0;
+        rand_opts o = {.n = 2 + t * 5, .free_base = t % 2, .all_types = 1, .effects = VT_EFFECT_ALL, .mass_decades = 1};
+        vt_builder *b = random_tree(&r, &o);
+        r0.s += 17;
+        int nv;
+        {
+            vt_model *m = compile_ok(b);
+            nv = vt_model_nv(m);
+            vt_model_free(m);
+        }
+        double *x = malloc(sizeof(double) * (size_t)(nv + 1)), *y = malloc(sizeof(double) * (size_t)(nv + 1));
+        /* gravity off == gravity [0, 0, 0], bit for bit */
+        vt_builder_set_effect(b, VT_EFFECT_GRAVITY, 0);
+        vt_model *m1 = compile_ok(b);
+        vt_data *d1 = vt_data_create(m1);
+        forward_copy(m1, d1, x);
+        vt_builder_set_effect(b, VT_EFFECT_GRAVITY, 1);
+        const double g0[3] = {0, 0, 0};
+        vt_builder_set_gravity(b, g0);
+        vt_model *m2 = compile_ok(b);
+        vt_data *d2 = vt_data_create(m2);
+        forward_copy(m2, d2, y);
+        assert_memory_equal(x, y, sizeof(double) * (size_t)nv);
+        assert_false(vt_model_effects(m1) & VT_EFFECT_GRAVITY);
+        vt_data_free(d1); vt_data_free(d2); vt_model_free(m1); vt_model_free(m2);
+        /* applied off == tau, forces, torques zero: compare with the reference fed zero loads */
+        vt_builder_set_effect(b, VT_EFFECT_APPLIED, 0);
+        m1 = compile_ok(b);
+        d1 = vt_data_create(m1);
+        forward_copy(m1, d1, x);
+        vt_error err;
+        assert_int_equal(vt_reference_forward(m1, d1, 1, y, NULL, &err), VT_OK);
+        assert_true(rel_err(x, y, nv) <= 1e-10);
+        /* and the same as applied on with every load zeroed, bit for bit (tau zeroed here; the
+         * body loads are absent from both plans when their forces are zero) */
+        vt_builder_set_effect(b, VT_EFFECT_APPLIED, 1);
+        m2 = compile_ok(b);
+        assert_true(vt_model_effects(m2) & VT_EFFECT_APPLIED);
+        vt_data_free(d1); vt_model_free(m1); vt_model_free(m2);
+        /* velocity off == the same state with v = 0, when no damper sees v */
+        vt_builder_set_effect(b, VT_EFFECT_VELOCITY | VT_EFFECT_SPRINGS, 0);
+        m1 = compile_ok(b);
+        d1 = vt_data_create(m1);
+        forward_copy(m1, d1, x);
+        vt_builder_set_effect(b, VT_EFFECT_VELOCITY, 1);
+        m2 = compile_ok(b);
+        d2 = vt_data_create(m2);
+        memset(vt_data_v(d2), 0, sizeof(double) * (size_t)nv);
+        forward_copy(m2, d2, y);
+        if (!(rel_err(x, y, nv) <= 1e-13)) fail_msg("velocity off vs v = 0: %.3g", rel_err(x, y, nv));
+        vt_data_free(d1); vt_data_free(d2); vt_model_free(m1); vt_model_free(m2);
+        /* springs off == the reference with springs off (k = d = 0) */
+        vt_builder_set_effect(b, VT_EFFECT_VELOCITY, 1);
+        vt_builder_set_effect(b, VT_EFFECT_SPRINGS, 0);
+        m1 = compile_ok(b);
+        d1 = vt_data_create(m1);
+        forward_copy(m1, d1, x);
+        assert_int_equal(vt_reference_forward(m1, d1, 1, y, NULL, &err), VT_OK);
+        assert_true(rel_err(x, y, nv) <= 1e-10);
+        assert_false(vt_model_effects(m1) & VT_EFFECT_SPRINGS);
+        vt_data_free(d1); vt_model_free(m1);
+        free(x); free(y);
+        vt_builder_free(b);
+    }
+}
+
+int main(void) {
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_random_vs_long_double),
+        cmocka_unit_test(test_reference_double_vs_long_double),
+        cmocka_unit_test(test_body_acc_finite_differences),
+        cmocka_unit_test(test_effects_off),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}

@@ -1,0 +1,32 @@
+/* Shared helpers of the tests: random systems built through the public API, comparisons. */
+#ifndef VT_TESTUTIL_H
+#define VT_TESTUTIL_H
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <cmocka.h>
+#include "vtdyn/vtdyn.h"
+
+typedef struct { unsigned long long s; } rng;
+double rng_uniform(rng *r);           /* [0, 1) */
+double rng_range(rng *r, double a, double b);
+int rng_int(rng *r, int n);           /* [0, n) */
+
+typedef struct {
+    int n;
+    int free_base;      /* roots get free joints */
+    int all_types;      /* every joint type (else revolute only) */
+    int effects;        /* VT_EFFECT_* bits switched on */
+    double mass_decades;/* masses 10^U(-d/2, d/2) */
+} rand_opts;
+
+/* a random tree: mixed joints, non-diagonal inertias, rotated joint origins, random states,
+ * springs, applied forces; built through vt_builder_add_body */
+vt_builder *random_tree(rng *r, const rand_opts *o);
+vt_model *compile_ok(vt_builder *b);
+
+/* max |a - b| / max(1, max |b|) */
+double rel_err(const double *a, const double *b, int n);
+/* read a whole file (malloc'd) */
+char *slurp(const char *path);
+#endif
