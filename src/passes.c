@@ -27,19 +27,21 @@ void vt__joint_forces(const vt_model *m, vt_data *d) {
 
 /* local pose of body k's frame in its parent's: R_{i,i-1} as (E, r). Writes T_ii (MULTI) and
  * T_dot_ii v' (MULTI, into cd) where asked. */
-static inline void local_pose(const vt_model *m, vt_data *d, int kind, int k, double *cd) {
+VT_INLINE void local_pose(const vt_model *m, vt_data *d, int kind, int k, double *cd) {
     const vt_pbody *P = &m->pb[k];
     const double *q = d->q + P->qoff;
     double *E = d->El + 9 * k, *r = d->rl + 3 * k;
     switch (kind) {
     case VT_K_REV: { /* R0 Rot(a, q) = R0 + sin q R0[a]x + (1 - cos q) R0[a]x^2 */
         double s = sin(q[0]), c1 = 1 - cos(q[0]);
+        _Pragma("GCC unroll 36")
         for (int t = 0; t < 9; t++) E[t] = P->R0[t] + s * P->RK[t] + c1 * P->RK2[t];
         r[0] = P->p0[0]; r[1] = P->p0[1]; r[2] = P->p0[2];
         break;
     }
     case VT_K_PRI:
         memcpy(E, P->R0, 9 * sizeof(double));
+        _Pragma("GCC unroll 36")
         for (int t = 0; t < 3; t++) r[t] = P->p0[t] + P->R0a[t] * q[0];
         break;
     case VT_K_FIXED:
@@ -60,12 +62,9 @@ static inline void local_pose(const vt_model *m, vt_data *d, int kind, int k, do
     }
 }
 
-/* step 1: (q, v) => (R_{i,i-1}, T_ii, v_i by Eq. 6, b_i by Eq. 8; world rotations, gravity in body axes) */
-void vt__kinematics_pass(const vt_model *m, vt_data *d, int want_vel, int want_world, int want_grav) {
-    for (int ru = 0; ru < m->nruns; ru++) {
-        const vt_run *R = &m->runs[ru];
-        const int kind = R->kind;
-        for (int k = R->begin; k < R->end; k++) {
+/* one body of step 1 */
+VT_INLINE void kin_body(const vt_model *m, vt_data *d, const int kind, const int k, const int want_vel,
+                        const int want_world, const int want_grav) {
             const vt_pbody *P = &m->pb[k];
             double cd[6] = {0, 0, 0, 0, 0, 0};
             local_pose(m, d, kind, k, (want_vel && kind == VT_K_MULTI) ? cd : NULL);
@@ -76,7 +75,7 @@ void vt__kinematics_pass(const vt_model *m, vt_data *d, int want_vel, int want_w
             }
             if (want_grav) /* g_b = E^T g_b(parent): gravity in body axes without world rotations */
                 m3t_mulv(E, P->parent >= 0 ? d->gb + 3 * P->parent : m->gravity, d->gb + 3 * k);
-            if (!want_vel) continue;
+            if (!want_vel) return;
             const double *vp = P->parent >= 0 ? d->vel + 6 * P->parent : zero6;
             const double *qd = d->v + P->voff;
             double *v = d->vel + 6 * k, *b = d->bias + 6 * k;
@@ -92,6 +91,7 @@ void vt__kinematics_pass(const vt_model *m, vt_data *d, int want_vel, int want_w
             case VT_K_MULTI: {
                 const double *S = d->S + 6 * P->dof;
                 for (int j = 0; j < P->nv; j++)
+                    _Pragma("GCC unroll 36")
                     for (int c = 0; c < 6; c++) sq[c] += S[6 * j + c] * qd[j];
                 break;
             }
@@ -99,12 +99,30 @@ void vt__kinematics_pass(const vt_model *m, vt_data *d, int want_vel, int want_w
             case VT_K_FREE: for (int c = 0; c < 6; c++) sq[c] = qd[c]; break;
             default: break;
             }
+            _Pragma("GCC unroll 36")
             for (int c = 0; c < 6; c++) v[c] += sq[c];
             /* b_i = R_dot v_{i-1} + T_dot v' = v_i x (T_ii v'_i) + T_dot_ii v'_i */
             double t[6];
             sv_crm(v, sq, t);
+            _Pragma("GCC unroll 36")
             for (int c = 0; c < 6; c++) b[c] = t[c] + cd[c];
         }
+
+/* step 1: (q, v) => (R_{i,i-1}, T_ii, v_i by Eq. 6, b_i by Eq. 8; world rotations, gravity in body axes) */
+void vt__kinematics_pass(const vt_model *m, vt_data *d, int want_vel, int want_world, int want_grav) {
+    for (int ru = 0; ru < m->nruns; ru++) {
+        const vt_run *R = &m->runs[ru];
+#define LOOP(K) for (int k = R->begin; k < R->end; k++) kin_body(m, d, K, k, want_vel, want_world, want_grav)
+        switch (R->kind) {
+        case VT_K_FIXED: LOOP(VT_K_FIXED); break;
+        case VT_K_REV: LOOP(VT_K_REV); break;
+        case VT_K_PRI: LOOP(VT_K_PRI); break;
+        case VT_K_MULTI: LOOP(VT_K_MULTI); break;
+        case VT_K_SPH: LOOP(VT_K_SPH); break;
+        default: LOOP(VT_K_FREE); break;
+        }
+#undef LOOP
+
     }
 }
 
@@ -146,16 +164,9 @@ static vt_status singular(const vt_model *m, int k, vt_error *err) {
                     m->joint_name[i], m->body_name[i]);
 }
 
-/* step 2: (R_{i,i-1}, T_ii, b_i, M_i, f_i) => (M*_i, M'_i factor, N'_ii via U, a'_i, and the parent's
- * shares R^T M* A and R^T (p - M* a)), Eqs. 34, 36, 29, 28, 27 */
-static vt_status backward_pass(const vt_model *m, vt_data *d, vt_error *err) {
-    const int vel = (m->plan & VT_EFFECT_VELOCITY) != 0;
-    const int grav = (m->plan & VT_EFFECT_GRAVITY) != 0;
-    const int app = m->napplied > 0;
-    for (int ru = m->nruns - 1; ru >= 0; ru--) {
-        const vt_run *R = &m->runs[ru];
-        const int kind = R->kind;
-        for (int k = R->end - 1; k >= R->begin; k--) {
+/* one body of step 2; 0 when M'_i is singular */
+VT_INLINE int back_body(const vt_model *m, vt_data *d, const int kind, const int k, const int vel, const int grav,
+                        const int app) {
             const vt_pbody *P = &m->pb[k];
             sym6 Ms = P->M;   /* M*_i, Eq. (34) */
             double p[6] = {0, 0, 0, 0, 0, 0}; /* p_i: f_i plus the children's articulated bias */
@@ -164,6 +175,7 @@ static vt_status backward_pass(const vt_model *m, vt_data *d, vt_error *err) {
                 double h[6], t[6];
                 rb_momentum(P->mass, P->mc, P->M.C, v, h);
                 sv_crf(v, h, t);
+                _Pragma("GCC unroll 36")
                 for (int c = 0; c < 6; c++) p[c] = -t[c];
             }
             if (grav) { /* m g_b at the centre of mass: torque mc x g_b */
@@ -175,18 +187,20 @@ static vt_status backward_pass(const vt_model *m, vt_data *d, vt_error *err) {
                 p[3] += t[0]; p[4] += t[1]; p[5] += t[2];
             }
             if (app)
+                _Pragma("GCC unroll 36")
                 for (int c = 0; c < 6; c++) p[c] += d->fext[6 * k + c];
             for (int c = 0; c < P->nchild; c++) {
                 int j = m->children[P->child_begin + c];
                 sym6_add(&Ms, &d->con[j]);
                 const double *pj = d->pcon + 6 * j;
+                _Pragma("GCC unroll 36")
                 for (int t = 0; t < 6; t++) p[t] += pj[t];
             }
             const double *tq = d->tau_eff + P->voff;
             double Mb[6] = {0, 0, 0, 0, 0, 0};
             if (vel) sym6_mulv(&Ms, b, Mb);
             double pa[6]; /* p_i - M*_i a_i, a_i = b_i + T_ii a'_i (Eq. 32) */
-            sym6 Ia_, *Ia = &Ia_;
+            sym6 *Ia = &Ms; /* becomes the articulated inertia in place, once U and M* b are taken */
             switch (kind) {
             case VT_K_REV: case VT_K_PRI: {
                 const double *a = P->axis;
@@ -206,7 +220,7 @@ static vt_status backward_pass(const vt_model *m, vt_data *d, vt_error *err) {
                 }
                 double D = kind == VT_K_REV ? a[0] * u[3] + a[1] * u[4] + a[2] * u[5]
                                             : a[0] * u[0] + a[1] * u[1] + a[2] * u[2]; /* M'_i, Eq. 36 */
-                if (!(D > 0) || !isfinite(D)) return singular(m, k, err);
+                if (!(D > 0) || !isfinite(D)) return 0;
                 double Dinv = 1.0 / D;
                 double sp = kind == VT_K_REV ? a[0] * p[3] + a[1] * p[4] + a[2] * p[5]
                                              : a[0] * p[0] + a[1] * p[1] + a[2] * p[2];
@@ -216,8 +230,8 @@ static vt_status backward_pass(const vt_model *m, vt_data *d, vt_error *err) {
                 d->L[P->d2] = Dinv;
                 d->apr[P->dof] = ap;
                 if (P->parent < 0) break;
+                _Pragma("GCC unroll 36")
                 for (int c = 0; c < 6; c++) pa[c] = p[c] - Mb[c] - u[c] * ap;
-                *Ia = Ms;
                 sym6_sub_outer(Ia, u, Dinv);
                 break;
             }
@@ -232,18 +246,21 @@ static vt_status backward_pass(const vt_model *m, vt_data *d, vt_error *err) {
                         const double *s = S + 6 * i, *u = U + 6 * j;
                         Dm[i * K + j] = s[0] * u[0] + s[1] * u[1] + s[2] * u[2] + s[3] * u[3] + s[4] * u[4] + s[5] * u[5];
                     }
-                if (!chol(K, Dm, L)) return singular(m, k, err);
+                if (!chol(K, Dm, L)) return 0;
                 for (int i = 0; i < K; i++) {
                     const double *s = S + 6 * i, *u = U + 6 * i;
                     double x = tq[i];
+                    _Pragma("GCC unroll 36")
                     for (int c = 0; c < 6; c++) x += s[c] * p[c];
                     if (vel)
+                        _Pragma("GCC unroll 36")
                         for (int c = 0; c < 6; c++) x -= u[c] * b[c];
                     rhs[i] = x;
                 }
                 chol_solve(K, L, rhs);
                 for (int i = 0; i < K; i++) d->apr[P->dof + i] = rhs[i];
                 if (P->parent < 0) break;
+                _Pragma("GCC unroll 36")
                 for (int c = 0; c < 6; c++) {
                     double x = p[c] - Mb[c];
                     for (int i = 0; i < K; i++) x -= U[6 * i + c] * rhs[i];
@@ -252,59 +269,78 @@ static vt_status backward_pass(const vt_model *m, vt_data *d, vt_error *err) {
                 /* M* - U M'^-1 U^T = M* - Y^T Y with Y = L^-1 U^T */
                 double Y[36];
                 for (int i = 0; i < K; i++)
+                    _Pragma("GCC unroll 36")
                     for (int c = 0; c < 6; c++) {
                         double x = U[6 * i + c];
                         for (int t = 0; t < i; t++) x -= L[i * K + t] * Y[6 * t + c];
                         Y[6 * i + c] = x / L[i * K + i];
                     }
-                *Ia = Ms;
                 for (int i = 0; i < K; i++) sym6_sub_outer(Ia, Y + 6 * i, 1.0);
                 break;
             }
             case VT_K_FREE: {
                 /* T_ii = E6: M'_i = M*_i, and nothing is handed to the parent (A' = -R exactly) */
                 double *L = d->L + P->d2, Dm[36], rhs[6];
+                _Pragma("GCC unroll 36")
                 for (int c = 0; c < 6; c++) {
                     double col[6];
                     sym6_col(&Ms, c, col);
                     for (int r2 = 0; r2 <= c; r2++) Dm[r2 * 6 + c] = col[r2];
                 }
-                if (!chol(6, Dm, L)) return singular(m, k, err);
+                if (!chol(6, Dm, L)) return 0;
+                _Pragma("GCC unroll 36")
                 for (int c = 0; c < 6; c++) rhs[c] = tq[c] + p[c] - Mb[c];
                 chol_solve(6, L, rhs);
+                _Pragma("GCC unroll 36")
                 for (int c = 0; c < 6; c++) d->apr[P->dof + c] = rhs[c];
                 /* con[k] stays zero; p - M* a = -tau exactly: the joint force's reaction on the parent */
-                if (P->parent < 0) continue;
+                if (P->parent < 0) return 1;
                 if (m->plan & VT_EFFECT_APPLIED || m->plan & VT_EFFECT_SPRINGS) {
                     double mt[6];
+                    _Pragma("GCC unroll 36")
                     for (int c = 0; c < 6; c++) mt[c] = -tq[c];
                     sv_xform_force_T(d->El + 9 * k, d->rl + 3 * k, mt, d->pcon + 6 * k);
                 }
-                continue;
+                return 1;
             }
             default: /* FIXED: b_i = 0, the whole M*_i goes to the parent */
                 if (P->parent < 0) break;
+                _Pragma("GCC unroll 36")
                 for (int c = 0; c < 6; c++) pa[c] = p[c];
-                *Ia = Ms;
                 break;
             }
-            if (P->parent < 0) continue;
+            if (P->parent < 0) return 1;
             const double *E = d->El + 9 * k, *r = d->rl + 3 * k;
             sym6_to_parent(E, r, Ia, &d->con[k]);
             sv_xform_force_T(E, r, pa, d->pcon + 6 * k);
+            return 1;
+}
+
+/* step 2: (R_{i,i-1}, T_ii, b_i, M_i, f_i) => (M*_i, M'_i factor, N'_ii via U, a'_i, and the parent's
+ * shares R^T M* A and R^T (p - M* a)), Eqs. 34, 36, 29, 28, 27 */
+static vt_status backward_pass(const vt_model *m, vt_data *d, vt_error *err) {
+    const int vel = (m->plan & VT_EFFECT_VELOCITY) != 0;
+    const int grav = (m->plan & VT_EFFECT_GRAVITY) != 0;
+    const int app = m->napplied > 0;
+    for (int ru = m->nruns - 1; ru >= 0; ru--) {
+        const vt_run *R = &m->runs[ru];
+#define LOOP(K) for (int k = R->end - 1; k >= R->begin; k--) if (!back_body(m, d, K, k, vel, grav, app)) return singular(m, k, err)
+        switch (R->kind) {
+        case VT_K_FIXED: LOOP(VT_K_FIXED); break;
+        case VT_K_REV: LOOP(VT_K_REV); break;
+        case VT_K_PRI: LOOP(VT_K_PRI); break;
+        case VT_K_MULTI: LOOP(VT_K_MULTI); break;
+        case VT_K_SPH: LOOP(VT_K_SPH); break;
+        default: LOOP(VT_K_FREE); break;
         }
+#undef LOOP
+
     }
     return VT_OK;
 }
 
-/* step 8: (A'_{i,i-1}, a'_i, v_dot_{i-1}) => v'_dot_i (Eq. 25), v_dot_i (Eq. 7):
- * v'_dot_i = a'_i - M'^-1 U^T (R_{i,i-1} v_dot_{i-1}),  v_dot_i = R_{i,i-1} v_dot_{i-1} + T_ii v'_dot_i + b_i */
-static void forward_pass(const vt_model *m, vt_data *d) {
-    const int vel = (m->plan & VT_EFFECT_VELOCITY) != 0;
-    for (int ru = 0; ru < m->nruns; ru++) {
-        const vt_run *R = &m->runs[ru];
-        const int kind = R->kind;
-        for (int k = R->begin; k < R->end; k++) {
+/* one body of step 8 */
+VT_INLINE void fwd_body(const vt_model *m, vt_data *d, const int kind, const int k, const int vel) {
             const vt_pbody *P = &m->pb[k];
             const double *b = vel ? d->bias + 6 * k : zero6;
             const double *ap = P->parent >= 0 ? d->acc + 6 * P->parent : zero6;
@@ -317,6 +353,7 @@ static void forward_pass(const vt_model *m, vt_data *d) {
                 double z = u[0] * x[0] + u[1] * x[1] + u[2] * x[2] + u[3] * x[3] + u[4] * x[4] + u[5] * x[5];
                 double qa = d->apr[P->dof] - d->L[P->d2] * z;
                 qdd[0] = qa;
+                _Pragma("GCC unroll 36")
                 for (int c = 0; c < 6; c++) acc[c] = x[c] + b[c];
                 if (kind == VT_K_REV) { acc[3] += a[0] * qa; acc[4] += a[1] * qa; acc[5] += a[2] * qa; }
                 else { acc[0] += a[0] * qa; acc[1] += a[1] * qa; acc[2] += a[2] * qa; }
@@ -331,15 +368,18 @@ static void forward_pass(const vt_model *m, vt_data *d) {
                     z[i] = u[0] * x[0] + u[1] * x[1] + u[2] * x[2] + u[3] * x[3] + u[4] * x[4] + u[5] * x[5];
                 }
                 chol_solve(K, L, z);
+                _Pragma("GCC unroll 36")
                 for (int c = 0; c < 6; c++) acc[c] = x[c] + b[c];
                 for (int i = 0; i < K; i++) {
                     double qa = d->apr[P->dof + i] - z[i];
                     qdd[i] = qa;
+                    _Pragma("GCC unroll 36")
                     for (int c = 0; c < 6; c++) acc[c] += S[6 * i + c] * qa;
                 }
                 break;
             }
             case VT_K_FREE: /* T_ii = E6, M'^-1 U^T = E6 */
+                _Pragma("GCC unroll 36")
                 for (int c = 0; c < 6; c++) {
                     double a1 = d->apr[P->dof + c];
                     qdd[c] = a1 - x[c];
@@ -347,10 +387,29 @@ static void forward_pass(const vt_model *m, vt_data *d) {
                 }
                 break;
             default:
+                _Pragma("GCC unroll 36")
                 for (int c = 0; c < 6; c++) acc[c] = x[c] + b[c];
                 break;
             }
         }
+
+/* step 8: (A'_{i,i-1}, a'_i, v_dot_{i-1}) => v'_dot_i (Eq. 25), v_dot_i (Eq. 7):
+ * v'_dot_i = a'_i - M'^-1 U^T (R_{i,i-1} v_dot_{i-1}),  v_dot_i = R_{i,i-1} v_dot_{i-1} + T_ii v'_dot_i + b_i */
+static void forward_pass(const vt_model *m, vt_data *d) {
+    const int vel = (m->plan & VT_EFFECT_VELOCITY) != 0;
+    for (int ru = 0; ru < m->nruns; ru++) {
+        const vt_run *R = &m->runs[ru];
+#define LOOP(K) for (int k = R->begin; k < R->end; k++) fwd_body(m, d, K, k, vel)
+        switch (R->kind) {
+        case VT_K_FIXED: LOOP(VT_K_FIXED); break;
+        case VT_K_REV: LOOP(VT_K_REV); break;
+        case VT_K_PRI: LOOP(VT_K_PRI); break;
+        case VT_K_MULTI: LOOP(VT_K_MULTI); break;
+        case VT_K_SPH: LOOP(VT_K_SPH); break;
+        default: LOOP(VT_K_FREE); break;
+        }
+#undef LOOP
+
     }
 }
 

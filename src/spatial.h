@@ -44,12 +44,16 @@ VT_INLINE void sym6_rigid(double m, const double mc[3], const double Io[6], sym6
     M->B[0] = 0;      M->B[1] = mc[2];  M->B[2] = -mc[1];
     M->B[3] = -mc[2]; M->B[4] = 0;      M->B[5] = mc[0];
     M->B[6] = mc[1];  M->B[7] = -mc[0]; M->B[8] = 0;
+    _Pragma("GCC unroll 36")
     for (int k = 0; k < 6; k++) M->C[k] = Io[k];
 }
 
 VT_INLINE void sym6_add(sym6 *M, const sym6 *N) {
+    _Pragma("GCC unroll 36")
     for (int k = 0; k < 6; k++) M->A[k] += N->A[k];
+    _Pragma("GCC unroll 36")
     for (int k = 0; k < 9; k++) M->B[k] += N->B[k];
+    _Pragma("GCC unroll 36")
     for (int k = 0; k < 6; k++) M->C[k] += N->C[k];
 }
 
@@ -77,10 +81,13 @@ VT_INLINE void sym6_col(const sym6 *M, int k, double y[6]) {
 /* M -= s u u^T */
 VT_INLINE void sym6_sub_outer(sym6 *M, const double u[6], double s) {
     double su[6];
+    _Pragma("GCC unroll 36")
     for (int k = 0; k < 6; k++) su[k] = s * u[k];
     M->A[0] -= su[0] * u[0]; M->A[1] -= su[1] * u[1]; M->A[2] -= su[2] * u[2];
     M->A[3] -= su[0] * u[1]; M->A[4] -= su[0] * u[2]; M->A[5] -= su[1] * u[2];
+    _Pragma("GCC unroll 36")
     for (int i = 0; i < 3; i++)
+        _Pragma("GCC unroll 36")
         for (int j = 0; j < 3; j++) M->B[3 * i + j] -= su[i] * u[3 + j];
     M->C[0] -= su[3] * u[3]; M->C[1] -= su[4] * u[4]; M->C[2] -= su[5] * u[5];
     M->C[3] -= su[3] * u[4]; M->C[4] -= su[3] * u[5]; M->C[5] -= su[4] * u[5];
@@ -89,6 +96,7 @@ VT_INLINE void sym6_sub_outer(sym6 *M, const double u[6], double s) {
 /* S' = E S E^T for symmetric S */
 VT_INLINE void s3_rotate(const double E[9], const double S[6], double out[6]) {
     double T[9]; /* T = E S */
+    _Pragma("GCC unroll 36")
     for (int i = 0; i < 3; i++) {
         const double *e = E + 3 * i;
         T[3 * i + 0] = e[0] * S[0] + e[1] * S[3] + e[2] * S[4];
@@ -110,12 +118,15 @@ VT_INLINE void sym6_to_parent(const double E[9], const double r[3], const sym6 *
     s3_rotate(E, M->A, A);
     s3_rotate(E, M->C, C);
     m3_mul(E, M->B, T);
+    _Pragma("GCC unroll 36")
     for (int i = 0; i < 3; i++)
+        _Pragma("GCC unroll 36")
         for (int j = 0; j < 3; j++)
             B[3 * i + j] = T[3 * i] * E[3 * j] + T[3 * i + 1] * E[3 * j + 1] + T[3 * i + 2] * E[3 * j + 2];
     /* shift by r: Bn = B - A [r]x (row i: b_i - a_i x r); Cn = C + [r]x Bn + ([r]x B)^T */
     double Af[9] = {A[0], A[3], A[4], A[3], A[1], A[5], A[4], A[5], A[2]};
     double Bn[9];
+    _Pragma("GCC unroll 36")
     for (int i = 0; i < 3; i++) {
         double t[3];
         v3_cross(Af + 3 * i, r, t);
@@ -124,6 +135,7 @@ VT_INLINE void sym6_to_parent(const double E[9], const double r[3], const sym6 *
         Bn[3 * i + 2] = B[3 * i + 2] - t[2];
     }
     double V[9], W[9]; /* V = [r]x Bn, W = [r]x B, column by column */
+    _Pragma("GCC unroll 36")
     for (int j = 0; j < 3; j++) {
         double bn[3] = {Bn[j], Bn[3 + j], Bn[6 + j]}, b[3] = {B[j], B[3 + j], B[6 + j]}, t[3], u[3];
         v3_cross(r, bn, t);
@@ -131,7 +143,9 @@ VT_INLINE void sym6_to_parent(const double E[9], const double r[3], const sym6 *
         V[j] = t[0]; V[3 + j] = t[1]; V[6 + j] = t[2];
         W[j] = u[0]; W[3 + j] = u[1]; W[6 + j] = u[2];
     }
+    _Pragma("GCC unroll 36")
     for (int k = 0; k < 6; k++) out->A[k] = A[k];
+    _Pragma("GCC unroll 36")
     for (int k = 0; k < 9; k++) out->B[k] = Bn[k];
     out->C[0] = C[0] + V[0] + W[0];
     out->C[1] = C[1] + V[4] + W[4];

@@ -39,17 +39,23 @@ VT_INLINE void F_(m3t_mulv)(const R_ E[9], const R_ x[3], R_ y[3]) {
 /* C = A B */
 VT_INLINE void F_(m3_mul)(const R_ A[9], const R_ B[9], R_ C[9]) {
     R_ T[9];
+    _Pragma("GCC unroll 36")
     for (int i = 0; i < 3; i++)
+        _Pragma("GCC unroll 36")
         for (int j = 0; j < 3; j++)
             T[3 * i + j] = A[3 * i] * B[j] + A[3 * i + 1] * B[3 + j] + A[3 * i + 2] * B[6 + j];
+    _Pragma("GCC unroll 36")
     for (int k = 0; k < 9; k++) C[k] = T[k];
 }
 /* C = A^T B */
 VT_INLINE void F_(m3t_mul)(const R_ A[9], const R_ B[9], R_ C[9]) {
     R_ T[9];
+    _Pragma("GCC unroll 36")
     for (int i = 0; i < 3; i++)
+        _Pragma("GCC unroll 36")
         for (int j = 0; j < 3; j++)
             T[3 * i + j] = A[i] * B[j] + A[3 + i] * B[3 + j] + A[6 + i] * B[6 + j];
+    _Pragma("GCC unroll 36")
     for (int k = 0; k < 9; k++) C[k] = T[k];
 }
 /* y = S x for symmetric S */

@@ -3,6 +3,9 @@
 #include <string.h>
 
 int cmd_demo(int argc, char **argv);
+/* OpenBLAS (the dense reference) would otherwise keep a spinning thread per core beside the
+ * passes being timed */
+void openblas_set_num_threads(int);
 
 static void usage(FILE *f) {
     fprintf(f,
@@ -17,6 +20,7 @@ static void usage(FILE *f) {
 
 int main(int argc, char **argv) {
     if (argc < 2) { usage(stderr); return EXIT_USAGE; }
+    openblas_set_num_threads(1);
     const char *c = argv[1];
     if (!strcmp(c, "--help") || !strcmp(c, "-h") || !strcmp(c, "help")) { usage(stdout); return 0; }
     if (!strcmp(c, "--version")) { printf("vtdyn %s\n", vt_version()); return 0; }
