@@ -19,6 +19,8 @@ set(VTDYN_SHARED_DIR "${CMAKE_CURRENT_SOURCE_DIR}/../shared" CACHE PATH
 
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(CJSON REQUIRED IMPORTED_TARGET libcjson)
+pkg_check_modules(HWLOC REQUIRED IMPORTED_TARGET hwloc)
+find_package(OpenMP REQUIRED COMPONENTS C)
 find_library(LAPACKE_LIB lapacke REQUIRED)
 find_library(OPENBLAS_LIB openblas REQUIRED)
 find_library(MATH_LIB m)
@@ -34,21 +36,21 @@ endif()
 
 set(VTDYN_SOURCES
   src/error.c src/joints.c src/builder.c src/topology.c src/passes.c src/data.c
-  src/reference.c src/io/scene.c src/generate.c)
+  src/reference.c src/parallel.c src/io/scene.c src/generate.c)
 
 add_library(vtdyn_obj OBJECT ${VTDYN_SOURCES})
 target_include_directories(vtdyn_obj PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
 target_compile_definitions(vtdyn_obj PRIVATE VTDYN_BUILDING)
 set_target_properties(vtdyn_obj PROPERTIES POSITION_INDEPENDENT_CODE ON C_VISIBILITY_PRESET hidden)
-target_link_libraries(vtdyn_obj PUBLIC PkgConfig::CJSON)
+target_link_libraries(vtdyn_obj PUBLIC PkgConfig::CJSON PkgConfig::HWLOC OpenMP::OpenMP_C)
 
 add_library(vtdyn SHARED $<TARGET_OBJECTS:vtdyn_obj>)
 add_library(vtdyn_static STATIC $<TARGET_OBJECTS:vtdyn_obj>)
 foreach(t vtdyn vtdyn_static)
   target_include_directories(${t} PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
                                          $<INSTALL_INTERFACE:include>)
-  target_link_libraries(${t} PRIVATE PkgConfig::CJSON ${LAPACKE_LIB} ${OPENBLAS_LIB} ${MATH_LIB})
+  target_link_libraries(${t} PRIVATE PkgConfig::CJSON PkgConfig::HWLOC OpenMP::OpenMP_C ${LAPACKE_LIB} ${OPENBLAS_LIB} ${MATH_LIB})
 endforeach()
 set_target_properties(vtdyn PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR}
                       C_VISIBILITY_PRESET hidden)
@@ -57,7 +59,7 @@ set_target_properties(vtdyn_static PROPERTIES OUTPUT_NAME vtdyn)
 add_executable(vtdyn_cli src/cli/main.c src/cli/cli_info.c src/cli/cli_accel.c src/cli/cli_bench.c
                src/cli/cli_generate.c src/cli/cli_util.c src/cli/cli_demo.c)
 set_target_properties(vtdyn_cli PROPERTIES OUTPUT_NAME vtdyn)
-target_link_libraries(vtdyn_cli PRIVATE vtdyn_static PkgConfig::CJSON ${LAPACKE_LIB} ${OPENBLAS_LIB} ${MATH_LIB})
+target_link_libraries(vtdyn_cli PRIVATE vtdyn_static PkgConfig::CJSON PkgConfig::HWLOC OpenMP::OpenMP_C ${LAPACKE_LIB} ${OPENBLAS_LIB} ${MATH_LIB})
 
 install(TARGETS vtdyn vtdyn_static vtdyn_cli)
 install(DIRECTORY include/vtdyn DESTINATION include)

@@ -56,6 +56,7 @@ void vt_builder_set_effect(vt_builder *b, int bits, int on) {
 }
 
 int vt_builder_effects(const vt_builder *b) { return b->effects; }
+void vt_builder_set_grain(vt_builder *b, int grain) { b->grain = grain > 0 ? grain : 0; }
 int vt_builder_nbodies(const vt_builder *b) { return b->nbodies; }
 
 VT_HIDDEN int vt__builder_add_body_at(vt_builder *b, const vt_body_desc *d, int nm, const char *where,

@@ -41,6 +41,9 @@ vt_data *vt_data_create(const vt_model *m) {
             double *S = d->S + 6 * m->pb[k].dof;
             S[3] = S[6 + 4] = S[12 + 5] = 1;
         }
+    d->task_bad = malloc(sizeof(int) * (size_t)(m->ntasks + 1));
+    if (!d->task_bad) { vt_data_free(d); return NULL; }
+    d->threads = m->default_threads;
     vt_data_reset(m, d);
     return d;
 }
@@ -50,7 +53,7 @@ void vt_data_free(vt_data *d) {
     free(d->q); free(d->v); free(d->tau); free(d->qdd); free(d->tau_eff);
     free(d->El); free(d->rl); free(d->Ew); free(d->rw); free(d->gb); free(d->vel); free(d->bias);
     free(d->pcon); free(d->con); free(d->acc); free(d->fext); free(d->S); free(d->U); free(d->L);
-    free(d->apr);
+    free(d->apr); free(d->task_bad);
     free(d);
 }
 
@@ -60,6 +63,8 @@ void vt_data_reset(const vt_model *m, vt_data *d) {
     memcpy(d->tau, m->tau0, (size_t)m->nv * sizeof(double));
 }
 
+void vt_data_set_threads(vt_data *d, int threads) { d->threads = threads > 0 ? threads : d->m->default_threads; }
+int vt_data_threads(const vt_data *d) { return d->threads; }
 double *vt_data_q(vt_data *d) { return d->q; }
 double *vt_data_v(vt_data *d) { return d->v; }
 double *vt_data_tau(vt_data *d) { return d->tau; }
@@ -95,7 +100,7 @@ void vt_energy(const vt_model *m, vt_data *d, double *kinetic, double *potential
         const vt_pbody *P = &m->pb[k];
         const double *v = d->vel + 6 * k;
         double h[6];
-        sym6_mulv(&P->M, v, h);
+        rb_momentum(P->mass, P->mc, P->Io, v, h);
         T += 0.5 * (v[0] * h[0] + v[1] * h[1] + v[2] * h[2] + v[3] * h[3] + v[4] * h[4] + v[5] * h[5]);
         if (m->plan & VT_EFFECT_GRAVITY) {
             double c[3];

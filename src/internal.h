@@ -46,6 +46,7 @@ struct vt_builder {
     int nloops, loopcap;
     vt_loop_desc *loops;
     vt_sim_desc sim;
+    int grain;       /* 0: from the machine (parallel.c) */
 };
 VT_HIDDEN int vt__builder_add_loop(vt_builder *b, const vt_loop_desc *l, vt_error *err);
 
@@ -78,7 +79,7 @@ typedef struct {
     double RK[9], RK2[9];/* REV: R0 [a]x and R0 [a]x^2 (Rodrigues about a, premultiplied by R0) */
     double R0a[3];       /* PRI: R0 a */
     double mass, mc[3];  /* m, m c */
-    sym6 M;              /* M_i in body coordinates */
+    double Io[6];        /* I_o: M_i = [[m E3, -[mc]x], [[mc]x, I_o]] (sym6_rigid) */
 } vt_pbody;
 
 /* joint geometry for the generic kinematics (joints_t.h), pass order */
@@ -92,6 +93,14 @@ typedef struct {
 typedef struct {
     int kind, begin, end; /* a run of consecutive pass-order bodies sharing a kernel */
 } vt_run;
+
+/* A task of the branch-parallel schedule (parallel.c): a chain of bodies run in this task, the light
+ * subtrees hanging off it (contiguous preorder ranges), and the heavy subtrees it spawns. */
+typedef struct {
+    int body_begin, nbody;   /* into model->sched_bodies: the chain, top-down */
+    int range_begin, nrange; /* into model->sched_ranges: [begin, end) pairs */
+    int spawn_begin, nspawn; /* into model->sched_spawn: task indices */
+} vt_task;
 
 typedef struct {
     int v, q;            /* indices into v and q (layout order) */
@@ -122,6 +131,14 @@ struct vt_model {
     int *children;
     vt_run *runs;
     int nruns;
+    int *run_of;              /* pass index -> its run */
+    /* the parallel schedule (task 0: the world's) */
+    vt_task *tasks;
+    int ntasks;
+    int *sched_bodies, *sched_ranges, *sched_spawn;
+    int grain;                /* subtree size from which a subtree is a task */
+    int default_threads;      /* cores reported by hwloc */
+    long l2_bytes;
     int *subtree_size;
     int *seed_number;         /* scene index -> 1-based seed number */
     /* force elements */
@@ -152,9 +169,20 @@ struct vt_data {
     double *L;           /* per body nv x nv: Cholesky factor of M'_i (or 1/M'_i for 1 dof) */
     double *apr;         /* a'_i, Eq. (28) */
     int have_world_pos;
+    int threads;         /* 1: serial */
+    int *task_bad;       /* per task: largest singular body it met, -1 */
 };
 
-/* stages */
+/* stages (passes.c): ranges of pass-order bodies */
+VT_HIDDEN void vt__kin_range(const vt_model *m, vt_data *d, int b, int e, int want_vel, int want_world, int want_grav);
+VT_HIDDEN int vt__back_range(const vt_model *m, vt_data *d, int b, int e);
+VT_HIDDEN void vt__fwd_range(const vt_model *m, vt_data *d, int b, int e);
+VT_HIDDEN void vt__applied_loads(const vt_model *m, vt_data *d);
+/* parallel.c */
+VT_HIDDEN void vt__schedule_build(vt_model *m);
+VT_HIDDEN int vt__use_parallel(const vt_model *m, const vt_data *d);
+VT_HIDDEN int vt__forward_parallel(const vt_model *m, vt_data *d);
+VT_HIDDEN vt_status vt__forward_impl(const vt_model *m, vt_data *d, int allow_parallel, vt_error *err);
 VT_HIDDEN void vt__joint_forces(const vt_model *m, vt_data *d);
 VT_HIDDEN void vt__kinematics_pass(const vt_model *m, vt_data *d, int want_vel, int want_world, int want_grav);
 

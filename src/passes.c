@@ -108,12 +108,13 @@ VT_INLINE void kin_body(const vt_model *m, vt_data *d, const int kind, const int
             for (int c = 0; c < 6; c++) b[c] = t[c] + cd[c];
         }
 
-/* step 1: (q, v) => (R_{i,i-1}, T_ii, v_i by Eq. 6, b_i by Eq. 8; world rotations, gravity in body axes) */
-void vt__kinematics_pass(const vt_model *m, vt_data *d, int want_vel, int want_world, int want_grav) {
-    for (int ru = 0; ru < m->nruns; ru++) {
-        const vt_run *R = &m->runs[ru];
-#define LOOP(K) for (int k = R->begin; k < R->end; k++) kin_body(m, d, K, k, want_vel, want_world, want_grav)
-        switch (R->kind) {
+/* step 1 over the pass-order range [b, e), parents first: (q, v) => (R_{i,i-1}, T_ii, v_i by Eq. 6,
+ * b_i by Eq. 8; world rotations, gravity in body axes). Dispatch once per run of same-kind bodies. */
+void vt__kin_range(const vt_model *m, vt_data *d, int b, int e, int want_vel, int want_world, int want_grav) {
+    for (int ru = m->run_of[b]; ru < m->nruns && m->runs[ru].begin < e; ru++) {
+        const int lo = m->runs[ru].begin > b ? m->runs[ru].begin : b, hi = m->runs[ru].end < e ? m->runs[ru].end : e;
+#define LOOP(K) for (int k = lo; k < hi; k++) kin_body(m, d, K, k, want_vel, want_world, want_grav)
+        switch (m->runs[ru].kind) {
         case VT_K_FIXED: LOOP(VT_K_FIXED); break;
         case VT_K_REV: LOOP(VT_K_REV); break;
         case VT_K_PRI: LOOP(VT_K_PRI); break;
@@ -122,7 +123,6 @@ void vt__kinematics_pass(const vt_model *m, vt_data *d, int want_vel, int want_w
         default: LOOP(VT_K_FREE); break;
         }
 #undef LOOP
-
     }
 }
 
@@ -168,12 +168,13 @@ static vt_status singular(const vt_model *m, int k, vt_error *err) {
 VT_INLINE int back_body(const vt_model *m, vt_data *d, const int kind, const int k, const int vel, const int grav,
                         const int app) {
             const vt_pbody *P = &m->pb[k];
-            sym6 Ms = P->M;   /* M*_i, Eq. (34) */
+            sym6 Ms;          /* M*_i, Eq. (34) */
+            sym6_rigid(P->mass, P->mc, P->Io, &Ms);
             double p[6] = {0, 0, 0, 0, 0, 0}; /* p_i: f_i plus the children's articulated bias */
             const double *v = d->vel + 6 * k, *b = d->bias + 6 * k;
             if (vel) { /* f_inertial = -v x* (M v) */
                 double h[6], t[6];
-                rb_momentum(P->mass, P->mc, P->M.C, v, h);
+                rb_momentum(P->mass, P->mc, P->Io, v, h);
                 sv_crf(v, h, t);
                 _Pragma("GCC unroll 36")
                 for (int c = 0; c < 6; c++) p[c] = -t[c];
@@ -316,16 +317,17 @@ VT_INLINE int back_body(const vt_model *m, vt_data *d, const int kind, const int
             return 1;
 }
 
-/* step 2: (R_{i,i-1}, T_ii, b_i, M_i, f_i) => (M*_i, M'_i factor, N'_ii via U, a'_i, and the parent's
- * shares R^T M* A and R^T (p - M* a)), Eqs. 34, 36, 29, 28, 27 */
-static vt_status backward_pass(const vt_model *m, vt_data *d, vt_error *err) {
+/* step 2 over [b, e), children first: (R_{i,i-1}, T_ii, b_i, M_i, f_i) => (M*_i, M'_i factor, N'_ii
+ * via U, a'_i, and the parent's shares R^T M* A and R^T (p - M* a)), Eqs. 34, 36, 29, 28, 27.
+ * Returns the largest pass index whose M'_i is singular (the first one a serial sweep meets), or -1. */
+int vt__back_range(const vt_model *m, vt_data *d, int b, int e) {
     const int vel = (m->plan & VT_EFFECT_VELOCITY) != 0;
     const int grav = (m->plan & VT_EFFECT_GRAVITY) != 0;
     const int app = m->napplied > 0;
-    for (int ru = m->nruns - 1; ru >= 0; ru--) {
-        const vt_run *R = &m->runs[ru];
-#define LOOP(K) for (int k = R->end - 1; k >= R->begin; k--) if (!back_body(m, d, K, k, vel, grav, app)) return singular(m, k, err)
-        switch (R->kind) {
+    for (int ru = m->run_of[e - 1]; ru >= 0 && m->runs[ru].end > b; ru--) {
+        const int lo = m->runs[ru].begin > b ? m->runs[ru].begin : b, hi = m->runs[ru].end < e ? m->runs[ru].end : e;
+#define LOOP(K) for (int k = hi - 1; k >= lo; k--) if (!back_body(m, d, K, k, vel, grav, app)) return k
+        switch (m->runs[ru].kind) {
         case VT_K_FIXED: LOOP(VT_K_FIXED); break;
         case VT_K_REV: LOOP(VT_K_REV); break;
         case VT_K_PRI: LOOP(VT_K_PRI); break;
@@ -334,9 +336,8 @@ static vt_status backward_pass(const vt_model *m, vt_data *d, vt_error *err) {
         default: LOOP(VT_K_FREE); break;
         }
 #undef LOOP
-
     }
-    return VT_OK;
+    return -1;
 }
 
 /* one body of step 8 */
@@ -393,14 +394,14 @@ VT_INLINE void fwd_body(const vt_model *m, vt_data *d, const int kind, const int
             }
         }
 
-/* step 8: (A'_{i,i-1}, a'_i, v_dot_{i-1}) => v'_dot_i (Eq. 25), v_dot_i (Eq. 7):
+/* step 8 over [b, e), parents first: (A'_{i,i-1}, a'_i, v_dot_{i-1}) => v'_dot_i (Eq. 25), v_dot_i (Eq. 7):
  * v'_dot_i = a'_i - M'^-1 U^T (R_{i,i-1} v_dot_{i-1}),  v_dot_i = R_{i,i-1} v_dot_{i-1} + T_ii v'_dot_i + b_i */
-static void forward_pass(const vt_model *m, vt_data *d) {
+void vt__fwd_range(const vt_model *m, vt_data *d, int b, int e) {
     const int vel = (m->plan & VT_EFFECT_VELOCITY) != 0;
-    for (int ru = 0; ru < m->nruns; ru++) {
-        const vt_run *R = &m->runs[ru];
-#define LOOP(K) for (int k = R->begin; k < R->end; k++) fwd_body(m, d, K, k, vel)
-        switch (R->kind) {
+    for (int ru = m->run_of[b]; ru < m->nruns && m->runs[ru].begin < e; ru++) {
+        const int lo = m->runs[ru].begin > b ? m->runs[ru].begin : b, hi = m->runs[ru].end < e ? m->runs[ru].end : e;
+#define LOOP(K) for (int k = lo; k < hi; k++) fwd_body(m, d, K, k, vel)
+        switch (m->runs[ru].kind) {
         case VT_K_FIXED: LOOP(VT_K_FIXED); break;
         case VT_K_REV: LOOP(VT_K_REV); break;
         case VT_K_PRI: LOOP(VT_K_PRI); break;
@@ -409,13 +410,12 @@ static void forward_pass(const vt_model *m, vt_data *d) {
         default: LOOP(VT_K_FREE); break;
         }
 #undef LOOP
-
     }
 }
 
 /* applied body loads in body coordinates: force at the centre of mass, torque, both given in world
  * axes (model.md) */
-static void applied_loads(const vt_model *m, vt_data *d) {
+void vt__applied_loads(const vt_model *m, vt_data *d) {
     for (int a = 0; a < m->napplied; a++) {
         const vt_applied *A = &m->applied[a];
         const double *E = d->Ew + 9 * A->body, *c = m->com + 3 * A->body;
@@ -427,16 +427,12 @@ static void applied_loads(const vt_model *m, vt_data *d) {
     }
 }
 
-vt_status vt_forward(const vt_model *m, vt_data *d, vt_error *err) {
-    const int vel = (m->plan & VT_EFFECT_VELOCITY) != 0;
-    vt__joint_forces(m, d);
-    vt__kinematics_pass(m, d, vel, m->napplied > 0, (m->plan & VT_EFFECT_GRAVITY) != 0);
-    d->have_world_pos = 0;
-    if (m->napplied) applied_loads(m, d);
-    vt_status st = backward_pass(m, d, err);
-    if (st != VT_OK) return st;
-    forward_pass(m, d);
-    /* output guard: never hand out a non-finite number as a result */
+void vt__kinematics_pass(const vt_model *m, vt_data *d, int want_vel, int want_world, int want_grav) {
+    vt__kin_range(m, d, 0, m->n, want_vel, want_world, want_grav);
+}
+
+/* the output guard: never hand out a non-finite number as a result */
+static vt_status check_finite(const vt_model *m, const vt_data *d, vt_error *err) {
     for (int k = 0; k < m->nv; k++)
         if (!isfinite(d->qdd[k])) {
             int body = 0;
@@ -448,3 +444,24 @@ vt_status vt_forward(const vt_model *m, vt_data *d, vt_error *err) {
         }
     return VT_OK;
 }
+
+/* (q, v, tau) => (qdd, body_acc): steps 0, 1, 2, 8, serially or branch-parallel (parallel.c); the
+ * same numbers either way */
+vt_status vt__forward_impl(const vt_model *m, vt_data *d, int allow_parallel, vt_error *err) {
+    const int vel = (m->plan & VT_EFFECT_VELOCITY) != 0, grav = (m->plan & VT_EFFECT_GRAVITY) != 0;
+    vt__joint_forces(m, d);
+    d->have_world_pos = 0;
+    int bad;
+    if (allow_parallel && vt__use_parallel(m, d)) {
+        bad = vt__forward_parallel(m, d);
+    } else {
+        vt__kin_range(m, d, 0, m->n, vel, m->napplied > 0, grav);
+        if (m->napplied) vt__applied_loads(m, d);
+        bad = vt__back_range(m, d, 0, m->n);
+        if (bad < 0) vt__fwd_range(m, d, 0, m->n);
+    }
+    if (bad >= 0) return singular(m, bad, err);
+    return check_finite(m, d, err);
+}
+
+vt_status vt_forward(const vt_model *m, vt_data *d, vt_error *err) { return vt__forward_impl(m, d, 1, err); }

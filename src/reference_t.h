@@ -37,7 +37,9 @@ static void F_(ref_X)(const R_ E[9], const R_ r[3], R_ X[36]) {
 }
 
 static void F_(ref_body_M)(const vt_pbody *P, R_ M[36]) {
-    const sym6 *S = &P->M;
+    sym6 S_;
+    sym6_rigid(P->mass, P->mc, P->Io, &S_);
+    const sym6 *S = &S_;
     R_ A[9] = {S->A[0], S->A[3], S->A[4], S->A[3], S->A[1], S->A[5], S->A[4], S->A[5], S->A[2]};
     R_ C[9] = {S->C[0], S->C[3], S->C[4], S->C[3], S->C[1], S->C[5], S->C[4], S->C[5], S->C[2]};
     for (int i = 0; i < 3; i++)

@@ -50,7 +50,8 @@ void vt_model_free(vt_model *m) {
     free(m->body_name); free(m->joint_name); free(m->layout);
     free(m->pass_of_scene); free(m->scene_of_pass);
     free(m->q0); free(m->v0); free(m->tau0); free(m->com);
-    free(m->pb); free(m->jg); free(m->children); free(m->runs);
+    free(m->pb); free(m->jg); free(m->children); free(m->runs); free(m->run_of);
+    free(m->tasks); free(m->sched_bodies); free(m->sched_ranges); free(m->sched_spawn);
     free(m->subtree_size); free(m->seed_number);
     free(m->springs); free(m->applied);
     free(m->branch_first); free(m->branch_len);
@@ -261,7 +262,7 @@ vt_model *vt_compile(const vt_builder *b, vt_error *err) {
                         d->inertia[2] + mass * (cc - c[2] * c[2]), d->inertia[3] - mass * c[0] * c[1],
                         d->inertia[4] - mass * c[0] * c[2], d->inertia[5] - mass * c[1] * c[2]};
         double mc[3] = {mass * c[0], mass * c[1], mass * c[2]};
-        sym6_rigid(mass, mc, Io, &P->M);
+        memcpy(P->Io, Io, sizeof Io);
         P->mass = mass;
         memcpy(P->mc, mc, sizeof mc);
         memcpy(m->com + 3 * k, c, sizeof c);
@@ -273,6 +274,8 @@ vt_model *vt_compile(const vt_builder *b, vt_error *err) {
         for (int c = 0; c < m->pb[k].nchild; c++) m->subtree_size[k] += m->subtree_size[m->children[m->pb[k].child_begin + c]];
     }
     /* kernel runs */
+    m->run_of = malloc((size_t)n * sizeof(int));
+    if (!m->run_of) goto nomem;
     m->nruns = 0;
     for (int k = 0; k < n; k++) {
         if (m->nruns == 0 || m->runs[m->nruns - 1].kind != m->pb[k].kind) {
@@ -281,6 +284,7 @@ vt_model *vt_compile(const vt_builder *b, vt_error *err) {
             m->nruns++;
         }
         m->runs[m->nruns - 1].end = k + 1;
+        m->run_of[k] = m->nruns - 1;
     }
     /* branches: maximal unbranched paths, contiguous in preorder */
     {
@@ -352,6 +356,9 @@ vt_model *vt_compile(const vt_builder *b, vt_error *err) {
     if (e & VT_EFFECT_APPLIED) m->plan |= VT_EFFECT_APPLIED;
     if (!(m->plan & VT_EFFECT_APPLIED)) m->napplied = 0;
 
+    m->grain = b->grain;
+    vt__schedule_build(m);
+    if (!m->tasks) goto nomem;
     free(parent); free(nch); free(cbeg); free(clist); free(stack);
     return m;
 nomem:

@@ -126,6 +126,9 @@ VT_API void vt_builder_set_gravity(vt_builder *b, const double g[3]);
 /* switch effects on or off (default: all on) */
 VT_API void vt_builder_set_effect(vt_builder *b, int effect_bits, int on);
 VT_API int vt_builder_effects(const vt_builder *b);
+/* The parallel schedule's grain: a subtree of at least this many bodies becomes a task of its own
+ * (0, the default: from the L2 cache size hwloc reports). Results do not depend on it. */
+VT_API void vt_builder_set_grain(vt_builder *b, int grain);
 VT_API int vt_builder_nbodies(const vt_builder *b);
 
 /* Resolves parents (cycles and unknown parents are errors naming the bodies), numbers the bodies
@@ -173,12 +176,29 @@ VT_API void vt_data_free(vt_data *d);
 VT_API double *vt_data_q(vt_data *d);
 VT_API double *vt_data_v(vt_data *d);
 VT_API double *vt_data_tau(vt_data *d);
+/* Threads for this data's passes: 1 runs serially; the default is the number of cores hwloc
+ * reports. Results are bit for bit the same for every count. */
+VT_API void vt_data_set_threads(vt_data *d, int threads);
+VT_API int vt_data_threads(const vt_data *d);
+/* Pins the program's OpenMP threads to cores, compactly, with hwloc (thread k on core k). For
+ * programs that own their process (the CLI, benchmarks); returns 1 when threads were pinned. */
+VT_API int vt_bind_threads(int threads);
+/* the cores hwloc reports (1 when it cannot tell) */
+VT_API int vt_model_default_threads(const vt_model *m);
+/* tasks in the compiled parallel schedule (1: the passes cannot run branch-parallel) */
+VT_API int vt_model_tasks(const vt_model *m);
 /* reset q, v and tau to the description's initial state */
 VT_API void vt_data_reset(const vt_model *m, vt_data *d);
 
 /* Forward dynamics at the data's state: (q, v, tau) => (qdd, body_acc).
  * The O(n) passes of the seed (steps 1, 2 and 8). No allocation. */
 VT_API vt_status vt_forward(const vt_model *m, vt_data *d, vt_error *err);
+/* Forward dynamics for many instances of one model at once (ensembles, RL, MPC), parallel across
+ * instances with `threads` threads (0: the model's default); each data is computed serially, so
+ * every result equals a single vt_forward. status[i] (may be NULL) receives each call's status;
+ * returns the first failure in index order, or VT_OK. */
+VT_API vt_status vt_forward_batch(const vt_model *m, vt_data *const *datas, int count, int threads,
+                                  vt_status *status, vt_error *err);
 /* after vt_forward: relative accelerations v'_dot (nv, layout order) */
 VT_API const double *vt_data_qdd(const vt_data *d);
 /* after vt_forward: d/dt v_i of body `body` (scene index): 6 numbers (6 + modes for modal bodies) */

@@ -21,6 +21,7 @@ int cmd_accel(int argc, char **argv) {
     int rc = cli_load_model(&c, &m);
     if (rc) return rc;
     vt_data *d = vt_data_create(m);
+    if (d) vt_data_set_threads(d, c.threads ? c.threads : vt_model_default_threads(m));
     if (!d) { vt_model_free(m); fprintf(stderr, "vtdyn: out of memory\n"); return EXIT_COMPUTE; }
     if (state && (rc = cli_apply_state(m, d, state))) { vt_data_free(d); vt_model_free(m); return rc; }
     int n = vt_model_nbodies(m), nv = vt_model_nv(m);

@@ -81,13 +81,14 @@ int cmd_bench(int argc, char **argv) {
     int rc = cli_load_model(&c, &m);
     if (rc) return rc;
     vt_data *d = vt_data_create(m);
+    if (d) vt_data_set_threads(d, c.threads ? c.threads : vt_model_default_threads(m));
     bench_result r;
     rc = bench_run(m, d, reference, min_time, calls, &r);
     if (!rc) {
         int n = vt_model_nbodies(m);
         printf("{\"bodies\": %d, \"dof\": %d, \"threads\": %d, \"calls\": %lld, \"ns_per_call\": %.1f, \"ns_per_body\": %.2f, "
                "\"min_ns_per_call\": %.1f, \"max_ns_per_call\": %.1f%s}\n",
-               n, vt_model_nv(m), 1, r.calls, r.median, r.median / n, r.min, r.max, reference ? ", \"method\": \"reference\"" : "");
+               n, vt_model_nv(m), vt_data_threads(d), r.calls, r.median, r.median / n, r.min, r.max, reference ? ", \"method\": \"reference\"" : "");
     }
     vt_data_free(d);
     vt_model_free(m);

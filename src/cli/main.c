@@ -1,6 +1,8 @@
 /* vtdyn: the command line (cli.md). */
 #include "cli.h"
+#include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 int cmd_demo(int argc, char **argv);
 /* OpenBLAS (the dense reference) would otherwise keep a spinning thread per core beside the
@@ -19,8 +21,16 @@ static void usage(FILE *f) {
 }
 
 int main(int argc, char **argv) {
+    /* Idle OpenMP threads must sleep rather than spin: on shared and virtualised machines a spinning
+     * waiter slows the working threads (measured here: no speedup at all with spinning waits, 1.8x
+     * with passive ones). libgomp reads the policy once, at start-up, so set it and start again. */
+    if (!getenv("OMP_WAIT_POLICY")) {
+        setenv("OMP_WAIT_POLICY", "passive", 1);
+        execv("/proc/self/exe", argv);
+    }
     if (argc < 2) { usage(stderr); return EXIT_USAGE; }
     openblas_set_num_threads(1);
+    vt_bind_threads(cli_default_threads());
     const char *c = argv[1];
     if (!strcmp(c, "--help") || !strcmp(c, "-h") || !strcmp(c, "help")) { usage(stdout); return 0; }
     if (!strcmp(c, "--version")) { printf("vtdyn %s\n", vt_version()); return 0; }

@@ -1,0 +1,118 @@
+/* Branch-parallel speedup T(1 thread) / T(N threads), measured in the same run with the two
+ * interleaved round by round (the median of per-round ratios), on generated trees; and the batch
+ * API across instances. CSV on stdout. Usage: bench_parallel [threads] [seconds per case] */
+#define _POSIX_C_SOURCE 200809L
+#include "vtdyn/vtdyn.h"
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include <unistd.h>
+
+static double now(void) {
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
+}
+static int cmp(const void *a, const void *b) {
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+static vt_model *gen(const char *kind, int n, int grain) {
+    vt_generate_options o = {.kind = kind, .n = n, .joint = "revolute", .seed = 1};
+    vt_error err;
+    char *t = vt_generate(&o, &err);
+    vt_builder *b;
+    if (!t || vt_scene_parse(t, strlen(t), kind, &b, &err) != VT_OK) { fprintf(stderr, "%s\n", err.msg); exit(1); }
+    free(t);
+    if (grain > 0) vt_builder_set_grain(b, grain);
+    vt_model *m = vt_compile(b, &err);
+    vt_builder_free(b);
+    return m;
+}
+
+/* ns per call of `calls` calls */
+static double run(const vt_model *m, vt_data *d, long calls) {
+    vt_error err;
+    double a = now();
+    for (long k = 0; k < calls; k++)
+        if (vt_forward(m, d, &err) != VT_OK) { fprintf(stderr, "%s\n", err.msg); exit(1); }
+    return (now() - a) * 1e9 / (double)calls;
+}
+
+static void one_case(const char *label, const char *kind, int n, int threads, double seconds, int grain) {
+    vt_model *m = gen(kind, n, grain);
+    vt_data *d = vt_data_create(m);
+    vt_data_set_threads(d, 1);
+    run(m, d, 2);
+    double t1 = run(m, d, 3);
+    long calls = (long)(seconds / 10 / (t1 * 1e-9)) + 1;
+    double r[200], a1[200], an[200];
+    int nr = 0;
+    double start = now();
+    while (nr < 200 && (nr < 7 || now() - start < seconds)) {
+        vt_data_set_threads(d, 1);
+        a1[nr] = run(m, d, calls);
+        vt_data_set_threads(d, threads);
+        an[nr] = run(m, d, calls);
+        r[nr] = a1[nr] / an[nr];
+        nr++;
+    }
+    qsort(r, (size_t)nr, sizeof(double), cmp);
+    qsort(a1, (size_t)nr, sizeof(double), cmp);
+    qsort(an, (size_t)nr, sizeof(double), cmp);
+    printf("%s,%s,%d,%d,%d,%.0f,%.0f,%.3f\n", label, kind, n, threads, vt_model_tasks(m), a1[nr / 2], an[nr / 2], r[nr / 2]);
+    fflush(stdout);
+    vt_data_free(d);
+    vt_model_free(m);
+}
+
+static void batch_case(int n, int count, int threads, double seconds) {
+    vt_model *m = gen("binary", n, 0);
+    vt_data **ds = malloc(sizeof(vt_data *) * (size_t)count);
+    for (int i = 0; i < count; i++) {
+        ds[i] = vt_data_create(m);
+        vt_data_v(ds[i])[i % vt_model_nv(m)] += 1e-3 * i; /* many states */
+    }
+    vt_error err;
+    double r[200], a1[200], an[200];
+    int nr = 0;
+    double start = now();
+    while (nr < 200 && (nr < 7 || now() - start < seconds)) {
+        double a = now();
+        vt_forward_batch(m, ds, count, 1, NULL, &err);
+        a1[nr] = (now() - a) * 1e9;
+        a = now();
+        vt_forward_batch(m, ds, count, threads, NULL, &err);
+        an[nr] = (now() - a) * 1e9;
+        r[nr] = a1[nr] / an[nr];
+        nr++;
+    }
+    qsort(r, (size_t)nr, sizeof(double), cmp);
+    qsort(a1, (size_t)nr, sizeof(double), cmp);
+    qsort(an, (size_t)nr, sizeof(double), cmp);
+    printf("batch %d states,binary,%d,%d,1,%.0f,%.0f,%.3f\n", count, n, threads, a1[nr / 2], an[nr / 2], r[nr / 2]);
+    for (int i = 0; i < count; i++) vt_data_free(ds[i]);
+    free(ds);
+    vt_model_free(m);
+}
+
+int main(int argc, char **argv) {
+    if (!getenv("OMP_WAIT_POLICY")) { /* see src/cli/main.c */
+        setenv("OMP_WAIT_POLICY", "passive", 1);
+        execv("/proc/self/exe", argv);
+    }
+    int threads = argc > 1 ? atoi(argv[1]) : 2;
+    double sec = argc > 2 ? atof(argv[2]) : 2.0;
+    int grain = argc > 3 ? atoi(argv[3]) : 0;
+    vt_bind_threads(threads);
+    printf("case,topology,n,threads,tasks,ns_1_thread,ns_n_threads,speedup\n");
+    one_case("binary 2^16", "binary", 65536, threads, sec, grain);
+    one_case("random 1e5", "random", 100000, threads, sec, grain);
+    one_case("16-body tree", "binary", 16, threads, sec, grain);
+    one_case("chain 4096", "chain", 4096, threads, sec, grain);
+    batch_case(64, 1000, threads, sec);
+    return 0;
+}
