@@ -36,7 +36,7 @@ endif()
 
 set(VTDYN_SOURCES
   src/error.c src/joints.c src/builder.c src/topology.c src/passes.c src/data.c
-  src/reference.c src/parallel.c src/io/scene.c src/generate.c)
+  src/reference.c src/loops.c src/parallel.c src/io/scene.c src/generate.c)
 
 add_library(vtdyn_obj OBJECT ${VTDYN_SOURCES})
 target_include_directories(vtdyn_obj PUBLIC

@@ -57,6 +57,7 @@ void vt_builder_set_effect(vt_builder *b, int bits, int on) {
 
 int vt_builder_effects(const vt_builder *b) { return b->effects; }
 void vt_builder_set_grain(vt_builder *b, int grain) { b->grain = grain > 0 ? grain : 0; }
+void vt_builder_set_rank_tol(vt_builder *b, double tol) { b->rank_tol = tol > 0 ? tol : 0; }
 int vt_builder_nbodies(const vt_builder *b) { return b->nbodies; }
 
 VT_HIDDEN int vt__builder_add_body_at(vt_builder *b, const vt_body_desc *d, int nm, const char *where,
@@ -109,4 +110,29 @@ int vt__builder_add_loop(vt_builder *b, const vt_loop_desc *l, vt_error *err) {
     r->body[0] = vt__strdup(l->body[0] ? l->body[0] : "world");
     r->body[1] = vt__strdup(l->body[1] ? l->body[1] : "world");
     return b->nloops++;
+}
+
+int vt_builder_add_loop(vt_builder *b, const char *name, const char *type, const char *body_a, const double xyz_a[3],
+                        const double rpy_a[3], const char *body_b, const double xyz_b[3], const double rpy_b[3],
+                        double length, vt_error *err) {
+    static const char *const types[] = {"ball", "hinge", "weld", "distance"};
+    vt_loop_desc l;
+    memset(&l, 0, sizeof l);
+    l.type = -1;
+    for (int t = 0; t < 4; t++)
+        if (type && strcmp(type, types[t]) == 0) l.type = t;
+    if (l.type < 0) { vt__fail(err, VT_E_INPUT, "loop '%s': unknown type '%s'", name ? name : "", type ? type : ""); return -1; }
+    if (l.type == VT_LOOP_DISTANCE && !(length > 0)) {
+        vt__fail(err, VT_E_INPUT, "loop '%s': a distance loop needs length > 0", name ? name : "");
+        return -1;
+    }
+    l.name = (char *)name;
+    l.body[0] = (char *)body_a;
+    l.body[1] = (char *)body_b;
+    for (int c = 0; c < 3; c++) {
+        l.xyz[0][c] = xyz_a ? xyz_a[c] : 0; l.rpy[0][c] = rpy_a ? rpy_a[c] : 0;
+        l.xyz[1][c] = xyz_b ? xyz_b[c] : 0; l.rpy[1][c] = rpy_b ? rpy_b[c] : 0;
+    }
+    l.length = length;
+    return vt__builder_add_loop(b, &l, err);
 }

@@ -44,6 +44,7 @@ vt_data *vt_data_create(const vt_model *m) {
     d->task_bad = malloc(sizeof(int) * (size_t)(m->ntasks + 1));
     if (!d->task_bad) { vt_data_free(d); return NULL; }
     d->threads = m->default_threads;
+    if (!vt__loops_alloc(m, d)) { vt_data_free(d); return NULL; }
     vt_data_reset(m, d);
     return d;
 }
@@ -54,6 +55,7 @@ void vt_data_free(vt_data *d) {
     free(d->El); free(d->rl); free(d->Ew); free(d->rw); free(d->gb); free(d->vel); free(d->bias);
     free(d->pcon); free(d->con); free(d->acc); free(d->fext); free(d->S); free(d->U); free(d->L);
     free(d->apr); free(d->task_bad);
+    vt__loops_free(d);
     free(d);
 }
 

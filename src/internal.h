@@ -47,6 +47,7 @@ struct vt_builder {
     vt_loop_desc *loops;
     vt_sim_desc sim;
     int grain;       /* 0: from the machine (parallel.c) */
+    double rank_tol; /* 0: model.md's 1e-10 */
 };
 VT_HIDDEN int vt__builder_add_loop(vt_builder *b, const vt_loop_desc *l, vt_error *err);
 
@@ -102,6 +103,14 @@ typedef struct {
     int spawn_begin, nspawn; /* into model->sched_spawn: task indices */
 } vt_task;
 
+/* a cut joint (loops.c): frame a on body[0], frame b on body[1] (pass indices, -1 the world) */
+typedef struct {
+    int type, rows, row;     /* row: offset of its rows in lambda */
+    int body[2];
+    double rho[2][3], Rl[2][9];
+    double length;
+} vt_mloop;
+
 typedef struct {
     int v, q;            /* indices into v and q (layout order) */
     double k, d, qref;
@@ -146,6 +155,15 @@ struct vt_model {
     int nsprings;
     vt_applied *applied;
     int napplied;
+    /* cut joints: the loops, and for every body on a path from a loop end to its root the loops
+     * whose ends lie in its subtree (CSR, loop ids ascending) with their H slots (Eq. 50) */
+    vt_mloop *loops;
+    char **loop_name;
+    int nloops, nrows;
+    double rank_tol;
+    int *act_begin, *act_n, *act_loop, *act_off, *act_par;
+    int nact, hsize;
+    int *path_bodies, npath;  /* preorder */
     /* topology */
     vt_topology_summary topo;
     int *branch_first, *branch_len; /* pass indices */
@@ -169,6 +187,10 @@ struct vt_data {
     double *L;           /* per body nv x nv: Cholesky factor of M'_i (or 1/M'_i for 1 dof) */
     double *apr;         /* a'_i, Eq. (28) */
     int have_world_pos;
+    /* cut joints (loops.c) */
+    double *H, *K, *Kf, *dvec, *lambda, *phi, *CA, *CB, *cdv, *wacc, *fG, *Gs, *ev, *lwork;
+    int *iwork, nlwork, niwork;
+    int loop_rank;
     int threads;         /* 1: serial */
     int *task_bad;       /* per task: largest singular body it met, -1 */
 };
@@ -178,6 +200,15 @@ VT_HIDDEN void vt__kin_range(const vt_model *m, vt_data *d, int b, int e, int wa
 VT_HIDDEN int vt__back_range(const vt_model *m, vt_data *d, int b, int e);
 VT_HIDDEN void vt__fwd_range(const vt_model *m, vt_data *d, int b, int e);
 VT_HIDDEN void vt__applied_loads(const vt_model *m, vt_data *d);
+VT_HIDDEN void vt__body_S(const vt_model *m, const vt_data *d, int k, double *S);
+VT_HIDDEN void vt__apply_DinvUt(const vt_model *m, const vt_data *d, int k, const double x[6], double *z);
+VT_HIDDEN void vt__apply_DinvSt(const vt_model *m, const vt_data *d, int k, const double f[6], double *z);
+VT_HIDDEN void vt__apply_U(const vt_model *m, const vt_data *d, int k, const double *y, double out[6]);
+/* loops.c */
+VT_HIDDEN vt_status vt__loops_compile(vt_model *m, const vt_builder *b, vt_error *err);
+VT_HIDDEN int vt__loops_alloc(const vt_model *m, vt_data *d);
+VT_HIDDEN void vt__loops_free(vt_data *d);
+VT_HIDDEN vt_status vt__loops_solve(const vt_model *m, vt_data *d, vt_error *err);
 /* parallel.c */
 VT_HIDDEN void vt__schedule_build(vt_model *m);
 VT_HIDDEN int vt__use_parallel(const vt_model *m, const vt_data *d);

@@ -69,9 +69,13 @@ VT_INLINE void kin_body(const vt_model *m, vt_data *d, const int kind, const int
             double cd[6] = {0, 0, 0, 0, 0, 0};
             local_pose(m, d, kind, k, (want_vel && kind == VT_K_MULTI) ? cd : NULL);
             const double *E = d->El + 9 * k, *r = d->rl + 3 * k;
-            if (want_world) {
+            if (want_world) { /* world pose: rotation and origin */
                 const double *Ep = P->parent >= 0 ? d->Ew + 9 * P->parent : eye3;
                 m3_mul(Ep, E, d->Ew + 9 * k);
+                double t[3];
+                m3_mulv(Ep, r, t);
+                const double *rp = P->parent >= 0 ? d->rw + 3 * P->parent : zero6;
+                d->rw[3 * k] = rp[0] + t[0]; d->rw[3 * k + 1] = rp[1] + t[1]; d->rw[3 * k + 2] = rp[2] + t[2];
             }
             if (want_grav) /* g_b = E^T g_b(parent): gravity in body axes without world rotations */
                 m3t_mulv(E, P->parent >= 0 ? d->gb + 3 * P->parent : m->gravity, d->gb + 3 * k);
@@ -341,7 +345,7 @@ int vt__back_range(const vt_model *m, vt_data *d, int b, int e) {
 }
 
 /* one body of step 8 */
-VT_INLINE void fwd_body(const vt_model *m, vt_data *d, const int kind, const int k, const int vel) {
+VT_INLINE void fwd_body(const vt_model *m, vt_data *d, const int kind, const int k, const int vel, const int loops) {
             const vt_pbody *P = &m->pb[k];
             const double *b = vel ? d->bias + 6 * k : zero6;
             const double *ap = P->parent >= 0 ? d->acc + 6 * P->parent : zero6;
@@ -353,6 +357,10 @@ VT_INLINE void fwd_body(const vt_model *m, vt_data *d, const int kind, const int
                 const double *u = d->U + 6 * P->dof, *a = P->axis;
                 double z = u[0] * x[0] + u[1] * x[1] + u[2] * x[2] + u[3] * x[3] + u[4] * x[4] + u[5] * x[5];
                 double qa = d->apr[P->dof] - d->L[P->d2] * z;
+                if (loops) { /* + N'_ii f^Gamma*_i, Eq. 25 */
+                    const double *f = d->fG + 6 * k + (kind == VT_K_REV ? 3 : 0);
+                    qa += d->L[P->d2] * (a[0] * f[0] + a[1] * f[1] + a[2] * f[2]);
+                }
                 qdd[0] = qa;
                 _Pragma("GCC unroll 36")
                 for (int c = 0; c < 6; c++) acc[c] = x[c] + b[c];
@@ -369,24 +377,39 @@ VT_INLINE void fwd_body(const vt_model *m, vt_data *d, const int kind, const int
                     z[i] = u[0] * x[0] + u[1] * x[1] + u[2] * x[2] + u[3] * x[3] + u[4] * x[4] + u[5] * x[5];
                 }
                 chol_solve(K, L, z);
+                double zf[6] = {0, 0, 0, 0, 0, 0};
+                if (loops) { /* N'_ii f^Gamma*_i */
+                    const double *f = d->fG + 6 * k;
+                    for (int i = 0; i < K; i++) {
+                        const double *sc = S + 6 * i;
+                        zf[i] = sc[0] * f[0] + sc[1] * f[1] + sc[2] * f[2] + sc[3] * f[3] + sc[4] * f[4] + sc[5] * f[5];
+                    }
+                    chol_solve(K, L, zf);
+                }
                 _Pragma("GCC unroll 36")
                 for (int c = 0; c < 6; c++) acc[c] = x[c] + b[c];
                 for (int i = 0; i < K; i++) {
-                    double qa = d->apr[P->dof + i] - z[i];
+                    double qa = d->apr[P->dof + i] - z[i] + zf[i];
                     qdd[i] = qa;
                     _Pragma("GCC unroll 36")
                     for (int c = 0; c < 6; c++) acc[c] += S[6 * i + c] * qa;
                 }
                 break;
             }
-            case VT_K_FREE: /* T_ii = E6, M'^-1 U^T = E6 */
+            case VT_K_FREE: { /* T_ii = E6, M'^-1 U^T = E6 */
+                double zf[6] = {0, 0, 0, 0, 0, 0};
+                if (loops) {
+                    for (int c = 0; c < 6; c++) zf[c] = d->fG[6 * k + c];
+                    chol_solve(6, d->L + P->d2, zf);
+                }
                 _Pragma("GCC unroll 36")
                 for (int c = 0; c < 6; c++) {
-                    double a1 = d->apr[P->dof + c];
+                    double a1 = d->apr[P->dof + c] + zf[c];
                     qdd[c] = a1 - x[c];
                     acc[c] = a1 + b[c];
                 }
                 break;
+            }
             default:
                 _Pragma("GCC unroll 36")
                 for (int c = 0; c < 6; c++) acc[c] = x[c] + b[c];
@@ -397,10 +420,10 @@ VT_INLINE void fwd_body(const vt_model *m, vt_data *d, const int kind, const int
 /* step 8 over [b, e), parents first: (A'_{i,i-1}, a'_i, v_dot_{i-1}) => v'_dot_i (Eq. 25), v_dot_i (Eq. 7):
  * v'_dot_i = a'_i - M'^-1 U^T (R_{i,i-1} v_dot_{i-1}),  v_dot_i = R_{i,i-1} v_dot_{i-1} + T_ii v'_dot_i + b_i */
 void vt__fwd_range(const vt_model *m, vt_data *d, int b, int e) {
-    const int vel = (m->plan & VT_EFFECT_VELOCITY) != 0;
+    const int vel = (m->plan & VT_EFFECT_VELOCITY) != 0, loops = (m->plan & VT_EFFECT_LOOPS) != 0;
     for (int ru = m->run_of[b]; ru < m->nruns && m->runs[ru].begin < e; ru++) {
         const int lo = m->runs[ru].begin > b ? m->runs[ru].begin : b, hi = m->runs[ru].end < e ? m->runs[ru].end : e;
-#define LOOP(K) for (int k = lo; k < hi; k++) fwd_body(m, d, K, k, vel)
+#define LOOP(K) for (int k = lo; k < hi; k++) fwd_body(m, d, K, k, vel, loops)
         switch (m->runs[ru].kind) {
         case VT_K_FIXED: LOOP(VT_K_FIXED); break;
         case VT_K_REV: LOOP(VT_K_REV); break;
@@ -452,12 +475,17 @@ vt_status vt__forward_impl(const vt_model *m, vt_data *d, int allow_parallel, vt
     vt__joint_forces(m, d);
     d->have_world_pos = 0;
     int bad;
-    if (allow_parallel && vt__use_parallel(m, d)) {
+    const int loops = (m->plan & VT_EFFECT_LOOPS) != 0;
+    if (allow_parallel && !loops && vt__use_parallel(m, d)) {
         bad = vt__forward_parallel(m, d);
     } else {
-        vt__kin_range(m, d, 0, m->n, vel, m->napplied > 0, grav);
+        vt__kin_range(m, d, 0, m->n, vel, m->napplied > 0 || loops, grav);
         if (m->napplied) vt__applied_loads(m, d);
         bad = vt__back_range(m, d, 0, m->n);
+        if (bad < 0 && loops) { /* steps 3-7 */
+            vt_status st = vt__loops_solve(m, d, err);
+            if (st != VT_OK) return st;
+        }
         if (bad < 0) vt__fwd_range(m, d, 0, m->n);
     }
     if (bad >= 0) return singular(m, bad, err);
@@ -465,3 +493,68 @@ vt_status vt__forward_impl(const vt_model *m, vt_data *d, int allow_parallel, vt
 }
 
 vt_status vt_forward(const vt_model *m, vt_data *d, vt_error *err) { return vt__forward_impl(m, d, 1, err); }
+
+/* ---- the operators of one body that steps 3-7 need (loops.c); not in the hot path ---------- */
+
+/* T_ii, 6 x nv, column j at S + 6 j */
+void vt__body_S(const vt_model *m, const vt_data *d, int k, double *S) {
+    const vt_pbody *P = &m->pb[k];
+    for (int c = 0; c < 6 * P->nv; c++) S[c] = 0;
+    switch (P->kind) {
+    case VT_K_REV: S[3] = P->axis[0]; S[4] = P->axis[1]; S[5] = P->axis[2]; break;
+    case VT_K_PRI: S[0] = P->axis[0]; S[1] = P->axis[1]; S[2] = P->axis[2]; break;
+    case VT_K_MULTI: case VT_K_SPH: memcpy(S, d->S + 6 * P->dof, sizeof(double) * 6 * (size_t)P->nv); break;
+    case VT_K_FREE: for (int c = 0; c < 6; c++) S[7 * c] = 1; break;
+    default: break;
+    }
+}
+
+/* z = M'^-1 U^T x (nv): minus A'_{i,i-1} applied to R_{i,i-1}-transported x */
+void vt__apply_DinvUt(const vt_model *m, const vt_data *d, int k, const double x[6], double *z) {
+    const vt_pbody *P = &m->pb[k];
+    const double *U = d->U + 6 * P->dof;
+    switch (P->kind) {
+    case VT_K_REV: case VT_K_PRI:
+        z[0] = d->L[P->d2] * (U[0] * x[0] + U[1] * x[1] + U[2] * x[2] + U[3] * x[3] + U[4] * x[4] + U[5] * x[5]);
+        break;
+    case VT_K_MULTI: case VT_K_SPH:
+        for (int i = 0; i < P->nv; i++) {
+            const double *u = U + 6 * i;
+            z[i] = u[0] * x[0] + u[1] * x[1] + u[2] * x[2] + u[3] * x[3] + u[4] * x[4] + u[5] * x[5];
+        }
+        chol_solve(P->nv, d->L + P->d2, z);
+        break;
+    case VT_K_FREE: for (int c = 0; c < 6; c++) z[c] = x[c]; break;
+    default: break;
+    }
+}
+
+/* z = M'^-1 T^T f (nv): N'_ii f */
+void vt__apply_DinvSt(const vt_model *m, const vt_data *d, int k, const double f[6], double *z) {
+    const vt_pbody *P = &m->pb[k];
+    double S[36];
+    if (P->nv == 0) return;
+    vt__body_S(m, d, k, S);
+    for (int i = 0; i < P->nv; i++) {
+        const double *s = S + 6 * i;
+        z[i] = s[0] * f[0] + s[1] * f[1] + s[2] * f[2] + s[3] * f[3] + s[4] * f[4] + s[5] * f[5];
+    }
+    if (P->kind == VT_K_REV || P->kind == VT_K_PRI) z[0] *= d->L[P->d2];
+    else chol_solve(P->nv, d->L + P->d2, z);
+}
+
+/* out = U y (U = M*_i T_ii; for a free joint U = M*_i, recovered from its factor) */
+void vt__apply_U(const vt_model *m, const vt_data *d, int k, const double *y, double out[6]) {
+    const vt_pbody *P = &m->pb[k];
+    for (int c = 0; c < 6; c++) out[c] = 0;
+    if (P->kind == VT_K_FREE) { /* M* = L L^T */
+        const double *L = d->L + P->d2;
+        double t[6];
+        for (int i = 0; i < 6; i++) { double x = 0; for (int j = i; j < 6; j++) x += L[j * 6 + i] * y[j]; t[i] = x; }
+        for (int i = 0; i < 6; i++) { double x = 0; for (int j = 0; j <= i; j++) x += L[i * 6 + j] * t[j]; out[i] = x; }
+        return;
+    }
+    const double *U = d->U + 6 * P->dof;
+    for (int i = 0; i < P->nv; i++)
+        for (int c = 0; c < 6; c++) out[c] += U[6 * i + c] * y[i];
+}

@@ -55,6 +55,10 @@ void vt_model_free(vt_model *m) {
     free(m->subtree_size); free(m->seed_number);
     free(m->springs); free(m->applied);
     free(m->branch_first); free(m->branch_len);
+    if (m->loop_name)
+        for (int l = 0; l < m->nloops; l++) free(m->loop_name[l]);
+    free(m->loops); free(m->loop_name); free(m->act_begin); free(m->act_n); free(m->act_loop);
+    free(m->act_off); free(m->act_par); free(m->path_bodies);
     free(m->name);
     free(m);
 }
@@ -132,16 +136,6 @@ vt_model *vt_compile(const vt_builder *b, vt_error *err) {
                      "bodies[%d].flex: modal (nonrigid) bodies are not implemented in this version", i);
             return NULL;
         }
-    if (b->nloops > 0 && (b->effects & VT_EFFECT_LOOPS)) {
-        /* still check the names so that a bad scene is reported as such */
-        int *par = malloc((size_t)n * sizeof *par);
-        if (par && resolve_parents(b, par, err) != VT_OK) { free(par); return NULL; }
-        free(par);
-        vt__fail(err, VT_E_UNSUPPORTED,
-                 "loops: cut joints are not implemented in this version (switch them off with "
-                 "--effect loops=off)");
-        return NULL;
-    }
     vt_model *m = calloc(1, sizeof *m);
     int *parent = malloc((size_t)n * sizeof *parent);
     int *nch = calloc((size_t)n + 1, sizeof *nch);
@@ -359,6 +353,7 @@ vt_model *vt_compile(const vt_builder *b, vt_error *err) {
     m->grain = b->grain;
     vt__schedule_build(m);
     if (!m->tasks) goto nomem;
+    if (vt__loops_compile(m, b, err) != VT_OK) goto fail;
     free(parent); free(nch); free(cbeg); free(clist); free(stack);
     return m;
 nomem:

@@ -129,6 +129,13 @@ VT_API int vt_builder_effects(const vt_builder *b);
 /* The parallel schedule's grain: a subtree of at least this many bodies becomes a task of its own
  * (0, the default: from the L2 cache size hwloc reports). Results do not depend on it. */
 VT_API void vt_builder_set_grain(vt_builder *b, int grain);
+/* Cut joints (model.md "Cut joints"): a loop closing frame a on body_a (or "world") to frame b on
+ * body_b. type: "ball", "hinge", "weld", "distance" (length > 0 for distance). Returns its index. */
+VT_API int vt_builder_add_loop(vt_builder *b, const char *name, const char *type, const char *body_a,
+                               const double xyz_a[3], const double rpy_a[3], const char *body_b,
+                               const double xyz_b[3], const double rpy_b[3], double length, vt_error *err);
+/* The rank tolerance of K: singular values above tol times the largest count (default 1e-10). */
+VT_API void vt_builder_set_rank_tol(vt_builder *b, double tol);
 VT_API int vt_builder_nbodies(const vt_builder *b);
 
 /* Resolves parents (cycles and unknown parents are errors naming the bodies), numbers the bodies
@@ -203,6 +210,15 @@ VT_API vt_status vt_forward_batch(const vt_model *m, vt_data *const *datas, int 
 VT_API const double *vt_data_qdd(const vt_data *d);
 /* after vt_forward: d/dt v_i of body `body` (scene index): 6 numbers (6 + modes for modal bodies) */
 VT_API const double *vt_data_body_acc(const vt_data *d, int body);
+/* Cut joints: count, constraint rows; after vt_forward: the multipliers (rows, loop by loop, in
+ * model.md's row order), the rank found for K, phi at the state, and loop l's reaction: the wrench
+ * [force; torque] the constraint applies to body B at the origin of frame b, world axes. */
+VT_API int vt_model_nloops(const vt_model *m);
+VT_API int vt_model_loop_rows(const vt_model *m);
+VT_API const double *vt_data_loop_lambda(const vt_data *d);
+VT_API const double *vt_data_loop_phi(const vt_data *d);
+VT_API int vt_data_loop_rank(const vt_data *d);
+VT_API void vt_data_loop_wrench(const vt_data *d, int loop, double wrench[6]);
 /* after vt_forward (or vt_kinematics): body velocity v_i, body coordinates */
 VT_API const double *vt_data_body_vel(const vt_data *d, int body);
 

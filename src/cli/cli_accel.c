@@ -28,17 +28,23 @@ int cmd_accel(int argc, char **argv) {
     double *qdd = malloc(sizeof(double) * (size_t)(nv + 1)), *acc = malloc(sizeof(double) * 6 * (size_t)n);
     vt_error err;
     vt_status st;
+    int nloops = vt_model_nloops(m), rank = 0;
+    double *lambda = malloc(sizeof(double) * (size_t)(vt_model_loop_rows(m) + 1));
+    double *wrench = malloc(sizeof(double) * 6 * (size_t)(nloops + 1));
     if (reference) st = vt_reference_forward(m, d, 0, qdd, acc, &err);
     else {
         st = vt_forward(m, d, &err);
         if (st == VT_OK) {
             memcpy(qdd, vt_data_qdd(d), sizeof(double) * (size_t)nv);
             for (int i = 0; i < n; i++) memcpy(acc + 6 * i, vt_data_body_acc(d, i), 6 * sizeof(double));
+            if (nloops) memcpy(lambda, vt_data_loop_lambda(d), sizeof(double) * (size_t)vt_model_loop_rows(m));
+            for (int l = 0; l < nloops; l++) vt_data_loop_wrench(d, l, wrench + 6 * l);
+            rank = vt_data_loop_rank(d);
         }
     }
     if (st != VT_OK) {
         fprintf(stderr, "vtdyn: %s: %s\n", c.scene, err.msg);
-        free(qdd); free(acc); vt_data_free(d); vt_model_free(m);
+        free(qdd); free(acc); free(lambda); free(wrench); vt_data_free(d); vt_model_free(m);
         return EXIT_COMPUTE;
     }
     double ke, pe;
@@ -62,9 +68,17 @@ int cmd_accel(int argc, char **argv) {
         fprintf(f, "%s\n  ", i ? "," : "");
         cli_json_numbers(f, acc + 6 * i, 6);
     }
-    fprintf(f, "\n ],\n \"loop_lambda\": [],\n \"loop_wrench\": [],\n \"loop_rank\": 0,\n");
+    int nl = vt_model_nloops(m), nr = vt_model_loop_rows(m);
+    fprintf(f, "\n ],\n \"loop_lambda\": ");
+    cli_json_numbers(f, lambda, nr);
+    fprintf(f, ",\n \"loop_wrench\": [");
+    for (int l = 0; l < nl; l++) {
+        fprintf(f, "%s\n  ", l ? "," : "");
+        cli_json_numbers(f, wrench + 6 * l, 6);
+    }
+    fprintf(f, "%s],\n \"loop_rank\": %d,\n", nl ? "\n " : "", rank);
     fprintf(f, " \"energy\": {\"kinetic\": %.17g, \"potential\": %.17g}\n}\n", ke, pe);
-    free(qdd); free(acc); vt_data_free(d); vt_model_free(m);
+    free(qdd); free(acc); free(lambda); free(wrench); vt_data_free(d); vt_model_free(m);
     if (fflush(f) != 0 || ferror(f)) { fprintf(stderr, "vtdyn: cannot write the output\n"); return EXIT_COMPUTE; }
     return 0;
 }

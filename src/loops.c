@@ -1,0 +1,431 @@
+/* Cut joints: the seed's steps 3-7. Only the bodies on the paths from loop ends to their roots
+ * take part (the set is fixed at compile time); with no loops, or `loops` off, nothing here runs.
+ *
+ *   step 3  w_dot_i = A_{i,i-1} w_dot_{i-1} + a_i (Eq. 42) along the paths
+ *   step 4  C^Gamma, C_dot v and d = -C_dot v - C w_dot (Eq. 49) per loop; the rows H_ai of
+ *           Eq. 50 carried up the paths: H_{a,i-1} += H_ai A_{i,i-1} (Eq. 51, never forming A)
+ *   step 5  K = sum_i H_i N_ii H_i^T (Eq. 52), one block sum per body: every body adds
+ *           G_i G_i^T with G_i = H_i T_ii L_i^-T (N_ii = T_ii M'_i^-1 T_ii^T, M'_i = L_i L_i^T)
+ *   step 6  K lambda = d (Eq. 44): Cholesky when K is clearly regular, else the symmetric
+ *           eigen-decomposition: rank by model.md's tolerance, minimum-norm lambda, and an
+ *           inconsistent system (d outside the range of K) is an error naming the loop
+ *   step 7  f^Gamma_i = C^T lambda at the ends (Eq. 48), f^Gamma*_i backward (Eq. 37)
+ * Step 8 (passes.c) adds N'_ii f^Gamma*_i to v'_dot_i.
+ */
+#include "joints.h"
+#include <lapacke.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define VT_REAL double
+#define VT_SFX(name) name
+#define VT_SQRT sqrt
+#include "loops_t.h"
+#undef VT_REAL
+#undef VT_SFX
+#undef VT_SQRT
+
+VT_HIDDEN int vt__loop_rows(int type);
+int vt__loop_rows(int type) { return loop_rows(type); }
+
+/* ---- compile ------------------------------------------------------------------------------ */
+vt_status vt__loops_compile(vt_model *m, const vt_builder *b, vt_error *err) {
+    m->rank_tol = b->rank_tol > 0 ? b->rank_tol : 1e-10;
+    if (!(m->effects & VT_EFFECT_LOOPS) || b->nloops == 0) return VT_OK;
+    int L = b->nloops, n = m->n;
+    m->loops = calloc((size_t)L, sizeof *m->loops);
+    m->loop_name = calloc((size_t)L, sizeof(char *));
+    if (!m->loops || !m->loop_name) return vt__fail(err, VT_E_NOMEM, "out of memory");
+    m->nloops = L;
+    int row = 0;
+    for (int l = 0; l < L; l++) {
+        const vt_loop_desc *ld = &b->loops[l];
+        vt_mloop *ml = &m->loops[l];
+        m->loop_name[l] = vt__strdup(ld->name && ld->name[0] ? ld->name : "");
+        ml->type = ld->type;
+        ml->rows = loop_rows(ld->type);
+        ml->row = row;
+        row += ml->rows;
+        ml->length = ld->length;
+        for (int e = 0; e < 2; e++) {
+            ml->body[e] = -1;
+            if (strcmp(ld->body[e], "world") != 0)
+                for (int i = 0; i < m->n; i++)
+                    if (strcmp(m->body_name[i], ld->body[e]) == 0) ml->body[e] = m->pass_of_scene[i];
+            memcpy(ml->rho[e], ld->xyz[e], sizeof ml->rho[e]);
+            rpy_to_mat(ld->rpy[e], ml->Rl[e]);
+        }
+        if (ml->body[0] < 0 && ml->body[1] < 0)
+            return vt__fail(err, VT_E_INPUT, "loops[%d]: both ends are the world", l);
+        if (ml->body[0] == ml->body[1])
+            return vt__fail(err, VT_E_INPUT, "loops[%d]: both ends are on body '%s'", l, ld->body[0]);
+    }
+    m->nrows = row;
+    /* active (body, loop) pairs: every ancestor-or-self of either end */
+    int cap = 64, np = 0;
+    int *pk = malloc(sizeof(int) * (size_t)cap), *pl = malloc(sizeof(int) * (size_t)cap);
+    int *stamp = malloc(sizeof(int) * (size_t)n);
+    if (!pk || !pl || !stamp) { free(pk); free(pl); free(stamp); return vt__fail(err, VT_E_NOMEM, "out of memory"); }
+    for (int k = 0; k < n; k++) stamp[k] = -1;
+    for (int l = 0; l < L; l++)
+        for (int e = 0; e < 2; e++)
+            for (int k = m->loops[l].body[e]; k >= 0 && stamp[k] != l; k = m->pb[k].parent) {
+                stamp[k] = l;
+                if (np == cap) {
+                    cap *= 2;
+                    int *a = realloc(pk, sizeof(int) * (size_t)cap), *c = a ? realloc(pl, sizeof(int) * (size_t)cap) : NULL;
+                    if (!a || !c) { free(a ? a : pk); free(pl); free(stamp); return vt__fail(err, VT_E_NOMEM, "out of memory"); }
+                    pk = a; pl = c;
+                }
+                pk[np] = k; pl[np] = l; np++;
+            }
+    m->act_begin = calloc((size_t)n + 1, sizeof(int));
+    m->act_n = calloc((size_t)n, sizeof(int));
+    m->act_loop = malloc(sizeof(int) * (size_t)(np + 1));
+    m->act_off = malloc(sizeof(int) * (size_t)(np + 1));
+    m->act_par = malloc(sizeof(int) * (size_t)(np + 1));
+    m->path_bodies = malloc(sizeof(int) * (size_t)n);
+    if (!m->act_begin || !m->act_n || !m->act_loop || !m->act_off || !m->act_par || !m->path_bodies) {
+        free(pk); free(pl); free(stamp);
+        return vt__fail(err, VT_E_NOMEM, "out of memory");
+    }
+    for (int p = 0; p < np; p++) m->act_n[pk[p]]++;
+    for (int k = 0; k < n; k++) m->act_begin[k + 1] = m->act_begin[k] + m->act_n[k];
+    for (int k = 0; k < n; k++) stamp[k] = 0;
+    /* loops were visited in ascending order, so each body's list comes out ascending */
+    for (int p = 0; p < np; p++) {
+        int k = pk[p], slot = m->act_begin[k] + stamp[k]++;
+        m->act_loop[slot] = pl[p];
+    }
+    m->nact = np;
+    int off = 0;
+    m->npath = 0;
+    for (int k = 0; k < n; k++) {
+        if (m->act_n[k]) m->path_bodies[m->npath++] = k;
+        for (int s = m->act_begin[k]; s < m->act_begin[k + 1]; s++) {
+            m->act_off[s] = off;
+            off += 6 * m->loops[m->act_loop[s]].rows;
+            int p = m->pb[k].parent, ps = -1;
+            if (p >= 0)
+                for (int t = m->act_begin[p]; t < m->act_begin[p + 1]; t++)
+                    if (m->act_loop[t] == m->act_loop[s]) ps = t;
+            m->act_par[s] = ps;
+        }
+    }
+    m->hsize = off;
+    free(pk); free(pl); free(stamp);
+    m->plan |= VT_EFFECT_LOOPS;
+    return VT_OK;
+}
+
+int vt__loops_alloc(const vt_model *m, vt_data *d) {
+    if (!(m->plan & VT_EFFECT_LOOPS)) return 1;
+    size_t r = (size_t)m->nrows, n = (size_t)m->n;
+    d->H = calloc((size_t)m->hsize + 1, sizeof(double));
+    d->K = calloc(r * r, sizeof(double));
+    d->Kf = calloc(r * r, sizeof(double));
+    d->dvec = calloc(r, sizeof(double));
+    d->lambda = calloc(r, sizeof(double));
+    d->phi = calloc(r, sizeof(double));
+    d->CA = calloc(6 * r, sizeof(double));
+    d->CB = calloc(6 * r, sizeof(double));
+    d->cdv = calloc(r, sizeof(double));
+    d->wacc = calloc(6 * n, sizeof(double));
+    d->fG = calloc(6 * n, sizeof(double));
+    d->Gs = calloc(6 * r + 6, sizeof(double));
+    d->ev = calloc(r + 1, sizeof(double));
+    /* dsyevd workspace for jobz = 'V' */
+    d->nlwork = 1 + 6 * (int)r + 2 * (int)(r * r);
+    d->niwork = 3 + 5 * (int)r;
+    d->lwork = calloc((size_t)d->nlwork, sizeof(double));
+    d->iwork = calloc((size_t)d->niwork, sizeof(int));
+    return d->H && d->K && d->Kf && d->dvec && d->lambda && d->phi && d->CA && d->CB && d->cdv && d->wacc &&
+           d->fG && d->Gs && d->ev && d->lwork && d->iwork;
+}
+
+void vt__loops_free(vt_data *d) {
+    free(d->H); free(d->K); free(d->Kf); free(d->dvec); free(d->lambda); free(d->phi); free(d->CA);
+    free(d->CB); free(d->cdv); free(d->wacc); free(d->fG); free(d->Gs); free(d->ev); free(d->lwork);
+    free(d->iwork);
+}
+
+static const double zero6[6] = {0, 0, 0, 0, 0, 0};
+
+static void end_of(const vt_model *m, const vt_data *d, int k, loop_end *X) {
+    if (k < 0) {
+        memset(X, 0, sizeof *X);
+        X->E[0] = X->E[4] = X->E[8] = 1;
+        return;
+    }
+    memcpy(X->E, d->Ew + 9 * k, sizeof X->E);
+    memcpy(X->r, d->rw + 3 * k, sizeof X->r);
+    if (m->plan & VT_EFFECT_VELOCITY) memcpy(X->v, d->vel + 6 * k, sizeof X->v);
+    else memset(X->v, 0, sizeof X->v);
+}
+
+/* h <- h A_{k,p}: h - (h T) M'^-1 U^T, then carried to the parent; also A^T f for Eq. 37 */
+static void through_joint(const vt_model *m, const vt_data *d, int k, const double h[6], double out[6]) {
+    double y[6], t[6], g[6];
+    const vt_pbody *P = &m->pb[k];
+    if (P->nv > 0) {
+        vt__apply_DinvSt(m, d, k, h, y);
+        vt__apply_U(m, d, k, y, t);
+        for (int c = 0; c < 6; c++) g[c] = h[c] - t[c];
+    } else {
+        memcpy(g, h, sizeof g);
+    }
+    sv_xform_force_T(d->El + 9 * k, d->rl + 3 * k, g, out);
+}
+
+/* the loop a row belongs to */
+static int loop_of_row(const vt_model *m, int row) {
+    for (int l = 0; l < m->nloops; l++)
+        if (row >= m->loops[l].row && row < m->loops[l].row + m->loops[l].rows) return l;
+    return 0;
+}
+
+static const char *loop_label(const vt_model *m, int l, char *buf, size_t len) {
+    if (m->loop_name[l][0]) snprintf(buf, len, "loop '%s' (loops[%d])", m->loop_name[l], l);
+    else snprintf(buf, len, "loops[%d]", l);
+    return buf;
+}
+
+vt_status vt__loops_solve(const vt_model *m, vt_data *d, vt_error *err) {
+    const int r = m->nrows, vel = (m->plan & VT_EFFECT_VELOCITY) != 0;
+    char lab[160];
+    /* step 3: w_dot along the paths (parents come first in preorder) */
+    for (int q = 0; q < m->npath; q++) {
+        int k = m->path_bodies[q];
+        const vt_pbody *P = &m->pb[k];
+        double x[6], z[6], S[36];
+        sv_xform_motion(d->El + 9 * k, d->rl + 3 * k, P->parent >= 0 ? d->wacc + 6 * P->parent : zero6, x);
+        double *w = d->wacc + 6 * k;
+        for (int c = 0; c < 6; c++) w[c] = x[c] + (vel ? d->bias[6 * k + c] : 0);
+        if (P->nv > 0) {
+            vt__apply_DinvUt(m, d, k, x, z);
+            vt__body_S(m, d, k, S);
+            for (int j = 0; j < P->nv; j++) {
+                double qa = d->apr[P->dof + j] - z[j];
+                for (int c = 0; c < 6; c++) w[c] += S[6 * j + c] * qa;
+            }
+        }
+    }
+    /* step 4: the constraint rows at the ends, d, and H seeded there */
+    memset(d->H, 0, sizeof(double) * (size_t)m->hsize);
+    for (int l = 0; l < m->nloops; l++) {
+        const vt_mloop *L = &m->loops[l];
+        loop_end A, B;
+        end_of(m, d, L->body[0], &A);
+        end_of(m, d, L->body[1], &B);
+        double *CA = d->CA + 6 * L->row, *CB = d->CB + 6 * L->row;
+        if (!loop_eval(L->type, L->length, (const double (*)[3])L->rho, (const double (*)[9])L->Rl, &A, &B, vel,
+                       d->phi + L->row, CA, CB, d->cdv + L->row))
+            return vt__fail(err, VT_E_SINGULAR, "%s: a distance loop with its two ends at one point has no direction",
+                            loop_label(m, l, lab, sizeof lab));
+        for (int i = 0; i < L->rows; i++) {
+            double s = -d->cdv[L->row + i];
+            for (int e = 0; e < 2; e++) {
+                int k = L->body[e];
+                if (k < 0) continue;
+                const double *C = (e ? CB : CA) + 6 * i, *w = d->wacc + 6 * k;
+                for (int c = 0; c < 6; c++) s -= C[c] * w[c];
+            }
+            d->dvec[L->row + i] = s;
+        }
+        for (int e = 0; e < 2; e++) {
+            int k = L->body[e];
+            if (k < 0) continue;
+            int slot = -1;
+            for (int t = m->act_begin[k]; t < m->act_begin[k + 1]; t++)
+                if (m->act_loop[t] == l) slot = t;
+            double *h = d->H + m->act_off[slot];
+            const double *C = e ? CB : CA;
+            for (int c = 0; c < 6 * L->rows; c++) h[c] += C[c];
+        }
+    }
+    /* steps 4-5: up the paths, children first; K block sums body by body */
+    memset(d->K, 0, sizeof(double) * (size_t)r * (size_t)r);
+    for (int q = m->npath - 1; q >= 0; q--) {
+        int k = m->path_bodies[q];
+        const vt_pbody *P = &m->pb[k];
+        int nv = P->nv, R = 0;
+        double S[36];
+        vt__body_S(m, d, k, S);
+        int rows_idx[64], *ridx = rows_idx, heap = 0;
+        int nrow_here = 0;
+        for (int t = m->act_begin[k]; t < m->act_begin[k + 1]; t++) nrow_here += m->loops[m->act_loop[t]].rows;
+        if (nrow_here > 64) { ridx = malloc(sizeof(int) * (size_t)nrow_here); heap = 1; }
+        for (int t = m->act_begin[k]; t < m->act_begin[k + 1]; t++) {
+            const vt_mloop *L = &m->loops[m->act_loop[t]];
+            double *h = d->H + m->act_off[t];
+            for (int i = 0; i < L->rows; i++) {
+                double *hi = h + 6 * i, *g = d->Gs + 6 * R;
+                for (int j = 0; j < nv; j++) {
+                    const double *s = S + 6 * j;
+                    g[j] = hi[0] * s[0] + hi[1] * s[1] + hi[2] * s[2] + hi[3] * s[3] + hi[4] * s[4] + hi[5] * s[5];
+                }
+                ridx[R++] = L->row + i;
+                if (m->act_par[t] >= 0) { /* H_{a,i-1} += H_ai A_{i,i-1} */
+                    double o[6];
+                    through_joint(m, d, k, hi, o);
+                    double *hp = d->H + m->act_off[m->act_par[t]] + 6 * i;
+                    for (int c = 0; c < 6; c++) hp[c] += o[c];
+                }
+            }
+        }
+        if (nv > 0) { /* K += (G L^-T)(G L^-T)^T, G = H_i T_ii (R x nv) */
+            for (int a = 0; a < R; a++) {
+                double *g = d->Gs + 6 * a;
+                if (P->kind == VT_K_REV || P->kind == VT_K_PRI) g[0] *= sqrt(d->L[P->d2]);
+                else { /* solve L y = g */
+                    const double *Lf = d->L + P->d2;
+                    for (int i = 0; i < nv; i++) {
+                        double x = g[i];
+                        for (int t = 0; t < i; t++) x -= Lf[i * nv + t] * g[t];
+                        g[i] = x / Lf[i * nv + i];
+                    }
+                }
+            }
+            for (int a = 0; a < R; a++)
+                for (int c = a; c < R; c++) {
+                    const double *ga = d->Gs + 6 * a, *gc = d->Gs + 6 * c;
+                    double x = 0;
+                    for (int j = 0; j < nv; j++) x += ga[j] * gc[j];
+                    int i1 = ridx[a], i2 = ridx[c];
+                    if (i1 > i2) { int t = i1; i1 = i2; i2 = t; }
+                    d->K[(size_t)i1 * r + i2] += x;
+                }
+        }
+        if (heap) free(ridx);
+    }
+    for (int i = 0; i < r; i++) /* the lower triangle by symmetry */
+        for (int j = 0; j < i; j++) d->K[(size_t)i * r + j] = d->K[(size_t)j * r + i];
+    /* step 6: K lambda = d */
+    memcpy(d->Kf, d->K, sizeof(double) * (size_t)r * (size_t)r);
+    int info = LAPACKE_dpotrf(LAPACK_ROW_MAJOR, 'U', r, d->Kf, r);
+    double rcond = 0;
+    if (info == 0) {
+        double anorm = 0;
+        for (int i = 0; i < r; i++) {
+            double s = 0;
+            for (int j = 0; j < r; j++) s += fabs(d->K[(size_t)i * r + j]);
+            anorm = fmax(anorm, s);
+        }
+        LAPACKE_dpocon(LAPACK_ROW_MAJOR, 'U', r, d->Kf, r, anorm, &rcond);
+    }
+    /* full rank for certain when the condition estimate (within a factor of ~r of the truth) is far
+     * from the rank tolerance; otherwise decide from the eigenvalues, as model.md defines the rank */
+    if (info == 0 && rcond > 100.0 * r * m->rank_tol) {
+        memcpy(d->lambda, d->dvec, sizeof(double) * (size_t)r);
+        LAPACKE_dpotrs(LAPACK_ROW_MAJOR, 'U', r, 1, d->Kf, r, d->lambda, 1);
+        d->loop_rank = r;
+    } else {
+        memcpy(d->Kf, d->K, sizeof(double) * (size_t)r * (size_t)r);
+        info = LAPACKE_dsyevd_work(LAPACK_ROW_MAJOR, 'V', 'U', r, d->Kf, r, d->ev, d->lwork, d->nlwork, d->iwork, d->niwork);
+        if (info != 0) return vt__fail(err, VT_E_NUMERIC, "loops: the eigen-decomposition of K failed (%d)", info);
+        double emax = 0;
+        for (int i = 0; i < r; i++) emax = fmax(emax, fabs(d->ev[i]));
+        double tol = m->rank_tol * emax;
+        int rank = 0;
+        for (int i = 0; i < r; i++) rank += fabs(d->ev[i]) > tol;
+        /* minimum-norm lambda = V diag(1/e) V^T d over the retained eigenvalues */
+        double *c = d->Gs; /* r scratch: V^T d */
+        for (int j = 0; j < r; j++) {
+            double s = 0;
+            for (int i = 0; i < r; i++) s += d->Kf[(size_t)i * r + j] * d->dvec[i];
+            c[j] = fabs(d->ev[j]) > tol ? s / d->ev[j] : 0;
+        }
+        for (int i = 0; i < r; i++) {
+            double s = 0;
+            for (int j = 0; j < r; j++) s += d->Kf[(size_t)i * r + j] * c[j];
+            d->lambda[i] = s;
+        }
+        /* consistency: d must lie in the range of K */
+        double res = 0, dn = 0, ln = 0;
+        for (int i = 0; i < r; i++) {
+            double s = -d->dvec[i];
+            for (int j = 0; j < r; j++) s += d->K[(size_t)i * r + j] * d->lambda[j];
+            res = fmax(res, fabs(s));
+            dn = fmax(dn, fabs(d->dvec[i]));
+            ln = fmax(ln, fabs(d->lambda[i]));
+        }
+        if (res > 1e-6 * (dn + emax * ln) + 1e-300) {
+            int worst = 0;
+            double wv = -1;
+            for (int i = 0; i < r; i++) {
+                double s = -d->dvec[i];
+                for (int j = 0; j < r; j++) s += d->K[(size_t)i * r + j] * d->lambda[j];
+                if (fabs(s) > wv) { wv = fabs(s); worst = i; }
+            }
+            return vt__fail(err, VT_E_SINGULAR,
+                            "%s: the cut-joint constraints are inconsistent at this state (K is singular, rank %d of %d, "
+                            "and d is not in its range)",
+                            loop_label(m, loop_of_row(m, worst), lab, sizeof lab), rank, r);
+        }
+        d->loop_rank = rank;
+    }
+    /* step 7: f^Gamma at the ends, f^Gamma* up the paths */
+    for (int q = 0; q < m->npath; q++) memset(d->fG + 6 * m->path_bodies[q], 0, 6 * sizeof(double));
+    for (int l = 0; l < m->nloops; l++) {
+        const vt_mloop *L = &m->loops[l];
+        for (int e = 0; e < 2; e++) {
+            int k = L->body[e];
+            if (k < 0) continue;
+            const double *C = (e ? d->CB : d->CA) + 6 * L->row;
+            double *f = d->fG + 6 * k;
+            for (int i = 0; i < L->rows; i++)
+                for (int c = 0; c < 6; c++) f[c] += C[6 * i + c] * d->lambda[L->row + i];
+        }
+    }
+    for (int q = m->npath - 1; q >= 0; q--) {
+        int k = m->path_bodies[q], p = m->pb[k].parent;
+        if (p < 0) continue;
+        double o[6];
+        through_joint(m, d, k, d->fG + 6 * k, o);
+        for (int c = 0; c < 6; c++) d->fG[6 * p + c] += o[c];
+    }
+    for (int i = 0; i < r; i++)
+        if (!isfinite(d->lambda[i]))
+            return vt__fail(err, VT_E_NUMERIC, "%s: the multipliers are not finite",
+                            loop_label(m, loop_of_row(m, i), lab, sizeof lab));
+    return VT_OK;
+}
+
+/* ---- outputs --------------------------------------------------------------------------------- */
+int vt_model_nloops(const vt_model *m) { return m->nloops; }
+int vt_model_loop_rows(const vt_model *m) { return m->nrows; }
+int vt_data_loop_rank(const vt_data *d) { return d->m->nloops ? d->loop_rank : 0; }
+const double *vt_data_loop_lambda(const vt_data *d) { return d->lambda; }
+const double *vt_data_loop_phi(const vt_data *d) { return d->phi; }
+
+void vt_data_loop_wrench(const vt_data *d, int l, double w[6]) {
+    const vt_model *m = d->m;
+    const vt_mloop *L = &m->loops[l];
+    int e = L->body[1] >= 0 ? 1 : 0, k = L->body[e];
+    const double *C = (e ? d->CB : d->CA) + 6 * L->row;
+    double f[6] = {0, 0, 0, 0, 0, 0};
+    for (int i = 0; i < L->rows; i++)
+        for (int c = 0; c < 6; c++) f[c] += C[6 * i + c] * d->lambda[L->row + i];
+    /* f: the generalized force on body k at its origin, body axes; as a wrench at the end frame */
+    const double *E = d->Ew + 9 * k, *rho = L->rho[e];
+    double t[3], F[3], T[3];
+    v3_cross(rho, f, t);
+    double tau[3] = {f[3] - t[0], f[4] - t[1], f[5] - t[2]};
+    m3_mulv(E, f, F);
+    m3_mulv(E, tau, T);
+    if (e == 1) {
+        memcpy(w, F, sizeof F);
+        memcpy(w + 3, T, sizeof T);
+        return;
+    }
+    /* only A is a body: the wrench on B (the world) is the opposite, moved from p_a to p_b */
+    double pa[3], pb[3], x[3], dpa[3];
+    m3_mulv(E, rho, x);
+    for (int c = 0; c < 3; c++) pa[c] = d->rw[3 * k + c] + x[c];
+    for (int c = 0; c < 3; c++) pb[c] = L->rho[1][c];
+    for (int c = 0; c < 3; c++) dpa[c] = pa[c] - pb[c];
+    v3_cross(dpa, F, x);
+    for (int c = 0; c < 3; c++) { w[c] = -F[c]; w[3 + c] = -T[c] - x[c]; }
+}
