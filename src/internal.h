@@ -191,6 +191,7 @@ struct vt_data {
     double *H, *K, *Kf, *dvec, *lambda, *phi, *CA, *CB, *cdv, *wacc, *fG, *Gs, *ev, *lwork;
     int *iwork, nlwork, niwork;
     int loop_rank;
+    double k_cond;       /* condition estimate of K (1 / rcond, or the eigenvalue ratio) */
     int threads;         /* 1: serial */
     int *task_bad;       /* per task: largest singular body it met, -1 */
 };

@@ -169,6 +169,10 @@ static void end_of(const vt_model *m, const vt_data *d, int k, loop_end *X) {
 static void through_joint(const vt_model *m, const vt_data *d, int k, const double h[6], double out[6]) {
     double y[6], t[6], g[6];
     const vt_pbody *P = &m->pb[k];
+    if (P->kind == VT_K_FREE) { /* A_{i,i-1} = 0 exactly: nothing crosses a free joint */
+        memset(out, 0, 6 * sizeof(double));
+        return;
+    }
     if (P->nv > 0) {
         vt__apply_DinvSt(m, d, k, h, y);
         vt__apply_U(m, d, k, y, t);
@@ -321,6 +325,7 @@ vt_status vt__loops_solve(const vt_model *m, vt_data *d, vt_error *err) {
         memcpy(d->lambda, d->dvec, sizeof(double) * (size_t)r);
         LAPACKE_dpotrs(LAPACK_ROW_MAJOR, 'U', r, 1, d->Kf, r, d->lambda, 1);
         d->loop_rank = r;
+        d->k_cond = 1 / rcond;
     } else {
         memcpy(d->Kf, d->K, sizeof(double) * (size_t)r * (size_t)r);
         info = LAPACKE_dsyevd_work(LAPACK_ROW_MAJOR, 'V', 'U', r, d->Kf, r, d->ev, d->lwork, d->nlwork, d->iwork, d->niwork);
@@ -329,7 +334,12 @@ vt_status vt__loops_solve(const vt_model *m, vt_data *d, vt_error *err) {
         for (int i = 0; i < r; i++) emax = fmax(emax, fabs(d->ev[i]));
         double tol = m->rank_tol * emax;
         int rank = 0;
-        for (int i = 0; i < r; i++) rank += fabs(d->ev[i]) > tol;
+        double emin = emax;
+        for (int i = 0; i < r; i++) {
+            rank += fabs(d->ev[i]) > tol;
+            if (fabs(d->ev[i]) > tol) emin = fmin(emin, fabs(d->ev[i]));
+        }
+        d->k_cond = emin > 0 ? emax / emin : INFINITY; /* over the retained eigenvalues */
         /* minimum-norm lambda = V diag(1/e) V^T d over the retained eigenvalues */
         double *c = d->Gs; /* r scratch: V^T d */
         for (int j = 0; j < r; j++) {
@@ -351,7 +361,7 @@ vt_status vt__loops_solve(const vt_model *m, vt_data *d, vt_error *err) {
             dn = fmax(dn, fabs(d->dvec[i]));
             ln = fmax(ln, fabs(d->lambda[i]));
         }
-        if (res > 1e-6 * (dn + emax * ln) + 1e-300) {
+        if (res > 1e-8 * dn + 1e-14 * emax * ln + 1e-300) {
             int worst = 0;
             double wv = -1;
             for (int i = 0; i < r; i++) {
@@ -397,6 +407,7 @@ vt_status vt__loops_solve(const vt_model *m, vt_data *d, vt_error *err) {
 int vt_model_nloops(const vt_model *m) { return m->nloops; }
 int vt_model_loop_rows(const vt_model *m) { return m->nrows; }
 int vt_data_loop_rank(const vt_data *d) { return d->m->nloops ? d->loop_rank : 0; }
+double vt_data_loop_condition(const vt_data *d) { return d->m->nloops ? d->k_cond : 1; }
 const double *vt_data_loop_lambda(const vt_data *d) { return d->lambda; }
 const double *vt_data_loop_phi(const vt_data *d) { return d->phi; }
 
@@ -428,4 +439,29 @@ void vt_data_loop_wrench(const vt_data *d, int l, double w[6]) {
     for (int c = 0; c < 3; c++) dpa[c] = pa[c] - pb[c];
     v3_cross(dpa, F, x);
     for (int c = 0; c < 3; c++) { w[c] = -F[c]; w[3 + c] = -T[c] - x[c]; }
+}
+
+/* (q, v) => phi and phi_dot = C^Gamma v of every loop row: constraint errors for integrators and
+ * tests. Runs the kinematics pass; no dynamics. */
+void vt_loop_rates(const vt_model *m, vt_data *d, double *phi, double *phidot) {
+    if (!m->nloops) return;
+    vt_kinematics(m, d);
+    for (int l = 0; l < m->nloops; l++) {
+        const vt_mloop *L = &m->loops[l];
+        loop_end A, B;
+        end_of(m, d, L->body[0], &A);
+        end_of(m, d, L->body[1], &B);
+        if (!(m->plan & VT_EFFECT_VELOCITY)) { /* v is still the state's */
+            if (L->body[0] >= 0) memcpy(A.v, d->vel + 6 * L->body[0], sizeof A.v);
+            if (L->body[1] >= 0) memcpy(B.v, d->vel + 6 * L->body[1], sizeof B.v);
+        }
+        double CA[36], CB[36], cdv[6], ph[6];
+        loop_eval(L->type, L->length, (const double (*)[3])L->rho, (const double (*)[9])L->Rl, &A, &B, 0, ph, CA, CB, cdv);
+        for (int i = 0; i < L->rows; i++) {
+            double s = 0;
+            for (int c = 0; c < 6; c++) s += CA[6 * i + c] * A.v[c] + CB[6 * i + c] * B.v[c];
+            if (phi) phi[L->row + i] = ph[i];
+            if (phidot) phidot[L->row + i] = s;
+        }
+    }
 }

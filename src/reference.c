@@ -9,14 +9,20 @@
 
 #define VT_REAL double
 #define VT_SFX(name) name
+#define VT_SQRT sqrt
+#include "loops_t.h"
 #include "reference_t.h"
 #undef VT_REAL
 #undef VT_SFX
+#undef VT_SQRT
 #define VT_REAL long double
 #define VT_SFX(name) name##_l
+#define VT_SQRT sqrtl
+#include "loops_t.h"
 #include "reference_t.h"
 #undef VT_REAL
 #undef VT_SFX
+#undef VT_SQRT
 
 static int chol_solve_l(int n, long double *H, long double *b) {
     for (int j = 0; j < n; j++) {
@@ -52,13 +58,20 @@ static int dof_body(const vt_model *m, int dof) {
 
 vt_status vt_reference_forward(const vt_model *m, const vt_data *d, int precision, double *qdd,
                                double *body_acc, vt_error *err) {
+    return vt_reference_forward_loops(m, d, precision, qdd, body_acc, NULL, NULL, err);
+}
+
+vt_status vt_reference_forward_loops(const vt_model *m, const vt_data *d, int precision, double *qdd,
+                                     double *body_acc, double *lambda, int *rank, vt_error *err) {
     const int n = m->n, nv = m->nv;
-    int info = 0;
+    const int loops = (m->plan & VT_EFFECT_LOOPS) != 0;
+    int info = 0, bad = 0;
     if (precision == 0) {
         ref_ws w;
         if (!ref_ws_alloc(&w, n, nv)) { ref_ws_free(&w); return vt__fail(err, VT_E_NOMEM, "out of memory"); }
         ref_assemble(m, d, &w);
         if (nv > 0) info = LAPACKE_dposv(LAPACK_ROW_MAJOR, 'L', nv, 1, w.H, nv, w.rhs, 1);
+        if (info == 0 && loops) bad = ref_loops(m, &w, w.rhs, lambda, rank);
         if (info == 0) {
             ref_body_acc(m, &w, w.rhs);
             if (qdd) memcpy(qdd, w.rhs, (size_t)nv * sizeof(double));
@@ -71,6 +84,7 @@ vt_status vt_reference_forward(const vt_model *m, const vt_data *d, int precisio
         if (!ref_ws_alloc_l(&w, n, nv)) { ref_ws_free_l(&w); return vt__fail(err, VT_E_NOMEM, "out of memory"); }
         ref_assemble_l(m, d, &w);
         info = nv > 0 ? chol_solve_l(nv, w.H, w.rhs) : 0;
+        if (info == 0 && loops) bad = ref_loops_l(m, &w, w.rhs, lambda, rank);
         if (info == 0) {
             ref_body_acc_l(m, &w, w.rhs);
             if (qdd) for (int k = 0; k < nv; k++) qdd[k] = (double)w.rhs[k];
@@ -86,6 +100,8 @@ vt_status vt_reference_forward(const vt_model *m, const vt_data *d, int precisio
                         "joint '%s' (body '%s'): the joint-space mass matrix is singular (reference solver)",
                         m->joint_name[i], m->body_name[i]);
     }
+    if (bad)
+        return vt__fail(err, VT_E_SINGULAR, "the cut-joint constraints are inconsistent at this state (reference solver)");
     if (qdd)
         for (int k = 0; k < nv; k++)
             if (!isfinite(qdd[k]))

@@ -6,12 +6,12 @@
 #define F_ VT_SFX
 
 typedef struct {
-    R_ *El, *rl, *Ew, *vel, *bias, *S, *Ic, *F, *H, *rhs, *acc;
+    R_ *El, *rl, *Ew, *vel, *bias, *S, *Ic, *F, *H, *rhs, *acc, *rw, *a0;
 } F_(ref_ws);
 
 static void F_(ref_ws_free)(F_(ref_ws) *w) {
     free(w->El); free(w->rl); free(w->Ew); free(w->vel); free(w->bias); free(w->S);
-    free(w->Ic); free(w->F); free(w->H); free(w->rhs); free(w->acc);
+    free(w->Ic); free(w->F); free(w->H); free(w->rhs); free(w->acc); free(w->rw); free(w->a0);
 }
 
 static int F_(ref_ws_alloc)(F_(ref_ws) *w, int n, int nv) {
@@ -20,7 +20,9 @@ static int F_(ref_ws_alloc)(F_(ref_ws) *w, int n, int nv) {
     w->vel = calloc(6 * N, sizeof(R_)); w->bias = calloc(6 * N, sizeof(R_)); w->S = calloc(6 * V, sizeof(R_));
     w->Ic = calloc(36 * N, sizeof(R_)); w->F = calloc(6 * N, sizeof(R_)); w->H = calloc(V * V, sizeof(R_));
     w->rhs = calloc(V, sizeof(R_)); w->acc = calloc(6 * N, sizeof(R_));
-    return w->El && w->rl && w->Ew && w->vel && w->bias && w->S && w->Ic && w->F && w->H && w->rhs && w->acc;
+    w->rw = calloc(3 * N, sizeof(R_)); w->a0 = calloc(6 * N, sizeof(R_));
+    return w->El && w->rl && w->Ew && w->vel && w->bias && w->S && w->Ic && w->F && w->H && w->rhs && w->acc &&
+           w->rw && w->a0;
 }
 
 /* dense X = [[E^T, -E^T [r]x], [0, E^T]] */
@@ -91,8 +93,14 @@ static void F_(ref_assemble)(const vt_model *m, const vt_data *d, F_(ref_ws) *w)
         F_(m3_mul)(R0, Ej, E);
         F_(m3_mulv)(R0, rj, t);
         for (int c = 0; c < 3; c++) r[c] = p0[c] + t[c];
-        if (P->parent >= 0) F_(m3_mul)(w->Ew + 9 * P->parent, E, w->Ew + 9 * k);
-        else for (int c = 0; c < 9; c++) w->Ew[9 * k + c] = E[c];
+        if (P->parent >= 0) {
+            F_(m3_mul)(w->Ew + 9 * P->parent, E, w->Ew + 9 * k);
+            F_(m3_mulv)(w->Ew + 9 * P->parent, r, t);
+            for (int c = 0; c < 3; c++) w->rw[3 * k + c] = w->rw[3 * P->parent + c] + t[c];
+        } else {
+            for (int c = 0; c < 9; c++) w->Ew[9 * k + c] = E[c];
+            for (int c = 0; c < 3; c++) w->rw[3 * k + c] = r[c];
+        }
         R_ zero[6] = {0, 0, 0, 0, 0, 0}, sq[6] = {0, 0, 0, 0, 0, 0}, x[6];
         R_ *v = w->vel + 6 * k, *b = w->bias + 6 * k, *a0 = w->acc + 6 * k;
         F_(sv_xform_motion)(E, r, P->parent >= 0 ? w->vel + 6 * P->parent : zero, v);
@@ -102,7 +110,7 @@ static void F_(ref_assemble)(const vt_model *m, const vt_data *d, F_(ref_ws) *w)
         F_(sv_crm)(v, sq, x);
         for (int c = 0; c < 6; c++) b[c] = vel ? x[c] + cd[c] : 0;
         F_(sv_xform_motion)(E, r, P->parent >= 0 ? w->acc + 6 * P->parent : zero, a0);
-        for (int c = 0; c < 6; c++) a0[c] += b[c];
+        for (int c = 0; c < 6; c++) { a0[c] += b[c]; w->a0[6 * k + c] = a0[c]; }
         R_ M[36], h[6], f[6];
         F_(ref_body_M)(P, M);
         F_(ref_mv6)(M, a0, f);
@@ -199,6 +207,172 @@ static void F_(ref_body_acc)(const vt_model *m, F_(ref_ws) *w, const R_ *qdd) {
         for (int j = 0; j < P->nv; j++)
             for (int c = 0; c < 6; c++) a[c] += S[6 * j + c] * qdd[P->voff + j];
     }
+}
+
+
+/* symmetric r x r (row-major, destroyed): eigenvalues ev, eigenvectors in V's columns (cyclic Jacobi) */
+static void F_(ref_jacobi)(int r, R_ *A, R_ *V, R_ *ev) {
+    for (int i = 0; i < r * r; i++) V[i] = (i % (r + 1) == 0);
+    for (int sweep = 0; sweep < 100; sweep++) {
+        R_ off = 0, on = 0;
+        for (int i = 0; i < r; i++)
+            for (int j = 0; j < r; j++) { if (i != j) off += A[i * r + j] * A[i * r + j]; else on += A[i * r + j] * A[i * r + j]; }
+        if (off <= on * (R_)1e-36 || off == 0) break;
+        for (int p = 0; p < r - 1; p++)
+            for (int q = p + 1; q < r; q++) {
+                R_ apq = A[p * r + q];
+                if (apq == 0) continue;
+                R_ th = (A[q * r + q] - A[p * r + p]) / (2 * apq);
+                R_ t = (th >= 0 ? 1 : -1) / ((th >= 0 ? th : -th) + VT_SQRT(th * th + 1));
+                R_ c = 1 / VT_SQRT(t * t + 1), sn = t * c;
+                for (int k = 0; k < r; k++) {
+                    R_ akp = A[k * r + p], akq = A[k * r + q];
+                    A[k * r + p] = c * akp - sn * akq; A[k * r + q] = sn * akp + c * akq;
+                }
+                for (int k = 0; k < r; k++) {
+                    R_ apk = A[p * r + k], aqk = A[q * r + k];
+                    A[p * r + k] = c * apk - sn * aqk; A[q * r + k] = sn * apk + c * aqk;
+                }
+                for (int k = 0; k < r; k++) {
+                    R_ vkp = V[k * r + p], vkq = V[k * r + q];
+                    V[k * r + p] = c * vkp - sn * vkq; V[k * r + q] = sn * vkp + c * vkq;
+                }
+            }
+    }
+    for (int i = 0; i < r; i++) ev[i] = A[i * r + i];
+}
+
+/* The loops in the dense reference: with H = L L^T (L in H's lower triangle) and qdd = the free
+ * accelerations, J = C^Gamma T (rows x nv), K = J H^-1 J^T, d = -(C_dot v + C a0) - J qdd;
+ * minimum-norm lambda over the eigenvalues above tol; qdd += H^-1 J^T lambda. The Schur complement
+ * of [[H, -J^T], [J, 0]]. Returns 0, or 1 + the loop index when the system is inconsistent. */
+static int F_(ref_loops)(const vt_model *m, F_(ref_ws) *w, R_ *qdd, double *lambda_out, int *rank_out) {
+    const int nv = m->nv, r = m->nrows, vel = (m->plan & VT_EFFECT_VELOCITY) != 0;
+    R_ *J = calloc((size_t)r * nv + 1, sizeof(R_)), *cd = calloc((size_t)r + 1, sizeof(R_));
+    R_ *Y = calloc((size_t)r * nv + 1, sizeof(R_)), *K = calloc((size_t)r * r + 1, sizeof(R_));
+    R_ *V = calloc((size_t)r * r + 1, sizeof(R_)), *ev = calloc((size_t)r + 1, sizeof(R_));
+    R_ *dd = calloc((size_t)r + 1, sizeof(R_)), *lam = calloc((size_t)r + 1, sizeof(R_));
+    R_ *Tb = calloc((size_t)6 * nv + 1, sizeof(R_));
+    int bad = 0;
+    for (int l = 0; l < m->nloops; l++) {
+        const vt_mloop *L = &m->loops[l];
+        F_(loop_end) ends[2];
+        for (int e = 0; e < 2; e++) {
+            int k = L->body[e];
+            memset(&ends[e], 0, sizeof ends[e]);
+            if (k < 0) { ends[e].E[0] = ends[e].E[4] = ends[e].E[8] = 1; continue; }
+            for (int c = 0; c < 9; c++) ends[e].E[c] = w->Ew[9 * k + c];
+            for (int c = 0; c < 3; c++) ends[e].r[c] = w->rw[3 * k + c];
+            for (int c = 0; c < 6; c++) ends[e].v[c] = w->vel[6 * k + c];
+        }
+        R_ phi[6], CA[36], CB[36], cdv[6];
+        F_(loop_eval)(L->type, L->length, (const double (*)[3])L->rho, (const double (*)[9])L->Rl, &ends[0], &ends[1], vel,
+                      phi, CA, CB, cdv);
+        for (int i = 0; i < L->rows; i++) cd[L->row + i] = cdv[i];
+        for (int e = 0; e < 2; e++) {
+            int k0 = L->body[e];
+            if (k0 < 0) continue;
+            const R_ *C = e ? CB : CA;
+            /* body Jacobian of k0: columns X(k0 <- j) T_jj up the path */
+            R_ T[36], X[36], T2[36];
+            for (int c = 0; c < 36; c++) T[c] = (c % 7 == 0);
+            for (int c = 0; c < 6 * nv; c++) Tb[c] = 0;
+            for (int k = k0; k >= 0; k = m->pb[k].parent) {
+                const vt_pbody *P = &m->pb[k];
+                const R_ *S = w->S + 6 * P->dof;
+                for (int j = 0; j < P->nv; j++)
+                    for (int c = 0; c < 6; c++) {
+                        R_ x = 0;
+                        for (int t = 0; t < 6; t++) x += T[6 * c + t] * S[6 * j + t];
+                        Tb[(size_t)6 * (P->voff + j) + c] = x;
+                    }
+                F_(ref_X)(w->El + 9 * k, w->rl + 3 * k, X);
+                for (int i = 0; i < 6; i++)
+                    for (int j = 0; j < 6; j++) {
+                        R_ x = 0;
+                        for (int t = 0; t < 6; t++) x += T[6 * i + t] * X[6 * t + j];
+                        T2[6 * i + j] = x;
+                    }
+                for (int c = 0; c < 36; c++) T[c] = T2[c];
+            }
+            for (int i = 0; i < L->rows; i++) {
+                for (int q = 0; q < nv; q++) {
+                    R_ x = 0;
+                    for (int c = 0; c < 6; c++) x += C[6 * i + c] * Tb[(size_t)6 * q + c];
+                    J[(size_t)(L->row + i) * nv + q] += x;
+                }
+                for (int c = 0; c < 6; c++) cd[L->row + i] += C[6 * i + c] * w->a0[6 * k0 + c];
+            }
+        }
+    }
+    /* Y = L^-1 J^T (column by row of J), K = Y^T Y, d = -cd - J qdd */
+    for (int a = 0; a < r; a++) {
+        R_ *y = Y + (size_t)a * nv;
+        for (int i = 0; i < nv; i++) {
+            R_ x = J[(size_t)a * nv + i];
+            for (int t = 0; t < i; t++) x -= w->H[(size_t)i * nv + t] * y[t];
+            y[i] = x / w->H[(size_t)i * nv + i];
+        }
+        R_ s = -cd[a];
+        for (int q = 0; q < nv; q++) s -= J[(size_t)a * nv + q] * qdd[q];
+        dd[a] = s;
+    }
+    for (int a = 0; a < r; a++)
+        for (int c = 0; c < r; c++) {
+            R_ x = 0;
+            for (int q = 0; q < nv; q++) x += Y[(size_t)a * nv + q] * Y[(size_t)c * nv + q];
+            K[a * r + c] = x;
+        }
+    R_ *K0 = calloc((size_t)r * r + 1, sizeof(R_));
+    for (int i = 0; i < r * r; i++) K0[i] = K[i];
+    F_(ref_jacobi)(r, K, V, ev);
+    R_ emax = 0;
+    for (int i = 0; i < r; i++) emax = ev[i] > emax ? ev[i] : (-ev[i] > emax ? -ev[i] : emax);
+    R_ tol = (R_)m->rank_tol * emax;
+    int rank = 0;
+    for (int j = 0; j < r; j++) {
+        R_ x = 0;
+        for (int i = 0; i < r; i++) x += V[i * r + j] * dd[i];
+        int keep = (ev[j] > tol || -ev[j] > tol);
+        rank += keep;
+        ev[j] = keep ? x / ev[j] : 0;
+    }
+    for (int i = 0; i < r; i++) {
+        R_ x = 0;
+        for (int j = 0; j < r; j++) x += V[i * r + j] * ev[j];
+        lam[i] = x;
+    }
+    R_ res = 0, dn = 0, ln = 0;
+    for (int i = 0; i < r; i++) {
+        R_ x = -dd[i];
+        for (int j = 0; j < r; j++) x += K0[i * r + j] * lam[j];
+        res = (x > res ? x : (-x > res ? -x : res));
+        dn = dd[i] > dn ? dd[i] : (-dd[i] > dn ? -dd[i] : dn);
+        ln = lam[i] > ln ? lam[i] : (-lam[i] > ln ? -lam[i] : ln);
+    }
+    if (res > (R_)1e-8 * dn + (R_)1e-14 * emax * ln + (R_)1e-300) bad = 1;
+    /* qdd += H^-1 J^T lambda */
+    R_ *g = calloc((size_t)nv + 1, sizeof(R_));
+    for (int q = 0; q < nv; q++) {
+        R_ x = 0;
+        for (int a = 0; a < r; a++) x += J[(size_t)a * nv + q] * lam[a];
+        g[q] = x;
+    }
+    for (int i = 0; i < nv; i++) {
+        R_ x = g[i];
+        for (int t = 0; t < i; t++) x -= w->H[(size_t)i * nv + t] * g[t];
+        g[i] = x / w->H[(size_t)i * nv + i];
+    }
+    for (int i = nv - 1; i >= 0; i--) {
+        R_ x = g[i];
+        for (int t = i + 1; t < nv; t++) x -= w->H[(size_t)t * nv + i] * g[t];
+        g[i] = x / w->H[(size_t)i * nv + i];
+    }
+    for (int q = 0; q < nv; q++) qdd[q] += g[q];
+    if (lambda_out) for (int a = 0; a < r; a++) lambda_out[a] = (double)lam[a];
+    if (rank_out) *rank_out = rank;
+    free(J); free(cd); free(Y); free(K); free(V); free(ev); free(dd); free(lam); free(Tb); free(K0); free(g);
+    return bad;
 }
 
 #undef R_

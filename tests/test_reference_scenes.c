@@ -63,7 +63,18 @@ static void check_scene(const char *name, int expect_supported) {
     double ke, pe, rk = cJSON_GetObjectItem(en, "kinetic")->valuedouble, rp = cJSON_GetObjectItem(en, "potential")->valuedouble;
     vt_energy(m, d, &ke, &pe);
     double e3 = fmax(fabs(ke - rk) / fmax(1, fabs(rk)), fabs(pe - rp) / fmax(1, fabs(rp)));
-    print_message("%s: qdd %.2e, body_acc %.2e, energy %.2e\n", name, e1, e2, e3);
+    double e4 = 0;
+    int nl = vt_model_nloops(m);
+    if (nl) { /* the reaction wrenches, and the rank */
+        assert_int_equal(vt_data_loop_rank(d), cJSON_GetObjectItem(ref, "loop_rank")->valueint);
+        double *w = malloc(sizeof(double) * 6 * (size_t)nl);
+        for (int l = 0; l < nl; l++) vt_data_loop_wrench(d, l, w + 6 * l);
+        assert_int_equal(flat(cJSON_GetObjectItem(ref, "loop_wrench"), buf, 6 * nl), 6 * nl);
+        e4 = rel_err(w, buf, 6 * nl);
+        free(w);
+    }
+    print_message("%s: qdd %.2e, body_acc %.2e, energy %.2e, loop_wrench %.2e\n", name, e1, e2, e3, e4);
+    assert_true(e4 <= 1e-9);
     assert_true(e1 <= 1e-9);
     assert_true(e2 <= 1e-9);
     assert_true(e3 <= 1e-9);
@@ -80,11 +91,8 @@ static void check_scene(const char *name, int expect_supported) {
 static void test_tree_all_joint_types(void **s) { (void)s; check_scene("tree-all-joint-types-n12", 1); }
 static void test_tree_effects_off(void **s) { (void)s; check_scene("tree-effects-off-n15", 1); }
 static void test_tree_free_base(void **s) { (void)s; check_scene("tree-free-base-n20", 1); }
-static void test_loops_refused(void **s) {
-    (void)s;
-    check_scene("loop-chain6-ball", 0);
-    check_scene("loop-chain8-weld", 0);
-}
+static void test_loop_chain6_ball(void **s) { (void)s; check_scene("loop-chain6-ball", 1); }
+static void test_loop_chain8_weld(void **s) { (void)s; check_scene("loop-chain8-weld", 1); }
 static void test_flex_refused(void **s) {
     (void)s;
     check_scene("flex-mixed-n06", 0);
@@ -96,7 +104,8 @@ int main(void) {
         cmocka_unit_test(test_tree_all_joint_types),
         cmocka_unit_test(test_tree_effects_off),
         cmocka_unit_test(test_tree_free_base),
-        cmocka_unit_test(test_loops_refused),
+        cmocka_unit_test(test_loop_chain6_ball),
+        cmocka_unit_test(test_loop_chain8_weld),
         cmocka_unit_test(test_flex_refused),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);

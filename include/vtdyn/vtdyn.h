@@ -218,7 +218,11 @@ VT_API int vt_model_loop_rows(const vt_model *m);
 VT_API const double *vt_data_loop_lambda(const vt_data *d);
 VT_API const double *vt_data_loop_phi(const vt_data *d);
 VT_API int vt_data_loop_rank(const vt_data *d);
+/* after vt_forward: the condition estimate of K (over its retained eigenvalues when rank-deficient) */
+VT_API double vt_data_loop_condition(const vt_data *d);
 VT_API void vt_data_loop_wrench(const vt_data *d, int loop, double wrench[6]);
+/* phi and phi_dot = C^Gamma v of every loop row at the data's (q, v) (either may be NULL) */
+VT_API void vt_loop_rates(const vt_model *m, vt_data *d, double *phi, double *phidot);
 /* after vt_forward (or vt_kinematics): body velocity v_i, body coordinates */
 VT_API const double *vt_data_body_vel(const vt_data *d, int body);
 
@@ -242,6 +246,9 @@ VT_API void vt_energy(const vt_model *m, vt_data *d, double *kinetic, double *po
  * qdd (nv) and body_acc (6 per body, scene order) may be NULL. Allocates its own workspace. */
 VT_API vt_status vt_reference_forward(const vt_model *m, const vt_data *d, int precision,
                                       double *qdd, double *body_acc, vt_error *err);
+/* The same with cut joints' multipliers (rows) and the rank found for K; either may be NULL. */
+VT_API vt_status vt_reference_forward_loops(const vt_model *m, const vt_data *d, int precision, double *qdd,
+                                            double *body_acc, double *lambda, int *rank, vt_error *err);
 /* The joint-space mass matrix T^T M T (nv x nv, row-major) at the data's q, in double. */
 VT_API vt_status vt_reference_mass_matrix(const vt_model *m, const vt_data *d, double *H, vt_error *err);
 
