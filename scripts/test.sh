@@ -7,8 +7,8 @@ bash scripts/setup.sh
 JOBS=$(nproc 2>/dev/null || echo 2)
 echo "== tests (Release)"
 ctest --test-dir build --output-on-failure -j "$JOBS"
-echo "== tests (ASan + UBSan)"
+echo "== tests (ASan + UBSan; each program once, the thread-count matrix ran above)"
 cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DVTDYN_SANITIZE=ON -DVTDYN_BENCH=OFF >/dev/null
 cmake --build build-asan -j "$JOBS" >/dev/null
 ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
-  ctest --test-dir build-asan --output-on-failure -j "$JOBS"
+  ctest --test-dir build-asan --output-on-failure -j "$JOBS" -E '_threads[0-9]+$'

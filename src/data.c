@@ -67,6 +67,10 @@ void vt_data_reset(const vt_model *m, vt_data *d) {
 
 void vt_data_set_threads(vt_data *d, int threads) { d->threads = threads > 0 ? threads : d->m->default_threads; }
 int vt_data_threads(const vt_data *d) { return d->threads; }
+void vt_data_set_profile(vt_data *d, int on) { d->profile = on; }
+void vt_data_profile(vt_data *d, double ns[4]) {
+    for (int k = 0; k < 4; k++) { ns[k] = d->prof_ns[k]; d->prof_ns[k] = 0; }
+}
 double *vt_data_q(vt_data *d) { return d->q; }
 double *vt_data_v(vt_data *d) { return d->v; }
 double *vt_data_tau(vt_data *d) { return d->tau; }

@@ -51,6 +51,64 @@ static void rotvec_quat(const double r[3], double q[4]) {
     q[0] = cos(th / 2); q[1] = r[0] * s; q[2] = r[1] * s; q[3] = r[2] * s;
 }
 
+/* --loops K: ball loops from tips (x = 0.1 in a leaf's frame; spaced bodies of a chain) to another
+ * tip or, every other one, to the world, each placed where its tip is, so that the initial state
+ * satisfies it (phi = 0). The bodies are compiled once to find the tips. */
+static int add_loops(sbuf *b, int K, int n, vt_error *err) {
+    vt_builder *bl;
+    if (vt_scene_parse(b->s, b->len, "generate", &bl, err) != VT_OK) return 0;
+    vt_model *m = vt_compile(bl, err);
+    vt_builder_free(bl);
+    if (!m) return 0;
+    vt_data *d = vt_data_create(m);
+    vt_kinematics(m, d);
+    int *tips = malloc(sizeof(int) * (size_t)n), nt = 0;
+    char *haschild = calloc((size_t)n, 1);
+    for (int i = 0; i < n; i++) {
+        vt_layout L;
+        vt_model_layout(m, i, &L);
+        if (L.parent >= 0) haschild[L.parent] = 1;
+    }
+    for (int i = 0; i < n; i++)
+        if (!haschild[i]) tips[nt++] = i;
+    if (nt < 2 * K) { /* few leaves (a chain): spaced bodies along the tree instead */
+        nt = 0;
+        for (int k = 0; k < 2 * K && k < n; k++) tips[nt++] = (int)(((long long)(k + 1) * n) / (2 * K + 1));
+    }
+    b->len -= 3; /* reopen the document: drop "}\n" after "  ]\n" */
+    put(b, ",\n  \"loops\": [\n");
+    for (int k = 0; k < K; k++) {
+        /* 2K distinct tips, evenly spaced: loop k starts at the (2k)th and (even k) ends at the
+         * (2k+1)th, so that no two loops join the same bodies */
+        int ia = tips[(int)(((long long)(2 * k) * nt) / (2 * K))];
+        double r[3], E[9], p[3];
+        vt_data_body_pose(d, ia, r, E);
+        for (int c = 0; c < 3; c++) p[c] = r[c] + E[3 * c] * 0.1;
+        double xa[3] = {0.1, 0, 0};
+        put(b, "    {\"name\": \"loop%d\", \"type\": \"ball\", \"a\": {\"body\": \"b%d\", \"xyz\": ", k, ia);
+        putv(b, xa, 3);
+        int ib = tips[(int)(((long long)(2 * k + 1) * nt) / (2 * K))];
+        if (k % 2 == 0 && ib != ia) { /* to another tip: the same point in that body's frame */
+            double rb[3], Eb[9], x[3], t[3];
+            vt_data_body_pose(d, ib, rb, Eb);
+            for (int c = 0; c < 3; c++) t[c] = p[c] - rb[c];
+            for (int c = 0; c < 3; c++) x[c] = Eb[c] * t[0] + Eb[3 + c] * t[1] + Eb[6 + c] * t[2];
+            put(b, "}, \"b\": {\"body\": \"b%d\", \"xyz\": ", ib);
+            putv(b, x, 3);
+        } else {
+            put(b, "}, \"b\": {\"body\": \"world\", \"xyz\": ");
+            putv(b, p, 3);
+        }
+        put(b, "}}%s\n", k + 1 < K ? "," : "");
+    }
+    put(b, "  ]\n}\n");
+    free(tips);
+    free(haschild);
+    vt_data_free(d);
+    vt_model_free(m);
+    return !b->oom;
+}
+
 static const vt_joint_type mixed_cycle[] = {VT_JOINT_REVOLUTE, VT_JOINT_REVOLUTE, VT_JOINT_SPHERICAL,
                                             VT_JOINT_PRISMATIC, VT_JOINT_UNIVERSAL, VT_JOINT_REVOLUTE,
                                             VT_JOINT_CYLINDRICAL, VT_JOINT_PLANAR};
@@ -70,10 +128,6 @@ char *vt_generate(const vt_generate_options *o, vt_error *err) {
         j_mix = !strcmp(joint, "mixed");
     if (!(j_rev || j_sph || j_pri || j_mix)) {
         vt__fail(err, VT_E_INPUT, "--joint: unknown joint '%s' (revolute, spherical, prismatic, mixed)", joint);
-        return NULL;
-    }
-    if (o->loops > 0) {
-        vt__fail(err, VT_E_UNSUPPORTED, "--loops: cut joints are not implemented in this version");
         return NULL;
     }
     if (o->flex > 0) {
@@ -142,6 +196,10 @@ char *vt_generate(const vt_generate_options *o, vt_error *err) {
         put(&b, "}}%s\n", i + 1 < n ? "," : "");
     }
     put(&b, "  ]\n}\n");
+    if (!b.oom && o->loops > 0 && !add_loops(&b, o->loops, n, err)) {
+        free(b.s);
+        return NULL;
+    }
     if (b.oom) {
         free(b.s);
         vt__fail(err, VT_E_NOMEM, "out of memory");

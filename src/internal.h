@@ -191,6 +191,8 @@ struct vt_data {
     double *H, *K, *Kf, *dvec, *lambda, *phi, *CA, *CB, *cdv, *wacc, *fG, *Gs, *ev, *lwork;
     int *iwork, nlwork, niwork;
     int loop_rank;
+    int profile;         /* time the stages (vt_data_set_profile) */
+    double prof_ns[4];   /* passes, steps 3-5 (w_dot, H, K), step 6 (solve), step 7 */
     double k_cond;       /* condition estimate of K (1 / rcond, or the eigenvalue ratio) */
     int threads;         /* 1: serial */
     int *task_bad;       /* per task: largest singular body it met, -1 */

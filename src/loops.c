@@ -18,6 +18,13 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
+
+static double now_ns(void) {
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return 1e9 * (double)t.tv_sec + (double)t.tv_nsec;
+}
 
 #define VT_REAL double
 #define VT_SFX(name) name
@@ -199,6 +206,7 @@ static const char *loop_label(const vt_model *m, int l, char *buf, size_t len) {
 vt_status vt__loops_solve(const vt_model *m, vt_data *d, vt_error *err) {
     const int r = m->nrows, vel = (m->plan & VT_EFFECT_VELOCITY) != 0;
     char lab[160];
+    double t0 = d->profile ? now_ns() : 0, t1 = 0, t2 = 0;
     /* step 3: w_dot along the paths (parents come first in preorder) */
     for (int q = 0; q < m->npath; q++) {
         int k = m->path_bodies[q];
@@ -306,6 +314,7 @@ vt_status vt__loops_solve(const vt_model *m, vt_data *d, vt_error *err) {
     }
     for (int i = 0; i < r; i++) /* the lower triangle by symmetry */
         for (int j = 0; j < i; j++) d->K[(size_t)i * r + j] = d->K[(size_t)j * r + i];
+    if (d->profile) t1 = now_ns();
     /* step 6: K lambda = d */
     memcpy(d->Kf, d->K, sizeof(double) * (size_t)r * (size_t)r);
     int info = LAPACKE_dpotrf(LAPACK_ROW_MAJOR, 'U', r, d->Kf, r);
@@ -319,9 +328,11 @@ vt_status vt__loops_solve(const vt_model *m, vt_data *d, vt_error *err) {
         }
         LAPACKE_dpocon(LAPACK_ROW_MAJOR, 'U', r, d->Kf, r, anorm, &rcond);
     }
-    /* full rank for certain when the condition estimate (within a factor of ~r of the truth) is far
-     * from the rank tolerance; otherwise decide from the eigenvalues, as model.md defines the rank */
-    if (info == 0 && rcond > 100.0 * r * m->rank_tol) {
+    /* Full rank for certain when the condition estimate is far from the rank tolerance: for a
+     * symmetric positive definite K the 2-norm condition is at most the 1-norm one, which dpocon
+     * estimates from below (within a small factor); a margin of 100 covers that. Otherwise decide
+     * from the eigenvalues, as model.md defines the rank. */
+    if (info == 0 && rcond > 100.0 * m->rank_tol) {
         memcpy(d->lambda, d->dvec, sizeof(double) * (size_t)r);
         LAPACKE_dpotrs(LAPACK_ROW_MAJOR, 'U', r, 1, d->Kf, r, d->lambda, 1);
         d->loop_rank = r;
@@ -376,6 +387,7 @@ vt_status vt__loops_solve(const vt_model *m, vt_data *d, vt_error *err) {
         }
         d->loop_rank = rank;
     }
+    if (d->profile) t2 = now_ns();
     /* step 7: f^Gamma at the ends, f^Gamma* up the paths */
     for (int q = 0; q < m->npath; q++) memset(d->fG + 6 * m->path_bodies[q], 0, 6 * sizeof(double));
     for (int l = 0; l < m->nloops; l++) {
@@ -395,6 +407,13 @@ vt_status vt__loops_solve(const vt_model *m, vt_data *d, vt_error *err) {
         double o[6];
         through_joint(m, d, k, d->fG + 6 * k, o);
         for (int c = 0; c < 6; c++) d->fG[6 * p + c] += o[c];
+    }
+    if (d->profile) {
+        double t3 = now_ns();
+        d->prof_ns[1] += t1 - t0;
+        d->prof_ns[2] += t2 - t1;
+        d->prof_ns[3] += t3 - t2;
+        d->prof_ns[0] -= t3 - t0; /* vt_forward times the whole call */
     }
     for (int i = 0; i < r; i++)
         if (!isfinite(d->lambda[i]))

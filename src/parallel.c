@@ -20,13 +20,25 @@
 #include "internal.h"
 #include <hwloc.h>
 #include <omp.h>
+#include <pthread.h>
 #include <stdlib.h>
 #include <string.h>
 
-/* cores and L2 size (bytes) from hwloc; 1 core and 1 MiB when it cannot tell */
+/* cores and L2 size (bytes) from hwloc; 1 core and 1 MiB when it cannot tell. Loading the
+ * topology costs ~20 ms, so it is read once per process: the one piece of process-wide state in
+ * the library, immutable after pthread_once. */
+static int hw_cores = 1;
+static long hw_l2 = 1L << 20;
+static pthread_once_t hw_once = PTHREAD_ONCE_INIT;
+static void hw_load(void);
 static void hw_query(int *cores, long *l2) {
-    *cores = 1;
-    *l2 = 1L << 20;
+    pthread_once(&hw_once, hw_load);
+    *cores = hw_cores;
+    *l2 = hw_l2;
+}
+static void hw_load(void) {
+    int *cores = &hw_cores;
+    long *l2 = &hw_l2;
     hwloc_topology_t t;
     if (hwloc_topology_init(&t) != 0) return;
     if (hwloc_topology_load(t) == 0) {

@@ -10,6 +10,7 @@
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
+#include <time.h>
 
 static const double zero6[6] = {0, 0, 0, 0, 0, 0};
 static const double eye3[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
@@ -472,6 +473,8 @@ static vt_status check_finite(const vt_model *m, const vt_data *d, vt_error *err
  * same numbers either way */
 vt_status vt__forward_impl(const vt_model *m, vt_data *d, int allow_parallel, vt_error *err) {
     const int vel = (m->plan & VT_EFFECT_VELOCITY) != 0, grav = (m->plan & VT_EFFECT_GRAVITY) != 0;
+    struct timespec t0, t1;
+    if (d->profile) clock_gettime(CLOCK_MONOTONIC, &t0);
     vt__joint_forces(m, d);
     d->have_world_pos = 0;
     int bad;
@@ -487,6 +490,10 @@ vt_status vt__forward_impl(const vt_model *m, vt_data *d, int allow_parallel, vt
             if (st != VT_OK) return st;
         }
         if (bad < 0) vt__fwd_range(m, d, 0, m->n);
+    }
+    if (d->profile) {
+        clock_gettime(CLOCK_MONOTONIC, &t1);
+        d->prof_ns[0] += 1e9 * (double)(t1.tv_sec - t0.tv_sec) + (double)(t1.tv_nsec - t0.tv_nsec);
     }
     if (bad >= 0) return singular(m, bad, err);
     return check_finite(m, d, err);

@@ -325,6 +325,37 @@ static int F_(ref_loops)(const vt_model *m, F_(ref_ws) *w, R_ *qdd, double *lamb
         }
     R_ *K0 = calloc((size_t)r * r + 1, sizeof(R_));
     for (int i = 0; i < r * r; i++) K0[i] = K[i];
+    /* clearly regular (every Cholesky pivot far above the rank tolerance): solve directly */
+    int regular = 1;
+    R_ dmax = 0;
+    for (int i = 0; i < r; i++) dmax = K[i * r + i] > dmax ? K[i * r + i] : dmax;
+    for (int j = 0; j < r && regular; j++) {
+        R_ x = K[j * r + j];
+        for (int t = 0; t < j; t++) x -= K[j * r + t] * K[j * r + t];
+        if (!(x > (R_)1e4 * (R_)m->rank_tol * dmax)) { regular = 0; break; }
+        x = VT_SQRT(x);
+        K[j * r + j] = x;
+        for (int i = j + 1; i < r; i++) {
+            R_ y = K[i * r + j];
+            for (int t = 0; t < j; t++) y -= K[i * r + t] * K[j * r + t];
+            K[i * r + j] = y / x;
+        }
+    }
+    if (regular) {
+        for (int i = 0; i < r; i++) {
+            R_ x = dd[i];
+            for (int t = 0; t < i; t++) x -= K[i * r + t] * lam[t];
+            lam[i] = x / K[i * r + i];
+        }
+        for (int i = r - 1; i >= 0; i--) {
+            R_ x = lam[i];
+            for (int t = i + 1; t < r; t++) x -= K[t * r + i] * lam[t];
+            lam[i] = x / K[i * r + i];
+        }
+        if (rank_out) *rank_out = r;
+        goto apply;
+    }
+    for (int i = 0; i < r * r; i++) K[i] = K0[i];
     F_(ref_jacobi)(r, K, V, ev);
     R_ emax = 0;
     for (int i = 0; i < r; i++) emax = ev[i] > emax ? ev[i] : (-ev[i] > emax ? -ev[i] : emax);
@@ -351,6 +382,8 @@ static int F_(ref_loops)(const vt_model *m, F_(ref_ws) *w, R_ *qdd, double *lamb
         ln = lam[i] > ln ? lam[i] : (-lam[i] > ln ? -lam[i] : ln);
     }
     if (res > (R_)1e-8 * dn + (R_)1e-14 * emax * ln + (R_)1e-300) bad = 1;
+    if (rank_out) *rank_out = rank;
+apply:;
     /* qdd += H^-1 J^T lambda */
     R_ *g = calloc((size_t)nv + 1, sizeof(R_));
     for (int q = 0; q < nv; q++) {
@@ -370,7 +403,6 @@ static int F_(ref_loops)(const vt_model *m, F_(ref_ws) *w, R_ *qdd, double *lamb
     }
     for (int q = 0; q < nv; q++) qdd[q] += g[q];
     if (lambda_out) for (int a = 0; a < r; a++) lambda_out[a] = (double)lam[a];
-    if (rank_out) *rank_out = rank;
     free(J); free(cd); free(Y); free(K); free(V); free(ev); free(dd); free(lam); free(Tb); free(K0); free(g);
     return bad;
 }

@@ -187,6 +187,10 @@ VT_API double *vt_data_tau(vt_data *d);
  * reports. Results are bit for bit the same for every count. */
 VT_API void vt_data_set_threads(vt_data *d, int threads);
 VT_API int vt_data_threads(const vt_data *d);
+/* Stage timing for benchmarks: when on, vt_forward adds to ns[0] the passes (steps 1, 2, 8), ns[1]
+ * steps 3-5 (w_dot, H, K), ns[2] step 6 (solve), ns[3] step 7; vt_data_profile reads and clears. */
+VT_API void vt_data_set_profile(vt_data *d, int on);
+VT_API void vt_data_profile(vt_data *d, double ns[4]);
 /* Pins the program's OpenMP threads to cores, compactly, with hwloc (thread k on core k). For
  * programs that own their process (the CLI, benchmarks); returns 1 when threads were pinned. */
 VT_API int vt_bind_threads(int threads);

@@ -1,0 +1,67 @@
+/* Cut joints: ns per call on n = 4096 trees with 0, 1, 10, 100 ball loops (vtdyn generate --loops),
+ * split into the passes, steps 3-5 (w_dot, H, K), step 6 (the solve) and step 7; and a 512-body
+ * chain closed onto the world by one ball (Simbody, timed on this machine: 1284 ns per body).
+ * CSV on stdout. Usage: bench_loops [seconds per case] */
+#define _POSIX_C_SOURCE 200809L
+#include "vtdyn/vtdyn.h"
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include <unistd.h>
+
+static double now(void) {
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
+}
+
+static double run_case(const char *kind, int n, int loops, double sec, double split[4]) {
+    vt_generate_options o = {.kind = kind, .n = n, .joint = "revolute", .loops = loops, .seed = 1};
+    vt_error err;
+    char *t = vt_generate(&o, &err);
+    vt_builder *b;
+    if (!t || vt_scene_parse(t, strlen(t), kind, &b, &err) != VT_OK) { fprintf(stderr, "%s\n", err.msg); exit(1); }
+    free(t);
+    vt_model *m = vt_compile(b, &err);
+    vt_builder_free(b);
+    vt_data *d = vt_data_create(m);
+    vt_data_set_threads(d, 1);
+    for (int k = 0; k < 3; k++)
+        if (vt_forward(m, d, &err) != VT_OK) { fprintf(stderr, "%s\n", err.msg); exit(1); }
+    vt_data_set_profile(d, 1);
+    vt_data_profile(d, split);
+    long calls = 0;
+    double a = now();
+    while (now() - a < sec) { vt_forward(m, d, &err); calls++; }
+    double ns = (now() - a) * 1e9 / (double)calls;
+    vt_data_profile(d, split);
+    for (int k = 0; k < 4; k++) split[k] /= (double)calls;
+    vt_data_free(d);
+    vt_model_free(m);
+    return ns;
+}
+
+int main(int argc, char **argv) {
+    if (!getenv("OMP_WAIT_POLICY")) { setenv("OMP_WAIT_POLICY", "passive", 1); execv("/proc/self/exe", argv); }
+    double sec = argc > 1 ? atof(argv[1]) : 1.0;
+    printf("topology,n,loops,ns_per_call,over_no_loops,passes_ns,w_H_K_ns,solve_ns,step7_ns\n");
+    const char *kinds[] = {"binary", "random"};
+    for (int k = 0; k < 2; k++) {
+        double base = 0;
+        const int counts[] = {0, 1, 10, 100};
+        for (int c = 0; c < 4; c++) {
+            double sp[4];
+            double ns = run_case(kinds[k], 4096, counts[c], sec, sp);
+            if (c == 0) base = ns;
+            printf("%s,4096,%d,%.0f,%.3f,%.0f,%.0f,%.0f,%.0f\n", kinds[k], counts[c], ns, ns / base, sp[0], sp[1], sp[2], sp[3]);
+            fflush(stdout);
+        }
+    }
+    double sp[4];
+    double ns = run_case("chain", 512, 1, sec, sp);
+    printf("chain,512,1,%.0f,,%.0f,%.0f,%.0f,%.0f\n", ns, sp[0], sp[1], sp[2], sp[3]);
+    printf("# 512-body chain closed by a ball: %.1f ns per body; Simbody 1284 ns per body here: %.1fx faster (target >= 10x)\n",
+           ns / 512, 1284.0 / (ns / 512));
+    return 0;
+}
