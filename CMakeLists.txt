@@ -20,6 +20,7 @@ set(VTDYN_SHARED_DIR "${CMAKE_CURRENT_SOURCE_DIR}/../shared" CACHE PATH
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(CJSON REQUIRED IMPORTED_TARGET libcjson)
 pkg_check_modules(HWLOC REQUIRED IMPORTED_TARGET hwloc)
+pkg_check_modules(LIBXML2 REQUIRED IMPORTED_TARGET libxml-2.0)
 find_package(OpenMP REQUIRED COMPONENTS C)
 find_library(LAPACKE_LIB lapacke REQUIRED)
 find_library(OPENBLAS_LIB openblas REQUIRED)
@@ -34,35 +35,54 @@ if(VTDYN_SANITIZE)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
+include(GNUInstallDirs)
 set(VTDYN_SOURCES
   src/error.c src/joints.c src/builder.c src/topology.c src/passes.c src/data.c
-  src/reference.c src/loops.c src/parallel.c src/io/scene.c src/generate.c)
+  src/reference.c src/loops.c src/parallel.c src/io/scene.c src/io/urdf.c src/generate.c)
 
 add_library(vtdyn_obj OBJECT ${VTDYN_SOURCES})
 target_include_directories(vtdyn_obj PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
 target_compile_definitions(vtdyn_obj PRIVATE VTDYN_BUILDING)
 set_target_properties(vtdyn_obj PROPERTIES POSITION_INDEPENDENT_CODE ON C_VISIBILITY_PRESET hidden)
-target_link_libraries(vtdyn_obj PUBLIC PkgConfig::CJSON PkgConfig::HWLOC OpenMP::OpenMP_C)
+target_link_libraries(vtdyn_obj PUBLIC PkgConfig::CJSON PkgConfig::HWLOC PkgConfig::LIBXML2 OpenMP::OpenMP_C)
 
 add_library(vtdyn SHARED $<TARGET_OBJECTS:vtdyn_obj>)
 add_library(vtdyn_static STATIC $<TARGET_OBJECTS:vtdyn_obj>)
 foreach(t vtdyn vtdyn_static)
   target_include_directories(${t} PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
-                                         $<INSTALL_INTERFACE:include>)
-  target_link_libraries(${t} PRIVATE PkgConfig::CJSON PkgConfig::HWLOC OpenMP::OpenMP_C ${LAPACKE_LIB} ${OPENBLAS_LIB} ${MATH_LIB})
+                                         $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+  target_link_libraries(${t} PRIVATE PkgConfig::CJSON PkgConfig::HWLOC PkgConfig::LIBXML2 OpenMP::OpenMP_C ${LAPACKE_LIB} ${OPENBLAS_LIB} ${MATH_LIB})
 endforeach()
 set_target_properties(vtdyn PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR}
                       C_VISIBILITY_PRESET hidden)
 set_target_properties(vtdyn_static PROPERTIES OUTPUT_NAME vtdyn)
+set_target_properties(vtdyn PROPERTIES EXPORT_NAME vtdyn)
 
 add_executable(vtdyn_cli src/cli/main.c src/cli/cli_info.c src/cli/cli_accel.c src/cli/cli_bench.c
                src/cli/cli_generate.c src/cli/cli_util.c src/cli/cli_demo.c)
 set_target_properties(vtdyn_cli PROPERTIES OUTPUT_NAME vtdyn)
-target_link_libraries(vtdyn_cli PRIVATE vtdyn_static PkgConfig::CJSON PkgConfig::HWLOC OpenMP::OpenMP_C ${LAPACKE_LIB} ${OPENBLAS_LIB} ${MATH_LIB})
+target_link_libraries(vtdyn_cli PRIVATE vtdyn_static PkgConfig::CJSON PkgConfig::HWLOC PkgConfig::LIBXML2 OpenMP::OpenMP_C ${LAPACKE_LIB} ${OPENBLAS_LIB} ${MATH_LIB})
 
-install(TARGETS vtdyn vtdyn_static vtdyn_cli)
-install(DIRECTORY include/vtdyn DESTINATION include)
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+install(TARGETS vtdyn EXPORT vtdynTargets
+        LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR} ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+        INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(TARGETS vtdyn_static ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
+install(TARGETS vtdyn_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(DIRECTORY include/vtdyn DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(EXPORT vtdynTargets NAMESPACE vtdyn:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/vtdyn)
+configure_package_config_file(cmake/vtdynConfig.cmake.in ${CMAKE_CURRENT_BINARY_DIR}/vtdynConfig.cmake
+                              INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/vtdyn)
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/vtdynConfigVersion.cmake
+                                 COMPATIBILITY SameMajorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/vtdynConfig.cmake ${CMAKE_CURRENT_BINARY_DIR}/vtdynConfigVersion.cmake
+        DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/vtdyn)
+# relocatable: the prefix is found from the .pc file's own place
+file(RELATIVE_PATH VTDYN_PC_TO_PREFIX "/p/${CMAKE_INSTALL_LIBDIR}/pkgconfig" "/p")
+configure_file(cmake/vtdyn.pc.in ${CMAKE_CURRENT_BINARY_DIR}/vtdyn.pc @ONLY)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/vtdyn.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)
 
 if(VTDYN_TESTS)
   enable_testing()

@@ -12,3 +12,5 @@ cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DVTDYN_SANITIZE=ON -
 cmake --build build-asan -j "$JOBS" >/dev/null
 ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
   ctest --test-dir build-asan --output-on-failure -j "$JOBS" -E '_threads[0-9]+$'
+echo "== install, consumers (find_package, pkg-config), exported symbols"
+bash scripts/consumers.sh

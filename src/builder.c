@@ -1,6 +1,7 @@
 /* Building and validating a system in code: (descriptions) => vt_builder. Nothing is computed
  * here; every error names the body and the field. */
 #include "internal.h"
+#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -38,6 +39,7 @@ void vt_builder_free(vt_builder *b) {
     free(b->bodies);
     free(b->loops);
     free(b->name);
+    free(b->warnings);
     free(b);
 }
 
@@ -56,14 +58,28 @@ void vt_builder_set_effect(vt_builder *b, int bits, int on) {
 }
 
 int vt_builder_effects(const vt_builder *b) { return b->effects; }
+const char *vt_builder_warnings(const vt_builder *b) { return b->warnings ? b->warnings : ""; }
+
+void vt__builder_warn(vt_builder *b, const char *fmt, ...) {
+    char line[1024];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(line, sizeof line, fmt, ap);
+    va_end(ap);
+    size_t old = b->warnings ? strlen(b->warnings) : 0, add = strlen(line);
+    char *p = realloc(b->warnings, old + add + 2);
+    if (!p) return;
+    memcpy(p + old, line, add);
+    p[old + add] = '\n';
+    p[old + add + 1] = 0;
+    b->warnings = p;
+}
 void vt_builder_set_grain(vt_builder *b, int grain) { b->grain = grain > 0 ? grain : 0; }
 void vt_builder_set_rank_tol(vt_builder *b, double tol) { b->rank_tol = tol > 0 ? tol : 0; }
 int vt_builder_nbodies(const vt_builder *b) { return b->nbodies; }
 
-VT_HIDDEN int vt__builder_add_body_at(vt_builder *b, const vt_body_desc *d, int nm, const char *where,
-                                      vt_error *err);
 int vt__builder_add_body_at(vt_builder *b, const vt_body_desc *d, int nm, const char *where, vt_error *err) {
-    if (vt__validate_body(d, where, err) != VT_OK) return -1;
+    if (vt__validate_body(d, where, b->lenient, err) != VT_OK) return -1;
     for (int i = 0; i < b->nbodies; i++)
         if (strcmp(b->bodies[i].d.name, d->name) == 0) {
             vt__fail(err, VT_E_INPUT, "%s.name: duplicate name '%s' (also bodies[%d])", where, d->name, i);

@@ -48,11 +48,15 @@ struct vt_builder {
     vt_sim_desc sim;
     int grain;       /* 0: from the machine (parallel.c) */
     double rank_tol; /* 0: model.md's 1e-10 */
+    int lenient;     /* URDF: non-physical inertias are warnings, not errors */
+    char *warnings;  /* one line per warning (URDF import) */
 };
 VT_HIDDEN int vt__builder_add_loop(vt_builder *b, const vt_loop_desc *l, vt_error *err);
 
 /* Semantic check of one body description; `where` prefixes messages (a JSON path or a body). */
-VT_HIDDEN vt_status vt__validate_body(const vt_body_desc *d, const char *where, vt_error *err);
+VT_HIDDEN vt_status vt__validate_body(const vt_body_desc *d, const char *where, int lenient, vt_error *err);
+VT_HIDDEN void vt__builder_warn(vt_builder *b, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+VT_HIDDEN int vt__builder_add_body_at(vt_builder *b, const vt_body_desc *d, int nm, const char *where, vt_error *err);
 
 /* ---- model ------------------------------------------------------------------------------- */
 /* Kernel kinds: one per joint class that pays for its own code (passes.c). */

@@ -132,7 +132,7 @@ static int finite_n(const double *x, int n) {
 static int is_zero3(const double a[3]) { return a[0] == 0 && a[1] == 0 && a[2] == 0; }
 
 /* Checks what a single description can tell (scene.md "reported before anything is computed"). */
-vt_status vt__validate_body(const vt_body_desc *d, const char *where, vt_error *err) {
+vt_status vt__validate_body(const vt_body_desc *d, const char *where, int lenient, vt_error *err) {
     if (!d->name || !d->name[0]) return vt__fail(err, VT_E_INPUT, "%s.name: empty", where);
     if (strcmp(d->name, "world") == 0)
         return vt__fail(err, VT_E_INPUT, "%s.name: 'world' is reserved for the inertial frame", where);
@@ -140,7 +140,7 @@ vt_status vt__validate_body(const vt_body_desc *d, const char *where, vt_error *
     if (d->mass < 0) return vt__fail(err, VT_E_INPUT, "%s.mass: negative (%g)", where, d->mass);
     if (!finite_n(d->com, 3)) return vt__fail(err, VT_E_INPUT, "%s.com: not finite", where);
     if (!finite_n(d->inertia, 6)) return vt__fail(err, VT_E_INPUT, "%s.inertia: not finite", where);
-    {
+    if (!lenient) {
         const double *I = d->inertia;
         double S[6] = {I[0], I[1], I[2], I[3], I[4], I[5]}, lam[3];
         vt__sym3_eig(S, lam);

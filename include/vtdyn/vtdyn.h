@@ -263,6 +263,14 @@ VT_API vt_status vt_scene_load(const char *path, vt_builder **out, vt_error *err
 VT_API vt_status vt_scene_parse(const char *text, size_t len, const char *source, vt_builder **out,
                                 vt_error *err);
 
+/* A URDF file (scene.md "URDF files") with libxml2: joints in file order, the root link fixed to
+ * the world unless floating_base (then a free joint "root_joint" comes first), inertias rotated
+ * into link axes, <dynamics damping> as joint dampers. Ignored elements and non-physical inertias
+ * give warnings (vt_builder_warnings); malformed files an error with file and line. */
+VT_API vt_status vt_urdf_load(const char *path, int floating_base, vt_builder **out, vt_error *err);
+/* warnings collected while building (one per line; "" when none) */
+VT_API const char *vt_builder_warnings(const vt_builder *b);
+
 /* `vtdyn generate` (cli.md): the scene as JSON text (malloc'd; free() it). kind: "chain",
  * "binary", "random", "comb"; joint: "revolute", "spherical", "prismatic", "mixed". */
 typedef struct {

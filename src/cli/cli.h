@@ -10,6 +10,7 @@ typedef struct {
     int threads;           /* 0: default */
     int effect_on, effect_off; /* bits forced on / off by --effect */
     const char *scene;
+    int floating_base;     /* URDF: a free joint for the root link */
 } cli_common;
 
 /* Consumes a common option at argv[*i] (advancing *i past its value). 1: consumed, 0: not a common

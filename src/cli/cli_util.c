@@ -37,6 +37,10 @@ int cli_common_option(cli_common *c, int argc, char **argv, int *i) {
         (*i)++;
         return 1;
     }
+    if (strcmp(a, "--floating-base") == 0) {
+        c->floating_base = 1;
+        return 1;
+    }
     if (strcmp(a, "--effect") == 0) {
         if (*i + 1 >= argc) { fprintf(stderr, "vtdyn: --effect needs NAME=on|off\n"); return -1; }
         const char *v = argv[++(*i)];
@@ -64,9 +68,21 @@ int cli_load_model(const cli_common *c, vt_model **out) {
     vt_builder *b = NULL;
     *out = NULL;
     if (!c->scene) { fprintf(stderr, "vtdyn: no scene given\n"); return EXIT_USAGE; }
-    if (vt_scene_load(c->scene, &b, &err) != VT_OK) {
+    size_t len = strlen(c->scene);
+    int urdf = len > 5 && strcmp(c->scene + len - 5, ".urdf") == 0;
+    if ((urdf ? vt_urdf_load(c->scene, c->floating_base, &b, &err) : vt_scene_load(c->scene, &b, &err)) != VT_OK) {
         fprintf(stderr, "vtdyn: %s\n", err.msg);
         return EXIT_USAGE;
+    }
+    const char *w = vt_builder_warnings(b);
+    if (w[0]) {
+        const char *p = w;
+        while (*p) {
+            const char *e = strchr(p, '\n');
+            fprintf(stderr, "vtdyn: warning: %.*s\n", (int)(e ? e - p : (long)strlen(p)), p);
+            if (!e) break;
+            p = e + 1;
+        }
     }
     if (c->effect_on) vt_builder_set_effect(b, c->effect_on, 1);
     if (c->effect_off) vt_builder_set_effect(b, c->effect_off, 0);

@@ -10,8 +10,6 @@
 #include <stdlib.h>
 #include <string.h>
 
-VT_HIDDEN int vt__builder_add_body_at(vt_builder *b, const vt_body_desc *d, int nm, const char *where,
-                                      vt_error *err);
 
 typedef struct {
     const char *src;
