@@ -186,3 +186,26 @@ void vt_integrate_q(const vt_model *m, double *q, const double *v, double h) {
             for (int k = 0; k < L->nq; k++) qi[k] += h * vi[k];
     }
 }
+
+void vt_data_set_force_callback(vt_data *d, vt_force_callback cb, void *user) {
+    d->cb = cb;
+    d->cb_user = user;
+}
+
+/* a force at the centre of mass and a torque, world axes: into body coordinates at the origin */
+void vt_data_add_body_force(vt_data *d, int body, const double force[3], const double torque[3]) {
+    const vt_model *m = d->m;
+    if (body < 0 || body >= m->n) return;
+    int k = m->pass_of_scene[body];
+    const double *E = d->Ew + 9 * k, *c = m->com + 3 * k;
+    double f[3] = {0, 0, 0}, t[3] = {0, 0, 0}, x[3];
+    if (force) m3t_mulv(E, force, f);
+    if (torque) m3t_mulv(E, torque, t);
+    v3_cross(c, f, x);
+    double *o = d->fext + 6 * k;
+    for (int i = 0; i < 3; i++) { o[i] += f[i]; o[3 + i] += t[i] + x[i]; }
+}
+
+void vt_data_add_joint_force(vt_data *d, int k, double tau) {
+    if (k >= 0 && k < d->m->nv) d->tau_eff[k] += tau;
+}

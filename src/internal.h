@@ -198,6 +198,9 @@ struct vt_data {
     int profile;         /* time the stages (vt_data_set_profile) */
     double prof_ns[4];   /* passes, steps 3-5 (w_dot, H, K), step 6 (solve), step 7 */
     double k_cond;       /* condition estimate of K (1 / rcond, or the eigenvalue ratio) */
+    vt_force_callback cb;
+    void *cb_user;
+    int in_cb;
     int threads;         /* 1: serial */
     int *task_bad;       /* per task: largest singular body it met, -1 */
 };

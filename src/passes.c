@@ -328,7 +328,7 @@ VT_INLINE int back_body(const vt_model *m, vt_data *d, const int kind, const int
 int vt__back_range(const vt_model *m, vt_data *d, int b, int e) {
     const int vel = (m->plan & VT_EFFECT_VELOCITY) != 0;
     const int grav = (m->plan & VT_EFFECT_GRAVITY) != 0;
-    const int app = m->napplied > 0;
+    const int app = m->napplied > 0 || (d->cb != NULL && (m->plan & VT_EFFECT_APPLIED));
     for (int ru = m->run_of[e - 1]; ru >= 0 && m->runs[ru].end > b; ru--) {
         const int lo = m->runs[ru].begin > b ? m->runs[ru].begin : b, hi = m->runs[ru].end < e ? m->runs[ru].end : e;
 #define LOOP(K) for (int k = hi - 1; k >= lo; k--) if (!back_body(m, d, K, k, vel, grav, app)) return k
@@ -478,12 +478,19 @@ vt_status vt__forward_impl(const vt_model *m, vt_data *d, int allow_parallel, vt
     vt__joint_forces(m, d);
     d->have_world_pos = 0;
     int bad;
-    const int loops = (m->plan & VT_EFFECT_LOOPS) != 0;
-    if (allow_parallel && !loops && vt__use_parallel(m, d)) {
+    const int loops = (m->plan & VT_EFFECT_LOOPS) != 0, cb = d->cb != NULL && (m->plan & VT_EFFECT_APPLIED);
+    if (allow_parallel && !loops && !cb && vt__use_parallel(m, d)) {
         bad = vt__forward_parallel(m, d);
     } else {
-        vt__kin_range(m, d, 0, m->n, vel, m->napplied > 0 || loops, grav);
+        vt__kin_range(m, d, 0, m->n, vel || cb, m->napplied > 0 || loops || cb, grav);
+        if (cb) memset(d->fext, 0, sizeof(double) * 6 * (size_t)m->n);
         if (m->napplied) vt__applied_loads(m, d);
+        if (cb) { /* the host's forces, into fext and tau_eff */
+            d->have_world_pos = 1;
+            d->in_cb = 1;
+            d->cb(m, d, d->cb_user);
+            d->in_cb = 0;
+        }
         bad = vt__back_range(m, d, 0, m->n);
         if (bad < 0 && loops) { /* steps 3-7 */
             vt_status st = vt__loops_solve(m, d, err);

@@ -210,6 +210,16 @@ VT_API vt_status vt_forward(const vt_model *m, vt_data *d, vt_error *err);
  * returns the first failure in index order, or VT_OK. */
 VT_API vt_status vt_forward_batch(const vt_model *m, vt_data *const *datas, int count, int threads,
                                   vt_status *status, vt_error *err);
+/* User forces: a callback that vt_forward calls at every evaluation, after the positions and
+ * velocities are known (vt_data_body_pose / vt_data_body_vel / vt_data_q / vt_data_v may be read
+ * inside) and before the dynamics, so a host can add contact, aerodynamics or control. Inside it,
+ * vt_data_add_body_force adds a force at the body's centre of mass and a torque (world axes) and
+ * vt_data_add_joint_force adds a generalized force to velocity coordinate k. They count as the
+ * `applied` effect. NULL removes the callback. Never runs branch-parallel (it may touch any body). */
+typedef void (*vt_force_callback)(const vt_model *m, vt_data *d, void *user);
+VT_API void vt_data_set_force_callback(vt_data *d, vt_force_callback cb, void *user);
+VT_API void vt_data_add_body_force(vt_data *d, int body, const double force[3], const double torque[3]);
+VT_API void vt_data_add_joint_force(vt_data *d, int k, double tau);
 /* after vt_forward: relative accelerations v'_dot (nv, layout order) */
 VT_API const double *vt_data_qdd(const vt_data *d);
 /* after vt_forward: d/dt v_i of body `body` (scene index): 6 numbers (6 + modes for modal bodies) */

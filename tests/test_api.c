@@ -1,0 +1,107 @@
+/* The C API for host simulators: loads added by a force callback at each evaluation equal the same
+ * loads given as constant applied forces in the description; the callback sees the current state. */
+#include "testutil.h"
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+typedef struct { int body; double F[3], T[3]; int k; double tau; int calls; double seen_q0; } loads;
+
+static void cb(const vt_model *m, vt_data *d, void *user) {
+    loads *L = user;
+    (void)m;
+    L->calls++;
+    L->seen_q0 = vt_data_q(d)[0];
+    double r[3], E[9];
+    vt_data_body_pose(d, L->body, r, E); /* poses are readable inside */
+    assert_true(fabs(E[0] * E[0] + E[3] * E[3] + E[6] * E[6] - 1) < 1e-12);
+    vt_data_add_body_force(d, L->body, L->F, L->T);
+    vt_data_add_joint_force(d, L->k, L->tau);
+}
+
+/* 12 bodies: a free root, then spherical, revolute, universal, prismatic ...; `loaded` gives body
+ * `lb` the constant force/torque and coordinate k the extra tau in the description itself */
+static vt_model *system12(int loaded, const loads *L) {
+    vt_builder *b = vt_builder_create();
+    vt_error err;
+    const vt_joint_type types[4] = {VT_JOINT_SPHERICAL, VT_JOINT_REVOLUTE, VT_JOINT_UNIVERSAL, VT_JOINT_PRISMATIC};
+    char name[16], parent[16];
+    int voff = 0;
+    for (int i = 0; i < 12; i++) {
+        vt_body_desc d;
+        vt_body_desc_init(&d);
+        snprintf(name, sizeof name, "b%d", i);
+        snprintf(parent, sizeof parent, "b%d", i - 1);
+        d.name = name;
+        d.parent = i ? parent : "world";
+        d.mass = 1 + 0.1 * i;
+        d.com[0] = 0.05; d.com[1] = 0.01 * i;
+        d.inertia[0] = 0.002; d.inertia[1] = 0.003; d.inertia[2] = 0.004;
+        d.joint = i == 0 ? VT_JOINT_FREE : types[i % 4];
+        d.axis[0] = 0.3; d.axis[1] = 1; d.axis[2] = 0.2;
+        d.axis2[0] = 1; d.axis2[1] = 0; d.axis2[2] = 0.4;
+        d.origin_xyz[0] = i ? 0.1 : 0;
+        d.origin_rpy[2] = 0.2 * i;
+        int nq = vt_joint_type_nq(d.joint, 0), nv = vt_joint_type_nv(d.joint, 0);
+        for (int k = 0; k < nq; k++) d.q[k] = 0.1 * sin(3 * i + k);
+        if (d.joint == VT_JOINT_SPHERICAL) { d.q[0] = 1; d.q[1] = 0.1; d.q[2] = 0; d.q[3] = 0; }
+        if (d.joint == VT_JOINT_FREE) { d.q[3] = 0.9; d.q[4] = 0.1; d.q[5] = 0.2; d.q[6] = 0.3; }
+        double nn = 0;
+        if (d.joint == VT_JOINT_SPHERICAL || d.joint == VT_JOINT_FREE) {
+            double *qt = d.q + (d.joint == VT_JOINT_FREE ? 3 : 0);
+            nn = sqrt(qt[0] * qt[0] + qt[1] * qt[1] + qt[2] * qt[2] + qt[3] * qt[3]);
+            for (int k = 0; k < 4; k++) qt[k] /= nn;
+        }
+        for (int k = 0; k < nv; k++) d.v[k] = 0.3 * cos(i + k);
+        if (loaded && i == L->body) { memcpy(d.force, L->F, sizeof d.force); memcpy(d.torque, L->T, sizeof d.torque); }
+        if (loaded && L->k >= voff && L->k < voff + nv) d.tau[L->k - voff] = L->tau;
+        voff += nv;
+        if (vt_builder_add_body(b, &d, &err) < 0) fail_msg("%s", err.msg);
+    }
+    vt_model *m = compile_ok(b);
+    vt_builder_free(b);
+    return m;
+}
+
+static void test_callback_equals_constant_loads(void **s) {
+    (void)s;
+    for (int body = 0; body < 12; body += 3) {
+        loads L = {.body = body, .F = {1.5, -0.3, 2.0}, .T = {0.2, 0.1, -0.4}, .k = 2 + body, .tau = 0.7};
+        vt_model *m1 = system12(1, &L), *m2 = system12(0, &L);
+        vt_data *d1 = vt_data_create(m1), *d2 = vt_data_create(m2);
+        vt_data_set_force_callback(d2, cb, &L);
+        vt_error err;
+        assert_int_equal(vt_forward(m1, d1, &err), VT_OK);
+        assert_int_equal(vt_forward(m2, d2, &err), VT_OK);
+        assert_int_equal(L.calls, 1);
+        assert_true(L.seen_q0 == vt_data_q(d2)[0]);
+        int nv = vt_model_nv(m1);
+        double e = rel_err(vt_data_qdd(d2), vt_data_qdd(d1), nv);
+        if (!(e <= 1e-13)) fail_msg("body %d: callback loads vs description loads %.3g", body, e);
+        /* a second call adds nothing left over from the first */
+        assert_int_equal(vt_forward(m2, d2, &err), VT_OK);
+        assert_true(rel_err(vt_data_qdd(d2), vt_data_qdd(d1), nv) <= 1e-13);
+        /* with the callback removed the loads are gone */
+        vt_data_set_force_callback(d2, NULL, NULL);
+        assert_int_equal(vt_forward(m2, d2, &err), VT_OK);
+        assert_true(rel_err(vt_data_qdd(d2), vt_data_qdd(d1), nv) > 1e-6);
+        vt_data_free(d1); vt_data_free(d2); vt_model_free(m1); vt_model_free(m2);
+        L.calls = 0;
+    }
+}
+
+static void test_version(void **s) {
+    (void)s;
+    char v[32];
+    snprintf(v, sizeof v, "%d.%d.%d", VTDYN_VERSION_MAJOR, VTDYN_VERSION_MINOR, VTDYN_VERSION_PATCH);
+    assert_string_equal(vt_version(), v);
+}
+
+int main(void) {
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_callback_equals_constant_loads),
+        cmocka_unit_test(test_version),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
