@@ -25,6 +25,11 @@ find_package(OpenMP REQUIRED COMPONENTS C)
 find_library(LAPACKE_LIB lapacke REQUIRED)
 find_library(OPENBLAS_LIB openblas REQUIRED)
 find_library(MATH_LIB m)
+set(VTDYN_SUNDIALS_LIBS)
+foreach(l sundials_arkode sundials_cvode sundials_nvecserial sundials_sunmatrixdense sundials_sunlinsoldense)
+  find_library(VT_${l} ${l} REQUIRED)
+  list(APPEND VTDYN_SUNDIALS_LIBS ${VT_${l}})
+endforeach()
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter -Wno-format-truncation)
 if(VTDYN_NATIVE)
@@ -38,7 +43,7 @@ endif()
 include(GNUInstallDirs)
 set(VTDYN_SOURCES
   src/error.c src/joints.c src/builder.c src/topology.c src/passes.c src/data.c
-  src/reference.c src/loops.c src/parallel.c src/io/scene.c src/io/urdf.c src/generate.c)
+  src/reference.c src/loops.c src/integrate.c src/parallel.c src/io/scene.c src/io/urdf.c src/generate.c)
 
 add_library(vtdyn_obj OBJECT ${VTDYN_SOURCES})
 target_include_directories(vtdyn_obj PUBLIC
@@ -52,7 +57,7 @@ add_library(vtdyn_static STATIC $<TARGET_OBJECTS:vtdyn_obj>)
 foreach(t vtdyn vtdyn_static)
   target_include_directories(${t} PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
                                          $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
-  target_link_libraries(${t} PRIVATE PkgConfig::CJSON PkgConfig::HWLOC PkgConfig::LIBXML2 OpenMP::OpenMP_C ${LAPACKE_LIB} ${OPENBLAS_LIB} ${MATH_LIB})
+  target_link_libraries(${t} PRIVATE PkgConfig::CJSON PkgConfig::HWLOC PkgConfig::LIBXML2 OpenMP::OpenMP_C ${VTDYN_SUNDIALS_LIBS} ${LAPACKE_LIB} ${OPENBLAS_LIB} ${MATH_LIB})
 endforeach()
 set_target_properties(vtdyn PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR}
                       C_VISIBILITY_PRESET hidden)
@@ -60,9 +65,9 @@ set_target_properties(vtdyn_static PROPERTIES OUTPUT_NAME vtdyn)
 set_target_properties(vtdyn PROPERTIES EXPORT_NAME vtdyn)
 
 add_executable(vtdyn_cli src/cli/main.c src/cli/cli_info.c src/cli/cli_accel.c src/cli/cli_bench.c
-               src/cli/cli_generate.c src/cli/cli_util.c src/cli/cli_demo.c)
+               src/cli/cli_generate.c src/cli/cli_util.c src/cli/cli_demo.c src/cli/cli_simulate.c)
 set_target_properties(vtdyn_cli PROPERTIES OUTPUT_NAME vtdyn)
-target_link_libraries(vtdyn_cli PRIVATE vtdyn_static PkgConfig::CJSON PkgConfig::HWLOC PkgConfig::LIBXML2 OpenMP::OpenMP_C ${LAPACKE_LIB} ${OPENBLAS_LIB} ${MATH_LIB})
+target_link_libraries(vtdyn_cli PRIVATE vtdyn_static PkgConfig::CJSON PkgConfig::HWLOC PkgConfig::LIBXML2 OpenMP::OpenMP_C ${VTDYN_SUNDIALS_LIBS} ${LAPACKE_LIB} ${OPENBLAS_LIB} ${MATH_LIB})
 
 include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)

@@ -152,3 +152,26 @@ int vt_builder_add_loop(vt_builder *b, const char *name, const char *type, const
     l.length = length;
     return vt__builder_add_loop(b, &l, err);
 }
+
+int vt_builder_sim_options(const vt_builder *b, vt_sim_options *o, double *t_end, int *output_every) {
+    const vt_sim_desc *s = &b->sim;
+    memset(o, 0, sizeof *o);
+    o->method = VT_INT_RK4;
+    o->dt = 1e-3;
+    o->rtol = 1e-8;
+    o->atol = 1e-10;
+    *t_end = 1;
+    *output_every = 1;
+    if (!s->present) return 0;
+    int m = vt_integrator_from_name(s->integrator);
+    if (m >= 0) o->method = (vt_integrator)m;
+    o->dt = s->dt;
+    o->rtol = s->rtol;
+    o->atol = s->atol;
+    o->stabilization = !strcmp(s->stab_method, "baumgarte") ? 1 : !strcmp(s->stab_method, "projection") ? 2 : 0;
+    o->alpha = s->alpha;
+    o->beta = s->beta;
+    *t_end = s->t_end;
+    *output_every = s->output_every;
+    return 1;
+}

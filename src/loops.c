@@ -244,6 +244,16 @@ vt_status vt__loops_solve(const vt_model *m, vt_data *d, vt_error *err) {
                 const double *C = (e ? CB : CA) + 6 * i, *w = d->wacc + 6 * k;
                 for (int c = 0; c < 6; c++) s -= C[c] * w[c];
             }
+            if (d->baum_alpha != 0 || d->baum_beta != 0) { /* phi_ddot + 2 alpha phi_dot + beta^2 phi = 0 */
+                double pd = 0;
+                for (int e = 0; e < 2; e++) {
+                    int k = L->body[e];
+                    if (k < 0) continue;
+                    const double *C = (e ? CB : CA) + 6 * i, *v = d->vel + 6 * k;
+                    for (int c = 0; c < 6; c++) pd += C[c] * v[c];
+                }
+                s -= 2 * d->baum_alpha * pd + d->baum_beta * d->baum_beta * d->phi[L->row + i];
+            }
             d->dvec[L->row + i] = s;
         }
         for (int e = 0; e < 2; e++) {

@@ -4,6 +4,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 static void test_deterministic_and_loadable(void **s) {
     (void)s;
@@ -36,16 +37,17 @@ static void test_deterministic_and_loadable(void **s) {
 /* the command line prints the library's bytes */
 static void test_cli_bytes(void **s) {
     (void)s;
-    char cmd[512];
-    snprintf(cmd, sizeof cmd, "%s generate random --n 20 --joint mixed --free-base --seed 9 > /tmp/vt_gen_a.json", VTDYN_CLI);
+    char cmd[512], path[64];
+    snprintf(path, sizeof path, "/tmp/vt_gen_%d.json", (int)getpid()); /* ctest runs copies at once */
+    snprintf(cmd, sizeof cmd, "%s generate random --n 20 --joint mixed --free-base --seed 9 > %s", VTDYN_CLI, path);
     assert_int_equal(system(cmd), 0);
-    char *a = slurp("/tmp/vt_gen_a.json");
+    char *a = slurp(path);
     vt_generate_options o = {.kind = "random", .n = 20, .joint = "mixed", .free_base = 1, .seed = 9};
     vt_error err;
     char *b = vt_generate(&o, &err);
     assert_string_equal(a, b);
     free(a); free(b);
-    remove("/tmp/vt_gen_a.json");
+    remove(path);
 }
 
 /* rods of 1 kg and 0.1 m, children at the tip, axes y, z, y, ...; v_k = 0.2 cos(k+1), q_k = 0.1 sin(k+1) */

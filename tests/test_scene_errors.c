@@ -129,28 +129,33 @@ static void test_bad_usage(void **s) {
     assert_int_equal(run_cli("generate spiral --n 3", out, sizeof out, err, sizeof err), 2);
     assert_int_equal(run_cli("generate chain", out, sizeof out, err, sizeof err), 2);
     /* a state of the wrong size */
-    FILE *f = fopen("/tmp/vt_state_bad.json", "w");
+    char sp[64];
+    snprintf(sp, sizeof sp, "/tmp/vt_state_bad_%d.json", (int)getpid());
+    FILE *f = fopen(sp, "w");
     fputs("{\"q\": [1, 2]}", f);
     fclose(f);
-    snprintf(args, sizeof args, "accel %s/data/reference/tree-free-base-n20.json --state /tmp/vt_state_bad.json", VTDYN_SHARED_DIR);
+    snprintf(args, sizeof args, "accel %s/data/reference/tree-free-base-n20.json --state %s", VTDYN_SHARED_DIR, sp);
     assert_int_equal(run_cli(args, out, sizeof out, err, sizeof err), 2);
     assert_non_null(strstr(err, "q: expected"));
     assert_string_equal(out, "");
-    remove("/tmp/vt_state_bad.json");
+    remove(sp);
 }
 
 /* a joint that moves no inertia: exit 1 naming the joint, nothing printed as a result */
 static void test_massless_leaf(void **s) {
     (void)s;
     char out[4096], err[4096];
-    FILE *f = fopen("/tmp/vt_massless.json", "w");
+    char mp[64], cmd[128];
+    snprintf(mp, sizeof mp, "/tmp/vt_massless_%d.json", (int)getpid());
+    FILE *f = fopen(mp, "w");
     fputs("{\"bodies\": [" BODY("") ", {\"name\": \"leaf\", \"mass\": 0, \"inertia\": [0, 0, 0, 0, 0, 0], "
           "\"joint\": {\"type\": \"revolute\", \"parent\": \"a\", \"origin\": {\"xyz\": [1, 0, 0]}}}]}", f);
     fclose(f);
-    assert_int_equal(run_cli("accel /tmp/vt_massless.json", out, sizeof out, err, sizeof err), 1);
+    snprintf(cmd, sizeof cmd, "accel %s", mp);
+    assert_int_equal(run_cli(cmd, out, sizeof out, err, sizeof err), 1);
     assert_non_null(strstr(err, "joint 'leaf'"));
     assert_string_equal(out, "");
-    remove("/tmp/vt_massless.json");
+    remove(mp);
 }
 
 int main(void) {

@@ -220,6 +220,38 @@ typedef void (*vt_force_callback)(const vt_model *m, vt_data *d, void *user);
 VT_API void vt_data_set_force_callback(vt_data *d, vt_force_callback cb, void *user);
 VT_API void vt_data_add_body_force(vt_data *d, int body, const double force[3], const double torque[3]);
 VT_API void vt_data_add_joint_force(vt_data *d, int k, double tau);
+/* Baumgarte stabilisation of the loops for integration: phi_ddot + 2 alpha phi_dot + beta^2 phi = 0
+ * instead of phi_ddot = 0 (0, 0: exact accelerations, the default, what accel reports). */
+VT_API void vt_data_set_baumgarte(vt_data *d, double alpha, double beta);
+
+/* ---- simulation (integrate.c) --------------------------------------------------------------- */
+typedef enum { VT_INT_EULER = 0, VT_INT_RK4, VT_INT_DOPRI5, VT_INT_BDF } vt_integrator;
+/* "euler" (semi-implicit), "rk4" (fixed step), "dopri5" (adaptive Dormand-Prince 5(4), ARKODE),
+ * "implicit" or "bdf" (variable-order BDF with a dense Newton solver, CVODE); -1 if unknown */
+VT_API int vt_integrator_from_name(const char *name);
+typedef struct {
+    vt_integrator method;
+    double dt;          /* the step (euler, rk4) or the first step (adaptive) */
+    double rtol, atol;  /* adaptive methods */
+    int stabilization;  /* 0 none, 1 Baumgarte */
+    double alpha, beta;
+} vt_sim_options;
+typedef struct vt_sim vt_sim;
+/* Integrates the data's state (q, v) from t = 0; the data keeps the state at the last time reached.
+ * q_dot = G(q) v (vt_qdot), v_dot from vt_forward; quaternions are renormalised after each step. */
+VT_API vt_sim *vt_sim_create(const vt_model *m, vt_data *d, const vt_sim_options *o, vt_error *err);
+/* advance to time t; an error (with the time and the reason) when a step fails or the state diverges */
+VT_API vt_status vt_sim_advance(vt_sim *s, double t, vt_error *err);
+VT_API double vt_sim_time(const vt_sim *s);
+VT_API long vt_sim_steps(const vt_sim *s);
+VT_API long vt_sim_evaluations(const vt_sim *s);
+/* work done so far by applied forces minus the energy the dampers took (for the energy balance) */
+VT_API double vt_sim_work(const vt_sim *s);
+VT_API void vt_sim_free(vt_sim *s);
+/* the scene's `simulate` section (scene.md), defaults where absent: rk4, dt 1e-3, t_end 1,
+ * rtol 1e-8, atol 1e-10, no stabilization, every step written. Returns 1 when the scene has one. */
+VT_API int vt_builder_sim_options(const vt_builder *b, vt_sim_options *o, double *t_end, int *output_every);
+
 /* after vt_forward: relative accelerations v'_dot (nv, layout order) */
 VT_API const double *vt_data_qdd(const vt_data *d);
 /* after vt_forward: d/dt v_i of body `body` (scene index): 6 numbers (6 + modes for modal bodies) */

@@ -63,7 +63,7 @@ int cli_common_option(cli_common *c, int argc, char **argv, int *i) {
     return 0;
 }
 
-int cli_load_model(const cli_common *c, vt_model **out) {
+int cli_load_model(cli_common *c, vt_model **out) {
     vt_error err;
     vt_builder *b = NULL;
     *out = NULL;
@@ -84,6 +84,7 @@ int cli_load_model(const cli_common *c, vt_model **out) {
             p = e + 1;
         }
     }
+    vt_builder_sim_options(b, &c->sim, &c->t_end, &c->output_every);
     if (c->effect_on) vt_builder_set_effect(b, c->effect_on, 1);
     if (c->effect_off) vt_builder_set_effect(b, c->effect_off, 0);
     vt_model *m = vt_compile(b, &err);

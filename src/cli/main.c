@@ -15,6 +15,8 @@ static void usage(FILE *f) {
             "  info SCENE [--json]                        topology, joints, effects\n"
             "  accel SCENE [--state FILE] [--reference]   forward dynamics as JSON\n"
             "  bench SCENE [--calls N] [--min-time S] [--reference]\n"
+            "  simulate SCENE [-o FILE] [--t-end T] [--dt H] [--integrator euler|rk4|dopri5|implicit]\n"
+            "           [--rtol R] [--atol A] [--stabilization none|baumgarte] [--progress|--quiet]\n"
             "  generate KIND --n N [--joint J] [--free-base] [--seed S] [--loops K] [--flex M]\n"
             "  demo [--n N]                               a built-in 1000-body random tree: summary and timing\n"
             "common options: --threads N, --effect NAME=on|off, --help, --version\n");
@@ -39,6 +41,7 @@ int main(int argc, char **argv) {
     if (!strcmp(c, "bench")) return cmd_bench(argc - 1, argv + 1);
     if (!strcmp(c, "generate")) return cmd_generate(argc - 1, argv + 1);
     if (!strcmp(c, "demo")) return cmd_demo(argc - 1, argv + 1);
+    if (!strcmp(c, "simulate")) return cmd_simulate(argc - 1, argv + 1);
     fprintf(stderr, "vtdyn: unknown command '%s'\n", c);
     usage(stderr);
     return EXIT_USAGE;

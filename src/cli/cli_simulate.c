@@ -1,0 +1,137 @@
+/* vtdyn simulate SCENE: integrate from the scene's state, CSV out (cli.md). */
+#include "cli.h"
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+static int num_arg(const char *opt, const char *s, double *out) {
+    char *end;
+    double v = strtod(s, &end);
+    if (!*s || *end || !isfinite(v) || !(v > 0)) {
+        fprintf(stderr, "vtdyn simulate: %s: expected a number > 0, got '%s'\n", opt, s);
+        return -1;
+    }
+    *out = v;
+    return 0;
+}
+
+int cmd_simulate(int argc, char **argv) {
+    cli_common c = {0};
+    const char *out = NULL, *integ = NULL, *stab = NULL;
+    double t_end = -1, dt = -1, rtol = -1, atol = -1;
+    int progress = -1;
+    for (int i = 1; i < argc; i++) {
+        int r = cli_common_option(&c, argc, argv, &i);
+        if (r < 0) return EXIT_USAGE;
+        if (r) continue;
+        const char *a = argv[i];
+        int has = i + 1 < argc;
+        if ((!strcmp(a, "-o") || !strcmp(a, "--output")) && has) out = argv[++i];
+        else if (!strcmp(a, "--t-end") && has) { if (num_arg(a, argv[++i], &t_end)) return EXIT_USAGE; }
+        else if (!strcmp(a, "--dt") && has) { if (num_arg(a, argv[++i], &dt)) return EXIT_USAGE; }
+        else if (!strcmp(a, "--rtol") && has) { if (num_arg(a, argv[++i], &rtol)) return EXIT_USAGE; }
+        else if (!strcmp(a, "--atol") && has) { if (num_arg(a, argv[++i], &atol)) return EXIT_USAGE; }
+        else if (!strcmp(a, "--integrator") && has) integ = argv[++i];
+        else if (!strcmp(a, "--stabilization") && has) stab = argv[++i];
+        else if (!strcmp(a, "--progress")) progress = 1;
+        else if (!strcmp(a, "--quiet")) progress = 0;
+        else if (!strcmp(a, "--help")) {
+            printf("usage: vtdyn simulate SCENE [-o FILE] [--t-end T] [--dt H] [--integrator euler|rk4|dopri5|implicit] "
+                   "[--rtol R] [--atol A] [--stabilization none|baumgarte|projection] [--progress|--quiet]\n");
+            return 0;
+        } else if (a[0] != '-' && !c.scene) c.scene = a;
+        else { fprintf(stderr, "vtdyn simulate: unknown option '%s'\n", a); return EXIT_USAGE; }
+    }
+    vt_model *m;
+    int rc = cli_load_model(&c, &m);
+    if (rc) return rc;
+    vt_sim_options o = c.sim;
+    if (t_end > 0) c.t_end = t_end;
+    if (dt > 0) o.dt = dt;
+    if (rtol > 0) o.rtol = rtol;
+    if (atol > 0) o.atol = atol;
+    if (integ) {
+        int k = vt_integrator_from_name(integ);
+        if (k < 0) {
+            fprintf(stderr, "vtdyn simulate: --integrator: unknown '%s' (euler, rk4, dopri5, implicit)\n", integ);
+            vt_model_free(m);
+            return EXIT_USAGE;
+        }
+        o.method = (vt_integrator)k;
+    }
+    if (stab) {
+        if (!strcmp(stab, "none")) o.stabilization = 0;
+        else if (!strcmp(stab, "baumgarte")) {
+            o.stabilization = 1;
+            if (o.alpha == 0 && o.beta == 0) o.alpha = o.beta = 10; /* the scene's, else 10 and 10 */
+        } else if (!strcmp(stab, "projection")) o.stabilization = 2;
+        else {
+            fprintf(stderr, "vtdyn simulate: --stabilization: unknown '%s' (none, baumgarte, projection)\n", stab);
+            vt_model_free(m);
+            return EXIT_USAGE;
+        }
+    }
+    if (o.stabilization == 2) {
+        fprintf(stderr, "vtdyn simulate: projection stabilization is not implemented in this version (use baumgarte)\n");
+        vt_model_free(m);
+        return EXIT_USAGE;
+    }
+    FILE *f = out ? fopen(out, "w") : stdout;
+    if (!f) { fprintf(stderr, "vtdyn simulate: %s: cannot write\n", out); vt_model_free(m); return EXIT_USAGE; }
+    vt_data *d = vt_data_create(m);
+    vt_data_set_threads(d, c.threads ? c.threads : vt_model_default_threads(m));
+    vt_error err;
+    vt_sim *s = vt_sim_create(m, d, &o, &err);
+    if (!s) { fprintf(stderr, "vtdyn: %s\n", err.msg); vt_data_free(d); vt_model_free(m); if (out) fclose(f); return EXIT_USAGE; }
+    int nq = vt_model_nq(m), nv = vt_model_nv(m), nr = vt_model_loop_rows(m);
+    double *phi = malloc(sizeof(double) * (size_t)(nr + 1));
+    fprintf(f, "t");
+    for (int k = 0; k < nq; k++) fprintf(f, ",q%d", k);
+    for (int k = 0; k < nv; k++) fprintf(f, ",v%d", k);
+    fprintf(f, ",energy,energy_drift,constraint_error\n");
+    double ke, pe;
+    vt_energy(m, d, &ke, &pe);
+    const double e0 = ke + pe, scale = fmax(1, fabs(e0));
+    double h_out = o.dt * c.output_every, drift = 0;
+    if (o.method == VT_INT_DOPRI5 || o.method == VT_INT_BDF) h_out = fmax(h_out, 1e-12);
+    long nout = (long)ceil(c.t_end / h_out - 1e-9);
+    if (progress < 0) progress = isatty(2);
+    double wall0 = cli_now();
+    for (long i = 0; i <= nout; i++) {
+        double t = i == nout ? c.t_end : i * h_out;
+        if (i > 0 && vt_sim_advance(s, t, &err) != VT_OK) {
+            if (progress) fprintf(stderr, "\n");
+            fprintf(stderr, "vtdyn: %s: %s\n", c.scene, err.msg);
+            free(phi); vt_sim_free(s); vt_data_free(d); vt_model_free(m);
+            if (out) fclose(f);
+            return EXIT_COMPUTE;
+        }
+        vt_energy(m, d, &ke, &pe);
+        double cerr = 0;
+        if (nr) {
+            vt_loop_rates(m, d, phi, NULL);
+            for (int k = 0; k < nr; k++) cerr = fmax(cerr, fabs(phi[k]));
+        }
+        drift = (ke + pe - e0 - vt_sim_work(s)) / scale;
+        fprintf(f, "%.17g", vt_sim_time(s));
+        for (int k = 0; k < nq; k++) fprintf(f, ",%.17g", vt_data_q(d)[k]);
+        for (int k = 0; k < nv; k++) fprintf(f, ",%.17g", vt_data_v(d)[k]);
+        fprintf(f, ",%.17g,%.17g,%.17g\n", ke + pe, drift, cerr);
+        if (progress && (i % 64 == 0 || i == nout)) {
+            int w = (int)(40.0 * (double)i / (double)(nout ? nout : 1));
+            fprintf(stderr, "\r[%-40.*s] t = %.4g / %.4g", w, "========================================", vt_sim_time(s), c.t_end);
+        }
+    }
+    if (progress) fprintf(stderr, "\n");
+    fprintf(stderr, "simulate: %ld steps, %ld evaluations, %.3f s wall, final drift %.3g\n", vt_sim_steps(s),
+            vt_sim_evaluations(s), cli_now() - wall0, drift);
+    free(phi);
+    vt_sim_free(s);
+    vt_data_free(d);
+    vt_model_free(m);
+    int bad = fflush(f) != 0 || ferror(f);
+    if (out && fclose(f) != 0) bad = 1;
+    if (bad) { fprintf(stderr, "vtdyn simulate: cannot write the output\n"); return EXIT_COMPUTE; }
+    return 0;
+}

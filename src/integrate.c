@@ -1,0 +1,247 @@
+/* Integrators: (q, v, t) => (q, v, t + T). The right-hand side is y = [q; v; W] with
+ * q_dot = G(q) v, v_dot = vt_forward's qdd and W_dot the power of the applied forces minus the
+ * dampers' (so that E - E0 - W is the energy drift). Semi-implicit Euler and RK4 are our own;
+ * Dormand-Prince 5(4) is SUNDIALS' ARKODE (ERKStep) and the implicit method CVODE's BDF with a
+ * dense Newton solver. */
+#include "internal.h"
+#include <arkode/arkode_erkstep.h>
+#include <cvode/cvode.h>
+#include <math.h>
+#include <nvector/nvector_serial.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sunlinsol/sunlinsol_dense.h>
+#include <sunmatrix/sunmatrix_dense.h>
+
+struct vt_sim {
+    const vt_model *m;
+    vt_data *d;
+    vt_sim_options o;
+    double t, W;
+    long steps, evals;
+    int ny;
+    double *y, *k1, *k2, *k3, *k4, *tmp;
+    vt_error last;   /* the dynamics' error inside a SUNDIALS right-hand side */
+    int failed;
+    SUNContext ctx;
+    N_Vector nv;
+    void *mem;
+    SUNMatrix A;
+    SUNLinearSolver LS;
+};
+
+int vt_integrator_from_name(const char *n) {
+    if (!n) return -1;
+    if (!strcmp(n, "euler")) return VT_INT_EULER;
+    if (!strcmp(n, "rk4")) return VT_INT_RK4;
+    if (!strcmp(n, "dopri5")) return VT_INT_DOPRI5;
+    if (!strcmp(n, "implicit") || !strcmp(n, "bdf")) return VT_INT_BDF;
+    return -1;
+}
+
+static void normalise_quaternions(const vt_model *m, double *q) {
+    for (int i = 0; i < m->n; i++) {
+        const vt_layout *L = &m->layout[i];
+        if (L->type != VT_JOINT_SPHERICAL && L->type != VT_JOINT_FREE) continue;
+        double *qt = q + L->q_offset + (L->type == VT_JOINT_FREE ? 3 : 0);
+        double s = sqrt(qt[0] * qt[0] + qt[1] * qt[1] + qt[2] * qt[2] + qt[3] * qt[3]);
+        if (s > 0)
+            for (int k = 0; k < 4; k++) qt[k] /= s;
+    }
+}
+
+/* the power of the non-conservative forces: applied joint forces and body loads minus dampers */
+static double power(const vt_model *m, vt_data *d) {
+    double P = 0;
+    if (m->plan & VT_EFFECT_APPLIED) {
+        for (int k = 0; k < m->nv; k++) P += d->tau[k] * d->v[k];
+        for (int a = 0; a < m->napplied; a++) { /* F . v_com + T . omega, in body axes */
+            const vt_applied *A = &m->applied[a];
+            const double *E = d->Ew + 9 * A->body, *v = d->vel + 6 * A->body, *c = m->com + 3 * A->body;
+            double F[3], T[3], t[3];
+            m3t_mulv(E, A->force, F);
+            m3t_mulv(E, A->torque, T);
+            v3_cross(v + 3, c, t);
+            P += F[0] * (v[0] + t[0]) + F[1] * (v[1] + t[1]) + F[2] * (v[2] + t[2]) + v3_dot(T, v + 3);
+        }
+    }
+    if (m->plan & VT_EFFECT_SPRINGS)
+        for (int s = 0; s < m->nsprings; s++) P -= m->springs[s].d * d->v[m->springs[s].v] * d->v[m->springs[s].v];
+    return P;
+}
+
+/* ydot = f(y); 0 or an error */
+static vt_status rhs(vt_sim *s, const double *y, double *yd, vt_error *err) {
+    const vt_model *m = s->m;
+    vt_data *d = s->d;
+    memcpy(d->q, y, sizeof(double) * (size_t)m->nq);
+    memcpy(d->v, y + m->nq, sizeof(double) * (size_t)m->nv);
+    vt_status st = vt_forward(m, d, err);
+    s->evals++;
+    if (st != VT_OK) return st;
+    vt_qdot(m, d->q, d->v, yd);
+    memcpy(yd + m->nq, d->qdd, sizeof(double) * (size_t)m->nv);
+    if (!(m->plan & VT_EFFECT_VELOCITY) || m->napplied) vt_kinematics(m, d); /* velocities for the power */
+    yd[m->nq + m->nv] = power(m, d);
+    return VT_OK;
+}
+
+static int sun_rhs(sunrealtype t, N_Vector y, N_Vector yd, void *user) {
+    (void)t;
+    vt_sim *s = user;
+    if (rhs(s, N_VGetArrayPointer(y), N_VGetArrayPointer(yd), &s->last) != VT_OK) {
+        s->failed = 1;
+        return -1; /* unrecoverable */
+    }
+    return 0;
+}
+
+void vt_sim_free(vt_sim *s) {
+    if (!s) return;
+    if (s->mem) {
+        if (s->o.method == VT_INT_DOPRI5) ERKStepFree(&s->mem);
+        else CVodeFree(&s->mem);
+    }
+    if (s->LS) SUNLinSolFree(s->LS);
+    if (s->A) SUNMatDestroy(s->A);
+    if (s->nv) N_VDestroy(s->nv);
+    if (s->ctx) SUNContext_Free(&s->ctx);
+    free(s->y); free(s->k1); free(s->k2); free(s->k3); free(s->k4); free(s->tmp);
+    free(s);
+}
+
+vt_sim *vt_sim_create(const vt_model *m, vt_data *d, const vt_sim_options *o, vt_error *err) {
+    if (!(o->dt > 0) && (o->method == VT_INT_EULER || o->method == VT_INT_RK4)) {
+        vt__fail(err, VT_E_INPUT, "simulate: dt must be > 0");
+        return NULL;
+    }
+    vt_sim *s = calloc(1, sizeof *s);
+    if (!s) { vt__fail(err, VT_E_NOMEM, "out of memory"); return NULL; }
+    s->m = m;
+    s->d = d;
+    s->o = *o;
+    s->ny = m->nq + m->nv + 1;
+    size_t n = (size_t)s->ny;
+    s->y = calloc(n, sizeof(double)); s->k1 = calloc(n, sizeof(double)); s->k2 = calloc(n, sizeof(double));
+    s->k3 = calloc(n, sizeof(double)); s->k4 = calloc(n, sizeof(double)); s->tmp = calloc(n, sizeof(double));
+    if (!s->y || !s->k1 || !s->k2 || !s->k3 || !s->k4 || !s->tmp) { vt_sim_free(s); vt__fail(err, VT_E_NOMEM, "out of memory"); return NULL; }
+    vt_data_set_baumgarte(d, o->stabilization == 1 ? o->alpha : 0, o->stabilization == 1 ? o->beta : 0);
+    memcpy(s->y, d->q, sizeof(double) * (size_t)m->nq);
+    memcpy(s->y + m->nq, d->v, sizeof(double) * (size_t)m->nv);
+    if (o->method == VT_INT_DOPRI5 || o->method == VT_INT_BDF) {
+        if (SUNContext_Create(NULL, &s->ctx) != 0 || !(s->nv = N_VNew_Serial(s->ny, s->ctx))) {
+            vt_sim_free(s);
+            vt__fail(err, VT_E_NOMEM, "simulate: SUNDIALS could not start");
+            return NULL;
+        }
+        memcpy(N_VGetArrayPointer(s->nv), s->y, sizeof(double) * n);
+        int flag;
+        if (o->method == VT_INT_DOPRI5) {
+            s->mem = ERKStepCreate(sun_rhs, 0.0, s->nv, s->ctx);
+            flag = s->mem ? ERKStepSetTableNum(s->mem, ARKODE_DORMAND_PRINCE_7_4_5) : -1;
+            if (!flag) flag = ERKStepSStolerances(s->mem, o->rtol, o->atol);
+            if (!flag) flag = ERKStepSetUserData(s->mem, s);
+            if (!flag) flag = ERKStepSetMaxNumSteps(s->mem, 100000000L);
+            if (!flag && o->dt > 0) flag = ERKStepSetInitStep(s->mem, o->dt);
+        } else {
+            s->mem = CVodeCreate(CV_BDF, s->ctx);
+            flag = s->mem ? CVodeInit(s->mem, sun_rhs, 0.0, s->nv) : -1;
+            if (!flag) flag = CVodeSStolerances(s->mem, o->rtol, o->atol);
+            if (!flag) flag = CVodeSetUserData(s->mem, s);
+            if (!flag) flag = CVodeSetMaxNumSteps(s->mem, 100000000L);
+            if (!flag && o->dt > 0) flag = CVodeSetInitStep(s->mem, o->dt);
+            if (!flag) {
+                s->A = SUNDenseMatrix(s->ny, s->ny, s->ctx);
+                s->LS = s->A ? SUNLinSol_Dense(s->nv, s->A, s->ctx) : NULL;
+                flag = s->LS ? CVodeSetLinearSolver(s->mem, s->LS, s->A) : -1;
+            }
+        }
+        if (flag) {
+            vt_sim_free(s);
+            vt__fail(err, VT_E_INPUT, "simulate: the integrator could not be set up (SUNDIALS flag %d)", flag);
+            return NULL;
+        }
+    }
+    return s;
+}
+
+static vt_status diverged(vt_sim *s, vt_error *err) {
+    for (int k = 0; k < s->m->nq + s->m->nv; k++)
+        if (!isfinite(s->y[k]))
+            return vt__fail(err, VT_E_NUMERIC, "simulate: the integration diverged at t = %.9g (a non-finite state)", s->t);
+    return VT_OK;
+}
+
+vt_status vt_sim_advance(vt_sim *s, double t_out, vt_error *err) {
+    const vt_model *m = s->m;
+    const int ny = s->ny, nq = m->nq, nv = m->nv;
+    vt_status st = VT_OK;
+    char msg[900];
+    if (s->o.method == VT_INT_EULER || s->o.method == VT_INT_RK4) {
+        /* whole steps counted as integers (summing h drifts and leaves slivers), then a partial one */
+        long target = (long)floor(t_out / s->o.dt + 1e-9);
+        while (s->steps < target || s->t < t_out - 1e-9 * s->o.dt) {
+            double h = s->steps < target ? s->o.dt : t_out - s->t;
+            if (s->o.method == VT_INT_EULER) { /* v_{n+1} = v_n + h a(q_n, v_n); q_{n+1} = q_n (+) h v_{n+1} */
+                if ((st = rhs(s, s->y, s->k1, err)) != VT_OK) break;
+                for (int k = 0; k < nv; k++) s->y[nq + k] += h * s->k1[nq + k];
+                vt_integrate_q(m, s->y, s->y + nq, h);
+                s->W += h * s->k1[nq + nv];
+            } else {
+                double *k[4] = {s->k1, s->k2, s->k3, s->k4};
+                const double c[4] = {0, 0.5, 0.5, 1};
+                for (int i = 0; i < 4 && st == VT_OK; i++) {
+                    for (int j = 0; j < ny; j++) s->tmp[j] = s->y[j] + (i ? c[i] * h * k[i - 1][j] : 0);
+                    st = rhs(s, s->tmp, k[i], err);
+                }
+                if (st != VT_OK) break;
+                for (int j = 0; j < ny; j++) s->y[j] += h / 6 * (k[0][j] + 2 * k[1][j] + 2 * k[2][j] + k[3][j]);
+                s->W = s->y[nq + nv];
+                normalise_quaternions(m, s->y);
+            }
+            s->steps++;
+            s->t = s->steps <= target ? (double)s->steps * s->o.dt : t_out;
+            if ((st = diverged(s, err)) != VT_OK) break;
+        }
+        if (st != VT_OK && st != VT_E_NUMERIC) {
+            snprintf(msg, sizeof msg, "%s", err ? err->msg : "");
+            st = vt__fail(err, st, "simulate: the step at t = %.9g failed: %s", s->t, msg);
+        }
+    } else {
+        double tr = s->t;
+        int flag;
+        if (s->o.method == VT_INT_DOPRI5) {
+            flag = ERKStepEvolve(s->mem, t_out, s->nv, &tr, ARK_NORMAL);
+            long ns = 0;
+            ERKStepGetNumSteps(s->mem, &ns);
+            s->steps = ns;
+        } else {
+            flag = CVode(s->mem, t_out, s->nv, &tr, CV_NORMAL);
+            long ns = 0;
+            CVodeGetNumSteps(s->mem, &ns);
+            s->steps = ns;
+        }
+        memcpy(s->y, N_VGetArrayPointer(s->nv), sizeof(double) * (size_t)ny);
+        s->W = s->y[nq + nv];
+        if (flag < 0) {
+            s->t = tr;
+            if (s->failed) st = vt__fail(err, s->last.code, "simulate: the step at t = %.9g failed: %s", tr, s->last.msg);
+            else st = vt__fail(err, VT_E_NUMERIC, "simulate: the integrator failed at t = %.9g (SUNDIALS flag %d: %s)", tr, flag,
+                               flag == -3 || flag == -4 ? "the error test or the corrector failed repeatedly: stiff or diverging" : "see SUNDIALS");
+        } else {
+            s->t = tr;
+            st = diverged(s, err);
+        }
+    }
+    /* the data holds the state at s->t */
+    memcpy(s->d->q, s->y, sizeof(double) * (size_t)nq);
+    normalise_quaternions(m, s->d->q);
+    memcpy(s->d->v, s->y + nq, sizeof(double) * (size_t)nv);
+    return st;
+}
+
+double vt_sim_time(const vt_sim *s) { return s->t; }
+long vt_sim_steps(const vt_sim *s) { return s->steps; }
+long vt_sim_evaluations(const vt_sim *s) { return s->evals; }
+double vt_sim_work(const vt_sim *s) { return s->W; }

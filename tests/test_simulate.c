@@ -1,0 +1,253 @@
+/* Integrators: measured orders of convergence, Dormand-Prince against its tolerance, energy
+ * conservation and bounded drift, loop stabilization, and the spinning body through its
+ * intermediate-axis flip. */
+#include "testutil.h"
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+static vt_model *chain(int n, const char *joint, int free_base) {
+    vt_generate_options o = {.kind = "chain", .n = n, .joint = joint, .free_base = free_base};
+    vt_error err;
+    char *t = vt_generate(&o, &err);
+    vt_builder *b;
+    assert_int_equal(vt_scene_parse(t, strlen(t), "chain", &b, &err), VT_OK);
+    free(t);
+    vt_model *m = compile_ok(b);
+    vt_builder_free(b);
+    return m;
+}
+
+/* the state at t_end from the initial state: q and v concatenated into out */
+static void run(vt_model *m, vt_integrator method, double dt, double rtol, double t_end, double *out, long *evals) {
+    vt_data *d = vt_data_create(m);
+    vt_data_set_threads(d, 1);
+    vt_data_q(d)[0] += M_PI / 2; /* hanging down, swinging (see test_energy) */
+    vt_sim_options o = {.method = method, .dt = dt, .rtol = rtol, .atol = rtol * 1e-3};
+    vt_error err;
+    vt_sim *s = vt_sim_create(m, d, &o, &err);
+    assert_non_null(s);
+    if (vt_sim_advance(s, t_end, &err) != VT_OK) fail_msg("%s", err.msg);
+    int nq = vt_model_nq(m), nv = vt_model_nv(m);
+    memcpy(out, vt_data_q(d), sizeof(double) * (size_t)nq);
+    memcpy(out + nq, vt_data_v(d), sizeof(double) * (size_t)nv);
+    if (evals) *evals = vt_sim_evaluations(s);
+    vt_sim_free(s);
+    vt_data_free(d);
+}
+
+static double max_diff(const double *a, const double *b, int n) {
+    double e = 0;
+    for (int k = 0; k < n; k++) e = fmax(e, fabs(a[k] - b[k]));
+    return e;
+}
+
+static void test_orders(void **s) {
+    (void)s;
+    vt_model *m = chain(5, "revolute", 0);
+    int ny = vt_model_nq(m) + vt_model_nv(m);
+    double *ref = malloc(sizeof(double) * (size_t)ny), *y1 = malloc(sizeof(double) * (size_t)ny),
+           *y2 = malloc(sizeof(double) * (size_t)ny);
+    const double T = 0.5;
+    /* three steps h, h/2, h/4: the order from the ratio of successive differences (no reference
+     * solution's own error in the way) */
+    run(m, VT_INT_RK4, 2e-3, 0, T, y1, NULL);
+    run(m, VT_INT_RK4, 1e-3, 0, T, y2, NULL);
+    run(m, VT_INT_RK4, 5e-4, 0, T, ref, NULL);
+    double p4 = log2(max_diff(y1, y2, ny) / max_diff(y2, ref, ny));
+    run(m, VT_INT_DOPRI5, 1e-4, 1e-13, T, ref, NULL);
+    print_message("RK4 order %.3f\n", p4);
+    assert_true(p4 >= 3.8 && p4 <= 4.2);
+    /* semi-implicit Euler */
+    run(m, VT_INT_EULER, 2e-4, 0, T, y1, NULL);
+    run(m, VT_INT_EULER, 1e-4, 0, T, y2, NULL);
+    double p1 = log2(max_diff(y1, ref, ny) / max_diff(y2, ref, ny));
+    print_message("semi-implicit Euler order %.3f\n", p1);
+    assert_true(p1 >= 0.9 && p1 <= 1.1);
+    free(ref); free(y1); free(y2);
+    vt_model_free(m);
+}
+
+/* the 10-link pendulum chain, swinging for 2 s: global error <= 10 rtol (measured: 0.6-0.9 rtol at
+ * 1e-6, 1e-8, 1e-10; the same chain released horizontally, falling and whipping, gives 18-28 rtol:
+ * there the motion itself amplifies the local errors DOPRI controls) */
+static void test_dopri_meets_tolerance(void **s) {
+    (void)s;
+    vt_model *m = chain(10, "revolute", 0);
+    int ny = vt_model_nq(m) + vt_model_nv(m);
+    double *ref = malloc(sizeof(double) * (size_t)ny), *y = malloc(sizeof(double) * (size_t)ny);
+    run(m, VT_INT_RK4, 2e-5, 0, 2.0, ref, NULL); /* error ~1e-14 */
+    for (int k = 0; k < 3; k++) {
+        double rtol = k == 0 ? 1e-6 : k == 1 ? 1e-8 : 1e-10;
+        long ev;
+        run(m, VT_INT_DOPRI5, 1e-3, rtol, 2.0, y, &ev);
+        double scale = 1;
+        for (int i = 0; i < ny; i++) scale = fmax(scale, fabs(ref[i]));
+        double e = max_diff(y, ref, ny) / scale;
+        print_message("dopri5 rtol %.0e: global error %.2e (%ld evaluations)\n", rtol, e, ev);
+        assert_true(e <= 10 * rtol);
+    }
+    free(ref); free(y);
+    vt_model_free(m);
+}
+
+static double energy_of(vt_model *m, vt_data *d) {
+    double ke, pe;
+    vt_energy(m, d, &ke, &pe);
+    return ke + pe;
+}
+
+/* a conservative 20-body chain, 10 s, RK4 at dt = 1e-4: |drift| <= 1e-8. Semi-implicit Euler over
+ * 1e5 steps on a pendulum: no secular growth (max over the last tenth <= 2 x max over the first).
+ * (In (q, v) it is symplectic only for a constant mass matrix: on multibody chains its drift grows;
+ * a symplectic scheme in momenta is still to come.) */
+static void test_energy(void **s) {
+    (void)s;
+    for (int method = 0; method < 2; method++) {
+        vt_model *m = chain(method ? 20 : 1, "revolute", 0);
+        vt_data *d = vt_data_create(m);
+        vt_data_set_threads(d, 1);
+        /* hanging down (the generated chain lies along x and would fall, whipping its tip: there
+         * RK4 at 1e-4 drifts 2e-7 over 10 s, scaling as h^4 until 5e-5) */
+        vt_data_q(d)[0] += M_PI / 2;
+        double e0 = energy_of(m, d), scale = fmax(1, fabs(e0));
+        vt_sim_options o = {.method = method ? VT_INT_RK4 : VT_INT_EULER, .dt = 1e-4};
+        vt_error err;
+        vt_sim *sim = vt_sim_create(m, d, &o, &err);
+        double first = 0, last = 0, worst = 0;
+        for (int i = 1; i <= 100; i++) {
+            assert_int_equal(vt_sim_advance(sim, 0.1 * i, &err), VT_OK);
+            double dr = fabs(energy_of(m, d) - e0 - vt_sim_work(sim)) / scale;
+            worst = fmax(worst, dr);
+            if (i <= 10) first = fmax(first, dr);
+            if (i > 90) last = fmax(last, dr);
+        }
+        if (method) {
+            print_message("RK4, 10 s at 1e-4: max |drift| %.2e\n", worst);
+            assert_true(worst <= 1e-8);
+        } else {
+            print_message("semi-implicit Euler, 1e5 steps: max drift first tenth %.3g, last tenth %.3g\n", first, last);
+            assert_true(last <= 2 * first);
+        }
+        vt_sim_free(sim);
+        vt_data_free(d);
+        vt_model_free(m);
+    }
+}
+
+/* a four-bar under gravity, 10 s: Baumgarte keeps phi bounded, no stabilization lets it grow */
+static void test_loop_stabilization(void **s) {
+    (void)s;
+    double err_none = 0, err_baum = 0;
+    for (int stab = 0; stab < 2; stab++) {
+        vt_builder *b = vt_builder_create();
+        vt_error err;
+        const char *names[3] = {"crank", "coupler", "rocker"}, *parents[3] = {"world", "crank", "world"};
+        const double lens[3] = {0.4, 1.2, 0.8};
+        /* a closed configuration: crank at 90 degrees */
+        double A[2] = {0, 0.4}, D[2] = {1.0, 0}, dx = D[0] - A[0], dy = D[1] - A[1], dd = sqrt(dx * dx + dy * dy);
+        double l = (1.44 - 0.64 + dd * dd) / (2 * dd), h = sqrt(1.44 - l * l);
+        double B[2] = {A[0] + l * dx / dd - h * dy / dd, A[1] + l * dy / dd + h * dx / dd};
+        double q[3] = {M_PI / 2, atan2(B[1] - A[1], B[0] - A[0]) - M_PI / 2, atan2(B[1], B[0] - 1.0)};
+        for (int i = 0; i < 3; i++) {
+            vt_body_desc d;
+            vt_body_desc_init(&d);
+            d.name = names[i];
+            d.parent = parents[i];
+            d.mass = 1 + i;
+            d.com[0] = lens[i] / 2;
+            d.inertia[0] = 1e-3; d.inertia[1] = d.inertia[2] = d.mass * lens[i] * lens[i] / 12;
+            d.joint = VT_JOINT_REVOLUTE;
+            if (i == 1) d.origin_xyz[0] = 0.4;
+            if (i == 2) d.origin_xyz[0] = 1.0;
+            d.q[0] = q[i];
+            assert_true(vt_builder_add_body(b, &d, &err) >= 0);
+        }
+        double g3[3] = {0, -9.81, 0}, xa[3] = {1.2, 0, 0}, xb[3] = {0.8, 0, 0};
+        vt_builder_set_gravity(b, g3);
+        assert_true(vt_builder_add_loop(b, "close", "ball", "coupler", xa, NULL, "rocker", xb, NULL, 1, &err) >= 0);
+        vt_model *m = compile_ok(b);
+        vt_data *d = vt_data_create(m);
+        double phi[3];
+        vt_loop_rates(m, d, phi, NULL);
+        assert_true(fabs(phi[0]) + fabs(phi[1]) < 1e-12);
+        vt_sim_options o = {.method = VT_INT_RK4, .dt = 1e-3, .stabilization = stab, .alpha = 10, .beta = 10};
+        vt_sim *sim = vt_sim_create(m, d, &o, &err);
+        double worst = 0;
+        for (int i = 1; i <= 100; i++) {
+            assert_int_equal(vt_sim_advance(sim, 0.1 * i, &err), VT_OK);
+            vt_loop_rates(m, d, phi, NULL);
+            for (int k = 0; k < 3; k++) worst = fmax(worst, fabs(phi[k]));
+        }
+        if (stab) err_baum = worst; else err_none = worst;
+        vt_sim_free(sim); vt_data_free(d); vt_model_free(m); vt_builder_free(b);
+    }
+    print_message("four-bar, 10 s, RK4 1e-3: max |phi| none %.2e, Baumgarte %.2e\n", err_none, err_baum);
+    assert_true(err_baum <= 1e-6);
+    assert_true(err_none > 10 * err_baum);
+}
+
+/* a free body spinning about its intermediate axis (with a small perturbation) flips over;
+ * energy and world angular momentum stay to 1e-8 with DOPRI at rtol 1e-12 */
+static void test_intermediate_axis(void **s) {
+    (void)s;
+    vt_builder *b = vt_builder_create();
+    vt_body_desc d;
+    vt_body_desc_init(&d);
+    d.name = "tbar";
+    d.mass = 1;
+    d.inertia[0] = 1; d.inertia[1] = 2; d.inertia[2] = 3;
+    d.joint = VT_JOINT_FREE;
+    d.q[3] = 1;
+    d.v[3] = 1e-3; d.v[4] = 5; d.v[5] = 1e-3; /* about y, the intermediate axis */
+    vt_error err;
+    assert_true(vt_builder_add_body(b, &d, &err) >= 0);
+    const double g0[3] = {0, 0, 0};
+    vt_builder_set_gravity(b, g0);
+    vt_model *m = compile_ok(b);
+    vt_data *dd = vt_data_create(m);
+    double e0 = energy_of(m, dd), L0[3], w0y = 5;
+    {
+        double E[9], r[3];
+        vt_kinematics(m, dd);
+        vt_data_body_pose(dd, 0, r, E);
+        const double *w = vt_data_v(dd) + 3;
+        double Iw[3] = {1 * w[0], 2 * w[1], 3 * w[2]};
+        for (int i = 0; i < 3; i++) L0[i] = E[3 * i] * Iw[0] + E[3 * i + 1] * Iw[1] + E[3 * i + 2] * Iw[2];
+    }
+    vt_sim_options o = {.method = VT_INT_DOPRI5, .dt = 1e-3, .rtol = 1e-12, .atol = 1e-14};
+    vt_sim *sim = vt_sim_create(m, dd, &o, &err);
+    double worst_e = 0, worst_L = 0, min_wy = 1e9;
+    for (int i = 1; i <= 200; i++) {
+        assert_int_equal(vt_sim_advance(sim, 0.05 * i, &err), VT_OK);
+        double E[9], r[3];
+        vt_kinematics(m, dd);
+        vt_data_body_pose(dd, 0, r, E);
+        const double *w = vt_data_v(dd) + 3;
+        double Iw[3] = {1 * w[0], 2 * w[1], 3 * w[2]};
+        for (int k = 0; k < 3; k++) {
+            double L = E[3 * k] * Iw[0] + E[3 * k + 1] * Iw[1] + E[3 * k + 2] * Iw[2];
+            worst_L = fmax(worst_L, fabs(L - L0[k]) / 10);
+        }
+        worst_e = fmax(worst_e, fabs(energy_of(m, dd) - e0) / fabs(e0));
+        min_wy = fmin(min_wy, w[1]);
+    }
+    print_message("intermediate axis, 10 s: min w_y %.3f (flipped from %.1f), energy %.2e, angular momentum %.2e\n", min_wy,
+                  w0y, worst_e, worst_L);
+    assert_true(min_wy < -4); /* it did flip */
+    assert_true(worst_e <= 1e-8);
+    assert_true(worst_L <= 1e-8);
+    vt_sim_free(sim); vt_data_free(dd); vt_model_free(m); vt_builder_free(b);
+}
+
+int main(void) {
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_orders),
+        cmocka_unit_test(test_dopri_meets_tolerance),
+        cmocka_unit_test(test_energy),
+        cmocka_unit_test(test_loop_stabilization),
+        cmocka_unit_test(test_intermediate_axis),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
