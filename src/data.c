@@ -214,3 +214,42 @@ void vt_data_set_baumgarte(vt_data *d, double alpha, double beta) {
     d->baum_alpha = alpha;
     d->baum_beta = beta;
 }
+
+double vt_data_body_pivot(const vt_data *d, int body) {
+    const vt_model *m = d->m;
+    const vt_pbody *P = &m->pb[m->pass_of_scene[body]];
+    if (P->nv == 0) return NAN;
+    if (P->kind == VT_K_REV || P->kind == VT_K_PRI) return 1.0 / d->L[P->d2];
+    double p = INFINITY;
+    for (int i = 0; i < P->nv; i++) {
+        double l = d->L[P->d2 + i * P->nv + i];
+        p = fmin(p, l * l);
+    }
+    return p;
+}
+
+double vt_data_min_pivot(const vt_data *d, int *body) {
+    double p = INFINITY;
+    int b = -1;
+    for (int i = 0; i < d->m->n; i++) {
+        double x = vt_data_body_pivot(d, i);
+        if (x < p) { p = x; b = i; }
+    }
+    if (body) *body = b;
+    return p;
+}
+
+void vt_model_mass_ratios(const vt_model *m, double *mn, double *mx) {
+    double lo = 1, hi = 1;
+    int any = 0;
+    for (int k = 0; k < m->n; k++) {
+        int p = m->pb[k].parent;
+        if (p < 0 || m->pb[p].mass <= 0 || m->pb[k].mass <= 0) continue;
+        double r = m->pb[k].mass / m->pb[p].mass;
+        if (!any) { lo = hi = r; any = 1; }
+        lo = fmin(lo, r);
+        hi = fmax(hi, r);
+    }
+    *mn = lo;
+    *mx = hi;
+}

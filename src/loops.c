@@ -494,3 +494,13 @@ void vt_loop_rates(const vt_model *m, vt_data *d, double *phi, double *phidot) {
         }
     }
 }
+
+void vt_model_loop(const vt_model *m, int l, const char **name, const char **type, int *rows, int *body_a, int *body_b) {
+    static const char *const types[] = {"ball", "hinge", "weld", "distance"};
+    const vt_mloop *L = &m->loops[l];
+    if (name) *name = m->loop_name[l];
+    if (type) *type = types[L->type];
+    if (rows) *rows = L->rows;
+    if (body_a) *body_a = L->body[0] >= 0 ? m->scene_of_pass[L->body[0]] : -1;
+    if (body_b) *body_b = L->body[1] >= 0 ? m->scene_of_pass[L->body[1]] : -1;
+}

@@ -261,6 +261,9 @@ VT_API const double *vt_data_body_acc(const vt_data *d, int body);
  * [force; torque] the constraint applies to body B at the origin of frame b, world axes. */
 VT_API int vt_model_nloops(const vt_model *m);
 VT_API int vt_model_loop_rows(const vt_model *m);
+/* loop l: its name ("" when none), type ("ball", ...), rows, and its end bodies (scene index, -1 world) */
+VT_API void vt_model_loop(const vt_model *m, int l, const char **name, const char **type, int *rows, int *body_a,
+                          int *body_b);
 VT_API const double *vt_data_loop_lambda(const vt_data *d);
 VT_API const double *vt_data_loop_phi(const vt_data *d);
 VT_API int vt_data_loop_rank(const vt_data *d);
@@ -269,6 +272,12 @@ VT_API double vt_data_loop_condition(const vt_data *d);
 VT_API void vt_data_loop_wrench(const vt_data *d, int loop, double wrench[6]);
 /* phi and phi_dot = C^Gamma v of every loop row at the data's (q, v) (either may be NULL) */
 VT_API void vt_loop_rates(const vt_model *m, vt_data *d, double *phi, double *phidot);
+/* Conditioning diagnostics after vt_forward: the smallest pivot of any M'_i (Eq. 36; its scene
+ * body in *body) and, per body, the smallest pivot of its own M'_i (nan for 0-DOF joints). */
+VT_API double vt_data_min_pivot(const vt_data *d, int *body);
+VT_API double vt_data_body_pivot(const vt_data *d, int body);
+/* the extremes of child mass / parent mass over the joints between two bodies (1, 1 if none) */
+VT_API void vt_model_mass_ratios(const vt_model *m, double *min_ratio, double *max_ratio);
 /* after vt_forward (or vt_kinematics): body velocity v_i, body coordinates */
 VT_API const double *vt_data_body_vel(const vt_data *d, int body);
 

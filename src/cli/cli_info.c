@@ -1,16 +1,18 @@
 /* vtdyn info SCENE [--json]: what the scene is and how the engine will run it. */
 #include "cli.h"
+#include <math.h>
 #include <string.h>
 
 int cmd_info(int argc, char **argv) {
     cli_common c = {0};
-    int json = 0;
+    int json = 0, diag = 0;
     for (int i = 1; i < argc; i++) {
         int r = cli_common_option(&c, argc, argv, &i);
         if (r < 0) return EXIT_USAGE;
         if (r) continue;
         if (!strcmp(argv[i], "--json")) json = 1;
-        else if (!strcmp(argv[i], "--help")) { printf("usage: vtdyn info SCENE [--json]\n"); return 0; }
+        else if (!strcmp(argv[i], "--diagnostics")) diag = 1;
+        else if (!strcmp(argv[i], "--help")) { printf("usage: vtdyn info SCENE [--json] [--diagnostics]\n"); return 0; }
         else if (argv[i][0] != '-' && !c.scene) c.scene = argv[i];
         else { fprintf(stderr, "vtdyn info: unknown option '%s'\n", argv[i]); return EXIT_USAGE; }
     }
@@ -47,7 +49,23 @@ int cmd_info(int argc, char **argv) {
             cli_json_string(stdout, L.body);
             printf(", \"length\": %d, \"subtree\": %d}", len, sub);
         }
-        printf("]},\n \"threads\": %d, \"schedule\": \"serial\",\n \"loops\": [], \"constraint_rows\": 0,\n \"effects\": {", threads);
+        printf("]},\n \"threads\": %d, \"tasks\": %d,\n \"loops\": [", threads, vt_model_tasks(m));
+        for (int l = 0; l < vt_model_nloops(m); l++) {
+            const char *ln, *lt;
+            int rows, a, b;
+            vt_model_loop(m, l, &ln, &lt, &rows, &a, &b);
+            vt_layout La, Lb;
+            if (a >= 0) vt_model_layout(m, a, &La);
+            if (b >= 0) vt_model_layout(m, b, &Lb);
+            printf("%s{\"name\": ", l ? ", " : "");
+            cli_json_string(stdout, ln);
+            printf(", \"type\": \"%s\", \"rows\": %d, \"a\": ", lt, rows);
+            cli_json_string(stdout, a >= 0 ? La.body : "world");
+            printf(", \"b\": ");
+            cli_json_string(stdout, b >= 0 ? Lb.body : "world");
+            printf("}");
+        }
+        printf("], \"constraint_rows\": %d,\n \"effects\": {", vt_model_loop_rows(m));
         for (int k = 0; k < 6; k++)
             printf("%s\"%s\": %s", k ? ", " : "", vt_effect_name(1 << k), (eff >> k) & 1 ? "true" : "false");
         printf("}\n}\n");
@@ -68,12 +86,55 @@ int cmd_info(int argc, char **argv) {
             printf("  branch %-4d from %-16s %6d bodies, subtree %d\n", k, L.body, len, sub);
         }
         if (show < T.nbranches) printf("  ... %d more branches\n", T.nbranches - show);
-        printf("threads:      %d requested; the passes run serially in this version\n", threads);
-        printf("cut joints:   none (0 constraint rows)\n");
+        printf("threads:      %d; the schedule has %d task%s (grain set from the L2 cache)%s\n", threads, vt_model_tasks(m),
+               vt_model_tasks(m) == 1 ? "" : "s", vt_model_nloops(m) ? "; with cut joints the passes run serially" : "");
+        if (!vt_model_nloops(m)) printf("cut joints:   none (0 constraint rows)\n");
+        else {
+            printf("cut joints:   %d, %d constraint rows\n", vt_model_nloops(m), vt_model_loop_rows(m));
+            for (int l = 0; l < vt_model_nloops(m) && l < 20; l++) {
+                const char *ln, *lt;
+                int rows, a, b;
+                vt_model_loop(m, l, &ln, &lt, &rows, &a, &b);
+                vt_layout La, Lb;
+                if (a >= 0) vt_model_layout(m, a, &La);
+                if (b >= 0) vt_model_layout(m, b, &Lb);
+                printf("  %-16s %-8s %d rows  %s -> %s\n", ln[0] ? ln : "(unnamed)", lt, rows, a >= 0 ? La.body : "world",
+                       b >= 0 ? Lb.body : "world");
+            }
+        }
         printf("effects on:  ");
         for (int k = 0; k < 6; k++)
             if ((eff >> k) & 1) printf(" %s", vt_effect_name(1 << k));
         printf("\n");
+    }
+    if (diag) { /* why a scene is hard: pivots of M'_i, K's condition, mass ratios, at the scene's state */
+        vt_data *d = vt_data_create(m);
+        vt_error err;
+        vt_status st = vt_forward(m, d, &err);
+        double lo, hi;
+        vt_model_mass_ratios(m, &lo, &hi);
+        printf("diagnostics at the scene's state:\n");
+        printf("  mass ratio child/parent: %.3g ... %.3g\n", lo, hi);
+        if (st != VT_OK && st != VT_E_NUMERIC) printf("  forward dynamics: %s\n", err.msg);
+        else {
+            int b;
+            double p = vt_data_min_pivot(d, &b);
+            vt_layout L;
+            if (b >= 0) {
+                vt_model_layout(m, b, &L);
+                printf("  smallest pivot of M'_i: %.3g at joint '%s'\n", p, L.joint);
+            }
+            for (int i = 0; i < n && i < 40; i++) {
+                vt_model_layout(m, i, &L);
+                double pi = vt_data_body_pivot(d, i);
+                if (!isnan(pi)) printf("    %-24s %.6g\n", L.joint, pi);
+            }
+            if (n > 40) printf("    ... %d more\n", n - 40);
+            if (vt_model_nloops(m))
+                printf("  K: %d rows, rank %d, condition estimate %.3g\n", vt_model_loop_rows(m), vt_data_loop_rank(d),
+                       vt_data_loop_condition(d));
+        }
+        vt_data_free(d);
     }
     vt_model_free(m);
     return 0;
