@@ -54,6 +54,44 @@ static void test_robots_vs_mujoco(void **s) {
     }
 }
 
+/* each robot written as a scene file (vt_builder_to_json) and read back gives the same dynamics */
+static void test_robots_as_scene_files(void **s) {
+    (void)s;
+    const char *robots[] = {"double_pendulum", "ur5_robot", "panda", "solo12", "rbd-iiwa", "rbd-hyq", "rbd-atlas"};
+    for (int r = 0; r < 7; r++) {
+        char path[512];
+        snprintf(path, sizeof path, "%s/data/urdf/%s.urdf", VTDYN_SHARED_DIR, robots[r]);
+        for (int fb = 0; fb < 2; fb++) {
+            vt_builder *b, *b2;
+            vt_error err;
+            if (vt_urdf_load(path, fb, &b, &err) != VT_OK) fail_msg("%s (floating %d): %s", robots[r], fb, err.msg);
+            char *json = vt_builder_to_json(b);
+            assert_non_null(json);
+            if (vt_scene_parse(json, strlen(json), robots[r], &b2, &err) != VT_OK) fail_msg("%s", err.msg);
+            vt_model *m = compile_ok(b), *m2 = compile_ok(b2);
+            vt_data *d = vt_data_create(m), *d2 = vt_data_create(m2);
+            int nq = vt_model_nq(m), nv = vt_model_nv(m);
+            assert_int_equal(nq, vt_model_nq(m2));
+            rng rr = {(unsigned long long)(r + 1)};
+            for (int k = 0; k < nq; k++) vt_data_q(d)[k] = rng_range(&rr, -1, 1);
+            for (int k = 0; k < nv; k++) vt_data_v(d)[k] = rng_range(&rr, -1, 1);
+            if (fb) { /* a unit quaternion for the free root */
+                double *qt = vt_data_q(d) + 3, n = sqrt(qt[0] * qt[0] + qt[1] * qt[1] + qt[2] * qt[2] + qt[3] * qt[3]);
+                for (int k = 0; k < 4; k++) qt[k] /= n;
+            }
+            memcpy(vt_data_q(d2), vt_data_q(d), sizeof(double) * (size_t)nq);
+            memcpy(vt_data_v(d2), vt_data_v(d), sizeof(double) * (size_t)nv);
+            if (vt_forward(m, d, &err) != VT_OK) fail_msg("%s (floating %d): %s", robots[r], fb, err.msg);
+            if (vt_forward(m2, d2, &err) != VT_OK) fail_msg("%s (floating %d), scene: %s", robots[r], fb, err.msg);
+            double e = rel_err(vt_data_qdd(d2), vt_data_qdd(d), nv);
+            if (!(e <= 1e-12)) fail_msg("%s (floating %d): URDF vs its scene file %.3g", robots[r], fb, e);
+            vt_data_free(d); vt_data_free(d2); vt_model_free(m); vt_model_free(m2);
+            vt_builder_free(b); vt_builder_free(b2);
+            free(json);
+        }
+    }
+}
+
 static const char *write_tmp(const char *text) {
     static char path[128];
     snprintf(path, sizeof path, "/tmp/vt_urdf_%d.urdf", (int)getpid());
@@ -231,6 +269,7 @@ static void test_errors(void **s) {
 int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_robots_vs_mujoco),
+        cmocka_unit_test(test_robots_as_scene_files),
         cmocka_unit_test(test_rules),
         cmocka_unit_test(test_warnings),
         cmocka_unit_test(test_errors),

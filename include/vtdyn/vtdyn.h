@@ -322,6 +322,11 @@ VT_API vt_status vt_urdf_load(const char *path, int floating_base, vt_builder **
 /* warnings collected while building (one per line; "" when none) */
 VT_API const char *vt_builder_warnings(const vt_builder *b);
 
+/* The description as a scene file (scene.md; malloc'd, free() it): a URDF or a system built in
+ * code becomes a scene; read back it gives the same doubles. Joint names other than the bodies'
+ * (URDF) are not part of the scene format and are not written. NULL when out of memory. */
+VT_API char *vt_builder_to_json(const vt_builder *b);
+
 /* `vtdyn generate` (cli.md): the scene as JSON text (malloc'd; free() it). kind: "chain",
  * "binary", "random", "comb"; joint: "revolute", "spherical", "prismatic", "mixed". */
 typedef struct {

@@ -213,21 +213,34 @@ static vt_status build(uctx *c, xmlNode *robot, int floating_base) {
         if (steps > nl) st = fail_at(c, J[L[i].parent_joint], "the joints form a cycle through link '%s'", L[i].name);
     }
     if (st != VT_OK) goto done;
+    /* A root link named "world" is the world frame itself (the ROS convention): its children hang
+     * from the world. With a floating base its one child becomes the floating root, the free joint
+     * taking the place (and origin) of the joint that fixed it. */
+    int world_root = strcmp(L[root].name, "world") == 0, skip_joint = -1, float_link = root;
+    if (floating_base && world_root) {
+        int nch = 0;
+        for (int j = 0; j < nj; j++)
+            if (jparent[j] == root) { skip_joint = j; nch++; }
+        if (nch != 1) { st = fail_at(c, L[root].node, "--floating-base: the root link 'world' has %d children (one is needed to float)", nch); goto done; }
+        float_link = jchild[skip_joint];
+    }
     if (floating_base) { /* a free joint to the world carries the root link */
         vt_body_desc d;
         vt_body_desc_init(&d);
-        d.name = L[root].name;
+        d.name = L[float_link].name;
         d.joint_name = "root_joint";
         d.joint = VT_JOINT_FREE;
         d.parent = "world";
         d.q[3] = 1;
-        if (inertial(c, &L[root], &d) < 0) { st = c->err->code; goto done; }
-        check_inertia(c, L[root].name, &d);
+        if (skip_joint >= 0 && origin(c, J[skip_joint], d.origin_xyz, d.origin_rpy) < 0) { st = c->err->code; goto done; }
+        if (inertial(c, &L[float_link], &d) < 0) { st = c->err->code; goto done; }
+        check_inertia(c, L[float_link].name, &d);
         if (vt__builder_add_body_at(c->b, &d, 0, "root_joint", c->err) < 0) { st = c->err->code; goto done; }
     }
     int nmassless = 0;
     char massless[300] = "";
     for (int j = 0; j < nj && st == VT_OK; j++) {
+        if (j == skip_joint) continue;
         const xmlNode *x = J[j];
         char *nm = attr(x, "name"), *type = attr(x, "type");
         const ulink *cl = &L[jchild[j]], *pl = &L[jparent[j]];
@@ -235,7 +248,7 @@ static vt_status build(uctx *c, xmlNode *robot, int floating_base) {
         vt_body_desc_init(&d);
         d.name = cl->name;
         d.joint_name = nm;
-        d.parent = (jparent[j] == root && !floating_base) ? "world" : pl->name;
+        d.parent = (jparent[j] == root && (!floating_base || world_root)) ? "world" : pl->name;
         d.axis[0] = 1; d.axis[1] = 0; d.axis[2] = 0; /* URDF's default axis */
         if (!type) { st = fail_at(c, x, "joint '%s': missing type", nm); goto next; }
         if (!strcmp(type, "revolute") || !strcmp(type, "continuous")) d.joint = VT_JOINT_REVOLUTE;
