@@ -15,6 +15,18 @@
 static const double zero6[6] = {0, 0, 0, 0, 0, 0};
 static const double eye3[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
 
+/* run LOOP(K) with K the run's joint kind as a compile-time constant: one loop per kind, so that
+ * every kernel is specialised and no body branches on its joint type */
+#define DISPATCH_KIND(kind)                                                                                  \
+    switch (kind) {                                                                                          \
+    case VT_K_FIXED: LOOP(VT_K_FIXED); break;                                                                \
+    case VT_K_REV: LOOP(VT_K_REV); break;                                                                    \
+    case VT_K_PRI: LOOP(VT_K_PRI); break;                                                                    \
+    case VT_K_MULTI: LOOP(VT_K_MULTI); break;                                                                \
+    case VT_K_SPH: LOOP(VT_K_SPH); break;                                                                    \
+    default: LOOP(VT_K_FREE); break;                                                                         \
+    }
+
 /* step 0: (tau, q, v) => tau_eff: applied joint forces plus joint spring-dampers */
 void vt__joint_forces(const vt_model *m, vt_data *d) {
     if (m->plan & VT_EFFECT_APPLIED) memcpy(d->tau_eff, d->tau, (size_t)m->nv * sizeof(double));
@@ -119,14 +131,7 @@ void vt__kin_range(const vt_model *m, vt_data *d, int b, int e, int want_vel, in
     for (int ru = m->run_of[b]; ru < m->nruns && m->runs[ru].begin < e; ru++) {
         const int lo = m->runs[ru].begin > b ? m->runs[ru].begin : b, hi = m->runs[ru].end < e ? m->runs[ru].end : e;
 #define LOOP(K) for (int k = lo; k < hi; k++) kin_body(m, d, K, k, want_vel, want_world, want_grav)
-        switch (m->runs[ru].kind) {
-        case VT_K_FIXED: LOOP(VT_K_FIXED); break;
-        case VT_K_REV: LOOP(VT_K_REV); break;
-        case VT_K_PRI: LOOP(VT_K_PRI); break;
-        case VT_K_MULTI: LOOP(VT_K_MULTI); break;
-        case VT_K_SPH: LOOP(VT_K_SPH); break;
-        default: LOOP(VT_K_FREE); break;
-        }
+        DISPATCH_KIND(m->runs[ru].kind);
 #undef LOOP
     }
 }
@@ -332,14 +337,7 @@ int vt__back_range(const vt_model *m, vt_data *d, int b, int e) {
     for (int ru = m->run_of[e - 1]; ru >= 0 && m->runs[ru].end > b; ru--) {
         const int lo = m->runs[ru].begin > b ? m->runs[ru].begin : b, hi = m->runs[ru].end < e ? m->runs[ru].end : e;
 #define LOOP(K) for (int k = hi - 1; k >= lo; k--) if (!back_body(m, d, K, k, vel, grav, app)) return k
-        switch (m->runs[ru].kind) {
-        case VT_K_FIXED: LOOP(VT_K_FIXED); break;
-        case VT_K_REV: LOOP(VT_K_REV); break;
-        case VT_K_PRI: LOOP(VT_K_PRI); break;
-        case VT_K_MULTI: LOOP(VT_K_MULTI); break;
-        case VT_K_SPH: LOOP(VT_K_SPH); break;
-        default: LOOP(VT_K_FREE); break;
-        }
+        DISPATCH_KIND(m->runs[ru].kind);
 #undef LOOP
     }
     return -1;
@@ -425,14 +423,7 @@ void vt__fwd_range(const vt_model *m, vt_data *d, int b, int e) {
     for (int ru = m->run_of[b]; ru < m->nruns && m->runs[ru].begin < e; ru++) {
         const int lo = m->runs[ru].begin > b ? m->runs[ru].begin : b, hi = m->runs[ru].end < e ? m->runs[ru].end : e;
 #define LOOP(K) for (int k = lo; k < hi; k++) fwd_body(m, d, K, k, vel, loops)
-        switch (m->runs[ru].kind) {
-        case VT_K_FIXED: LOOP(VT_K_FIXED); break;
-        case VT_K_REV: LOOP(VT_K_REV); break;
-        case VT_K_PRI: LOOP(VT_K_PRI); break;
-        case VT_K_MULTI: LOOP(VT_K_MULTI); break;
-        case VT_K_SPH: LOOP(VT_K_SPH); break;
-        default: LOOP(VT_K_FREE); break;
-        }
+        DISPATCH_KIND(m->runs[ru].kind);
 #undef LOOP
     }
 }
