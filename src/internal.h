@@ -194,6 +194,7 @@ struct vt_data {
     /* cut joints (loops.c) */
     double *H, *K, *Kf, *dvec, *lambda, *phi, *CA, *CB, *cdv, *wacc, *fG, *Gs, *ev, *lwork;
     int *iwork, nlwork, niwork;
+    int *ridx;           /* rows active at a body (steps 4-5) */
     int loop_rank;
     int profile;         /* time the stages (vt_data_set_profile) */
     double prof_ns[4];   /* passes, steps 3-5 (w_dot, H, K), step 6 (solve), step 7 */

@@ -148,14 +148,15 @@ int vt__loops_alloc(const vt_model *m, vt_data *d) {
     d->niwork = 3 + 5 * (int)r;
     d->lwork = calloc((size_t)d->nlwork, sizeof(double));
     d->iwork = calloc((size_t)d->niwork, sizeof(int));
+    d->ridx = calloc(r + 1, sizeof(int));
     return d->H && d->K && d->Kf && d->dvec && d->lambda && d->phi && d->CA && d->CB && d->cdv && d->wacc &&
-           d->fG && d->Gs && d->ev && d->lwork && d->iwork;
+           d->fG && d->Gs && d->ev && d->lwork && d->iwork && d->ridx;
 }
 
 void vt__loops_free(vt_data *d) {
     free(d->H); free(d->K); free(d->Kf); free(d->dvec); free(d->lambda); free(d->phi); free(d->CA);
     free(d->CB); free(d->cdv); free(d->wacc); free(d->fG); free(d->Gs); free(d->ev); free(d->lwork);
-    free(d->iwork);
+    free(d->iwork); free(d->ridx);
 }
 
 static const double zero6[6] = {0, 0, 0, 0, 0, 0};
@@ -275,10 +276,7 @@ vt_status vt__loops_solve(const vt_model *m, vt_data *d, vt_error *err) {
         int nv = P->nv, R = 0;
         double S[36];
         vt__body_S(m, d, k, S);
-        int rows_idx[64], *ridx = rows_idx, heap = 0;
-        int nrow_here = 0;
-        for (int t = m->act_begin[k]; t < m->act_begin[k + 1]; t++) nrow_here += m->loops[m->act_loop[t]].rows;
-        if (nrow_here > 64) { ridx = malloc(sizeof(int) * (size_t)nrow_here); heap = 1; }
+        int *ridx = d->ridx;
         for (int t = m->act_begin[k]; t < m->act_begin[k + 1]; t++) {
             const vt_mloop *L = &m->loops[m->act_loop[t]];
             double *h = d->H + m->act_off[t];
@@ -320,14 +318,15 @@ vt_status vt__loops_solve(const vt_model *m, vt_data *d, vt_error *err) {
                     d->K[(size_t)i1 * r + i2] += x;
                 }
         }
-        if (heap) free(ridx);
     }
     for (int i = 0; i < r; i++) /* the lower triangle by symmetry */
         for (int j = 0; j < i; j++) d->K[(size_t)i * r + j] = d->K[(size_t)j * r + i];
     if (d->profile) t1 = now_ns();
     /* step 6: K lambda = d */
     memcpy(d->Kf, d->K, sizeof(double) * (size_t)r * (size_t)r);
-    int info = LAPACKE_dpotrf(LAPACK_ROW_MAJOR, 'U', r, d->Kf, r);
+    /* K is symmetric, so its row-major storage is also column-major: the _work, column-major entry
+     * points take it as it is, with the data's workspace (no copy, no allocation) */
+    int info = LAPACKE_dpotrf_work(LAPACK_COL_MAJOR, 'L', r, d->Kf, r);
     double rcond = 0;
     if (info == 0) {
         double anorm = 0;
@@ -336,7 +335,7 @@ vt_status vt__loops_solve(const vt_model *m, vt_data *d, vt_error *err) {
             for (int j = 0; j < r; j++) s += fabs(d->K[(size_t)i * r + j]);
             anorm = fmax(anorm, s);
         }
-        LAPACKE_dpocon(LAPACK_ROW_MAJOR, 'U', r, d->Kf, r, anorm, &rcond);
+        LAPACKE_dpocon_work(LAPACK_COL_MAJOR, 'L', r, d->Kf, r, anorm, &rcond, d->lwork, d->iwork);
     }
     /* Full rank for certain when the condition estimate is far from the rank tolerance: for a
      * symmetric positive definite K the 2-norm condition is at most the 1-norm one, which dpocon
@@ -344,12 +343,12 @@ vt_status vt__loops_solve(const vt_model *m, vt_data *d, vt_error *err) {
      * from the eigenvalues, as model.md defines the rank. */
     if (info == 0 && rcond > 100.0 * m->rank_tol) {
         memcpy(d->lambda, d->dvec, sizeof(double) * (size_t)r);
-        LAPACKE_dpotrs(LAPACK_ROW_MAJOR, 'U', r, 1, d->Kf, r, d->lambda, 1);
+        LAPACKE_dpotrs_work(LAPACK_COL_MAJOR, 'L', r, 1, d->Kf, r, d->lambda, r);
         d->loop_rank = r;
         d->k_cond = 1 / rcond;
     } else {
         memcpy(d->Kf, d->K, sizeof(double) * (size_t)r * (size_t)r);
-        info = LAPACKE_dsyevd_work(LAPACK_ROW_MAJOR, 'V', 'U', r, d->Kf, r, d->ev, d->lwork, d->nlwork, d->iwork, d->niwork);
+        info = LAPACKE_dsyevd_work(LAPACK_COL_MAJOR, 'V', 'L', r, d->Kf, r, d->ev, d->lwork, d->nlwork, d->iwork, d->niwork);
         if (info != 0) return vt__fail(err, VT_E_NUMERIC, "loops: the eigen-decomposition of K failed (%d)", info);
         double emax = 0;
         for (int i = 0; i < r; i++) emax = fmax(emax, fabs(d->ev[i]));
@@ -361,16 +360,17 @@ vt_status vt__loops_solve(const vt_model *m, vt_data *d, vt_error *err) {
             if (fabs(d->ev[i]) > tol) emin = fmin(emin, fabs(d->ev[i]));
         }
         d->k_cond = emin > 0 ? emax / emin : INFINITY; /* over the retained eigenvalues */
-        /* minimum-norm lambda = V diag(1/e) V^T d over the retained eigenvalues */
+        /* minimum-norm lambda = V diag(1/e) V^T d over the retained eigenvalues; eigenvector j is
+         * column j in column-major order: V(i, j) = Kf[j r + i] */
         double *c = d->Gs; /* r scratch: V^T d */
         for (int j = 0; j < r; j++) {
             double s = 0;
-            for (int i = 0; i < r; i++) s += d->Kf[(size_t)i * r + j] * d->dvec[i];
+            for (int i = 0; i < r; i++) s += d->Kf[(size_t)j * r + i] * d->dvec[i];
             c[j] = fabs(d->ev[j]) > tol ? s / d->ev[j] : 0;
         }
         for (int i = 0; i < r; i++) {
             double s = 0;
-            for (int j = 0; j < r; j++) s += d->Kf[(size_t)i * r + j] * c[j];
+            for (int j = 0; j < r; j++) s += d->Kf[(size_t)j * r + i] * c[j];
             d->lambda[i] = s;
         }
         /* consistency: d must lie in the range of K */
