@@ -5,7 +5,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 PKGS="gcc make cmake pkg-config libhwloc-dev libopenblas-dev liblapacke-dev libcmocka-dev libcjson-dev
-      libsundials-dev libxml2-dev gnuplot-nox"
+      libsundials-dev libxml2-dev gnuplot-nox valgrind"
 missing=""
 for p in $PKGS; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing="$missing $p"

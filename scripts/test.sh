@@ -14,3 +14,10 @@ ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:ha
   ctest --test-dir build-asan --output-on-failure -j "$JOBS" -E '_threads[0-9]+$'
 echo "== install, consumers (find_package, pkg-config), exported symbols"
 bash scripts/consumers.sh
+echo "== valgrind (memcheck: no errors, no definite leaks) on a few programs and the CLI"
+VG="valgrind --error-exitcode=9 --leak-check=full --errors-for-leak-kinds=definite -q"
+export OMP_WAIT_POLICY=passive
+for t in test_analytic test_reference_scenes test_api; do $VG ./build/tests/$t > /dev/null 2>&1 || { echo "valgrind: $t failed" >&2; exit 1; }; done
+$VG ./build/vtdyn accel ../shared/data/reference/loop-chain8-weld.json > /dev/null 2>&1 || { echo "valgrind: vtdyn accel failed" >&2; exit 1; }
+$VG ./build/vtdyn accel ../shared/data/urdf/panda.urdf --effect springs=off > /dev/null 2>&1 || { echo "valgrind: vtdyn accel (URDF) failed" >&2; exit 1; }
+echo "valgrind: clean"
