@@ -219,11 +219,15 @@ static void back_task(const vt_model *m, vt_data *d, int t, int kin, kin_flags f
     d->task_bad[t] = bad;
 }
 
-/* steps 1, 2, 8 as tasks; the largest singular body (what a serial sweep reports first), or -1 */
-int vt__forward_parallel(const vt_model *m, vt_data *d) {
-    kin_flags f = {(m->plan & VT_EFFECT_VELOCITY) != 0, m->napplied > 0, (m->plan & VT_EFFECT_GRAVITY) != 0};
+/* steps 1, 2, 8 as tasks, the cut joints' steps 3-7 between them on one thread (they touch only
+ * the paths to the loop ends, and their sums keep their serial order); the largest singular body
+ * (what a serial sweep reports first), or -1; *st the loop stage's status */
+int vt__forward_parallel(const vt_model *m, vt_data *d, vt_status *st, vt_error *err) {
+    const int loops = (m->plan & VT_EFFECT_LOOPS) != 0;
+    kin_flags f = {(m->plan & VT_EFFECT_VELOCITY) != 0, m->napplied > 0 || loops, (m->plan & VT_EFFECT_GRAVITY) != 0};
     int bad = -1;
-#pragma omp parallel num_threads(d->threads) default(none) shared(m, d, f, bad)
+    *st = VT_OK;
+#pragma omp parallel num_threads(d->threads) default(none) shared(m, d, f, bad, st, err, loops)
 #pragma omp single
     {
         if (m->napplied) { /* the applied loads need every world rotation first */
@@ -235,7 +239,8 @@ int vt__forward_parallel(const vt_model *m, vt_data *d) {
         back_task(m, d, 0, m->napplied == 0, f);
         for (int t = 0; t < m->ntasks; t++)
             if (d->task_bad[t] > bad) bad = d->task_bad[t];
-        if (bad < 0) {
+        if (bad < 0 && loops) *st = vt__loops_solve(m, d, err);
+        if (bad < 0 && *st == VT_OK) {
 #pragma omp taskgroup
             down_task(m, d, 0, DOWN_FWD, f);
         }

@@ -470,8 +470,10 @@ vt_status vt__forward_impl(const vt_model *m, vt_data *d, int allow_parallel, vt
     d->have_world_pos = 0;
     int bad;
     const int loops = (m->plan & VT_EFFECT_LOOPS) != 0, cb = d->cb != NULL && (m->plan & VT_EFFECT_APPLIED);
-    if (allow_parallel && !loops && !cb && vt__use_parallel(m, d)) {
-        bad = vt__forward_parallel(m, d);
+    if (allow_parallel && !cb && vt__use_parallel(m, d)) {
+        vt_status st = VT_OK;
+        bad = vt__forward_parallel(m, d, &st, err);
+        if (bad < 0 && st != VT_OK) return st;
     } else {
         vt__kin_range(m, d, 0, m->n, vel || cb, m->napplied > 0 || loops || cb, grav);
         if (cb) memset(d->fext, 0, sizeof(double) * 6 * (size_t)m->n);

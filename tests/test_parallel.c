@@ -62,6 +62,39 @@ static void test_bitwise_generated(void **s) {
             }
 }
 
+/* with cut joints (generate --loops): the passes run as tasks around the serial loop stage */
+static void test_bitwise_with_loops(void **s) {
+    (void)s;
+    const char *kinds[] = {"binary", "random"};
+    for (int k = 0; k < 2; k++)
+        for (int nl = 1; nl <= 8; nl *= 2) {
+            vt_generate_options o = {.kind = kinds[k], .n = 300, .joint = "revolute", .loops = nl, .seed = 4};
+            vt_error err;
+            char *t = vt_generate(&o, &err);
+            vt_builder *b;
+            assert_int_equal(vt_scene_parse(t, strlen(t), "loops", &b, &err), VT_OK);
+            free(t);
+            vt_builder_set_grain(b, 8);
+            vt_model *m = compile_ok(b);
+            assert_true(vt_model_tasks(m) > 1);
+            same_bits(m);
+            /* and the multipliers */
+            vt_data *d = vt_data_create(m);
+            int r = vt_model_loop_rows(m);
+            double *l1 = malloc(sizeof(double) * (size_t)r);
+            vt_data_set_threads(d, 1);
+            assert_int_equal(vt_forward(m, d, &err), VT_OK);
+            memcpy(l1, vt_data_loop_lambda(d), sizeof(double) * (size_t)r);
+            vt_data_set_threads(d, 3);
+            assert_int_equal(vt_forward(m, d, &err), VT_OK);
+            assert_memory_equal(l1, vt_data_loop_lambda(d), sizeof(double) * (size_t)r);
+            free(l1);
+            vt_data_free(d);
+            vt_model_free(m);
+            vt_builder_free(b);
+        }
+}
+
 static void test_bitwise_random_trees(void **s) {
     (void)s;
     rng r = {31337};
@@ -161,6 +194,7 @@ int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_bitwise_generated),
         cmocka_unit_test(test_bitwise_random_trees),
+        cmocka_unit_test(test_bitwise_with_loops),
         cmocka_unit_test(test_parallel_vs_reference),
         cmocka_unit_test(test_batch_equals_single),
         cmocka_unit_test(test_singular_in_parallel),
