@@ -13,6 +13,7 @@
 #include <string.h>
 #include <sunlinsol/sunlinsol_dense.h>
 #include <sunmatrix/sunmatrix_dense.h>
+#include <lapacke.h>
 
 struct vt_sim {
     const vt_model *m;
@@ -23,6 +24,7 @@ struct vt_sim {
     int ny;
     double *y, *k1, *k2, *k3, *k4, *tmp;
     vt_error last;   /* the dynamics' error inside a SUNDIALS right-hand side */
+    double dq0, dv0; /* the initial projection's corrections (max norms) */
     int failed;
     SUNContext ctx;
     N_Vector nv;
@@ -49,6 +51,79 @@ static void normalise_quaternions(const vt_model *m, double *q) {
         if (s > 0)
             for (int k = 0; k < 4; k++) qt[k] /= s;
     }
+}
+
+/* One mass-weighted least-squares correction onto the constraint manifold: with J = C^Gamma T
+ * and H the mass matrix at the data's q, x = -H^-1 J^T (J H^-1 J^T)^+ e (minimum norm over K's
+ * eigenvalues above the rank tolerance). Dense, O(nv^3): for the looped mechanisms one integrates. */
+static vt_status manifold_step(const vt_model *m, vt_data *d, const double *e, double *x, vt_error *err) {
+    const int nv = m->nv, r = m->nrows;
+    double *H = malloc(sizeof(double) * (size_t)nv * nv), *J = malloc(sizeof(double) * (size_t)r * nv);
+    double *X = malloc(sizeof(double) * (size_t)nv * r), *K = malloc(sizeof(double) * (size_t)r * r);
+    double *ev = malloc(sizeof(double) * (size_t)r), *mu = malloc(sizeof(double) * (size_t)r);
+    vt_status st = VT_OK;
+    if (!H || !J || !X || !K || !ev || !mu) { st = vt__fail(err, VT_E_NOMEM, "out of memory"); goto out; }
+    if ((st = vt_reference_mass_matrix(m, d, H, err)) != VT_OK || (st = vt__constraint_jacobian(m, d, J, err)) != VT_OK) goto out;
+    for (int i = 0; i < nv; i++) /* X = J^T, then H^-1 J^T */
+        for (int a = 0; a < r; a++) X[(size_t)i * r + a] = J[(size_t)a * nv + i];
+    if (LAPACKE_dposv(LAPACK_ROW_MAJOR, 'L', nv, r, H, nv, X, r) != 0) {
+        st = vt__fail(err, VT_E_SINGULAR, "projection: the mass matrix is singular");
+        goto out;
+    }
+    for (int a = 0; a < r; a++)
+        for (int c = 0; c < r; c++) {
+            double s = 0;
+            for (int i = 0; i < nv; i++) s += J[(size_t)a * nv + i] * X[(size_t)i * r + c];
+            K[(size_t)a * r + c] = s;
+        }
+    if (LAPACKE_dsyev(LAPACK_ROW_MAJOR, 'V', 'U', r, K, r, ev) != 0) { st = vt__fail(err, VT_E_NUMERIC, "projection: eigen-decomposition failed"); goto out; }
+    double emax = 0;
+    for (int i = 0; i < r; i++) emax = fmax(emax, fabs(ev[i]));
+    for (int j = 0; j < r; j++) { /* mu = V diag(1/e) V^T e */
+        double s = 0;
+        for (int i = 0; i < r; i++) s += K[(size_t)i * r + j] * e[i];
+        ev[j] = fabs(ev[j]) > m->rank_tol * emax ? s / ev[j] : 0;
+    }
+    for (int i = 0; i < r; i++) {
+        double s = 0;
+        for (int j = 0; j < r; j++) s += K[(size_t)i * r + j] * ev[j];
+        mu[i] = s;
+    }
+    for (int i = 0; i < nv; i++) {
+        double s = 0;
+        for (int a = 0; a < r; a++) s += X[(size_t)i * r + a] * mu[a];
+        x[i] = -s;
+    }
+out:
+    free(H); free(J); free(X); free(K); free(ev); free(mu);
+    return st;
+}
+
+/* positions by Gauss-Newton onto phi(q) = 0, then velocities onto phi_dot = J v = 0; returns the
+ * largest corrections */
+static vt_status project(const vt_model *m, vt_data *d, double *dq_out, double *dv_out, vt_error *err) {
+    const int nv = m->nv, r = m->nrows;
+    double *phi = malloc(sizeof(double) * (size_t)(r + 1)), *x = malloc(sizeof(double) * (size_t)(nv + 1));
+    double dq = 0, dv = 0;
+    vt_status st = VT_OK;
+    for (int it = 0; it < 20 && st == VT_OK; it++) {
+        vt_loop_rates(m, d, phi, NULL);
+        double e = 0;
+        for (int i = 0; i < r; i++) e = fmax(e, fabs(phi[i]));
+        if (e <= 1e-14) break;
+        if ((st = manifold_step(m, d, phi, x, err)) != VT_OK) break;
+        for (int i = 0; i < nv; i++) dq = fmax(dq, fabs(x[i]));
+        vt_integrate_q(m, d->q, x, 1.0);
+    }
+    if (st == VT_OK) {
+        vt_loop_rates(m, d, NULL, phi);
+        st = manifold_step(m, d, phi, x, err);
+        for (int i = 0; st == VT_OK && i < nv; i++) { d->v[i] += x[i]; dv = fmax(dv, fabs(x[i])); }
+    }
+    free(phi); free(x);
+    if (dq_out) *dq_out = dq;
+    if (dv_out) *dv_out = dv;
+    return st;
 }
 
 /* the power of the non-conservative forces: applied joint forces and body loads minus dampers */
@@ -127,6 +202,9 @@ vt_sim *vt_sim_create(const vt_model *m, vt_data *d, const vt_sim_options *o, vt
     s->k3 = calloc(n, sizeof(double)); s->k4 = calloc(n, sizeof(double)); s->tmp = calloc(n, sizeof(double));
     if (!s->y || !s->k1 || !s->k2 || !s->k3 || !s->k4 || !s->tmp) { vt_sim_free(s); vt__fail(err, VT_E_NOMEM, "out of memory"); return NULL; }
     vt_data_set_baumgarte(d, o->stabilization == 1 ? o->alpha : 0, o->stabilization == 1 ? o->beta : 0);
+    if (o->stabilization == 2 && m->nloops) { /* the initial state onto the manifold first */
+        if (project(m, d, &s->dq0, &s->dv0, err) != VT_OK) { vt_sim_free(s); return NULL; }
+    }
     memcpy(s->y, d->q, sizeof(double) * (size_t)m->nq);
     memcpy(s->y + m->nq, d->v, sizeof(double) * (size_t)m->nv);
     if (o->method == VT_INT_DOPRI5 || o->method == VT_INT_BDF) {
@@ -202,6 +280,13 @@ vt_status vt_sim_advance(vt_sim *s, double t_out, vt_error *err) {
             }
             s->steps++;
             s->t = s->steps <= target ? (double)s->steps * s->o.dt : t_out;
+            if (s->o.stabilization == 2 && m->nloops) { /* onto the manifold after every step */
+                memcpy(s->d->q, s->y, sizeof(double) * (size_t)nq);
+                memcpy(s->d->v, s->y + nq, sizeof(double) * (size_t)nv);
+                if ((st = project(m, s->d, NULL, NULL, err)) != VT_OK) break;
+                memcpy(s->y, s->d->q, sizeof(double) * (size_t)nq);
+                memcpy(s->y + nq, s->d->v, sizeof(double) * (size_t)nv);
+            }
             if ((st = diverged(s, err)) != VT_OK) break;
         }
         if (st != VT_OK && st != VT_E_NUMERIC) {
@@ -232,6 +317,17 @@ vt_status vt_sim_advance(vt_sim *s, double t_out, vt_error *err) {
         } else {
             s->t = tr;
             st = diverged(s, err);
+            if (st == VT_OK && s->o.stabilization == 2 && m->nloops) { /* at each output time, then restart */
+                memcpy(s->d->q, s->y, sizeof(double) * (size_t)nq);
+                memcpy(s->d->v, s->y + nq, sizeof(double) * (size_t)nv);
+                if ((st = project(m, s->d, NULL, NULL, err)) == VT_OK) {
+                    memcpy(s->y, s->d->q, sizeof(double) * (size_t)nq);
+                    memcpy(s->y + nq, s->d->v, sizeof(double) * (size_t)nv);
+                    memcpy(N_VGetArrayPointer(s->nv), s->y, sizeof(double) * (size_t)ny);
+                    if (s->o.method == VT_INT_DOPRI5) ERKStepReInit(s->mem, sun_rhs, s->t, s->nv);
+                    else CVodeReInit(s->mem, s->t, s->nv);
+                }
+            }
         }
     }
     /* the data holds the state at s->t */
@@ -245,3 +341,4 @@ double vt_sim_time(const vt_sim *s) { return s->t; }
 long vt_sim_steps(const vt_sim *s) { return s->steps; }
 long vt_sim_evaluations(const vt_sim *s) { return s->evals; }
 double vt_sim_work(const vt_sim *s) { return s->W; }
+void vt_sim_initial_correction(const vt_sim *s, double *dq, double *dv) { *dq = s->dq0; *dv = s->dv0; }

@@ -118,3 +118,16 @@ vt_status vt_reference_mass_matrix(const vt_model *m, const vt_data *d, double *
     ref_ws_free(&w);
     return VT_OK;
 }
+
+/* J = C^Gamma T (rows x nv, row-major) at the data's q: the constraint Jacobian in the generalized
+ * velocities, for projection onto the constraint manifold (integrate.c) */
+vt_status vt__constraint_jacobian(const vt_model *m, const vt_data *d, double *J, vt_error *err) {
+    ref_ws w;
+    double *cd = calloc((size_t)m->nrows + 1, sizeof(double));
+    if (!cd || !ref_ws_alloc(&w, m->n, m->nv)) { free(cd); ref_ws_free(&w); return vt__fail(err, VT_E_NOMEM, "out of memory"); }
+    ref_assemble(m, d, &w);
+    ref_loop_jacobian(m, &w, J, cd);
+    ref_ws_free(&w);
+    free(cd);
+    return VT_OK;
+}

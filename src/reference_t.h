@@ -246,14 +246,12 @@ static void F_(ref_jacobi)(int r, R_ *A, R_ *V, R_ *ev) {
  * accelerations, J = C^Gamma T (rows x nv), K = J H^-1 J^T, d = -(C_dot v + C a0) - J qdd;
  * minimum-norm lambda over the eigenvalues above tol; qdd += H^-1 J^T lambda. The Schur complement
  * of [[H, -J^T], [J, 0]]. Returns 0, or 1 + the loop index when the system is inconsistent. */
-static int F_(ref_loops)(const vt_model *m, F_(ref_ws) *w, R_ *qdd, double *lambda_out, int *rank_out) {
-    const int nv = m->nv, r = m->nrows, vel = (m->plan & VT_EFFECT_VELOCITY) != 0;
-    R_ *J = calloc((size_t)r * nv + 1, sizeof(R_)), *cd = calloc((size_t)r + 1, sizeof(R_));
-    R_ *Y = calloc((size_t)r * nv + 1, sizeof(R_)), *K = calloc((size_t)r * r + 1, sizeof(R_));
-    R_ *V = calloc((size_t)r * r + 1, sizeof(R_)), *ev = calloc((size_t)r + 1, sizeof(R_));
-    R_ *dd = calloc((size_t)r + 1, sizeof(R_)), *lam = calloc((size_t)r + 1, sizeof(R_));
+/* J = C^Gamma T (rows x nv, row-major, zeroed here) and cd = C_dot v + C a0 (rows) at the
+ * workspace's kinematics (after ref_assemble) */
+static void F_(ref_loop_jacobian)(const vt_model *m, F_(ref_ws) *w, R_ *J, R_ *cd) {
+    const int nv = m->nv, vel = (m->plan & VT_EFFECT_VELOCITY) != 0;
+    for (int k = 0; k < m->nrows * nv; k++) J[k] = 0;
     R_ *Tb = calloc((size_t)6 * nv + 1, sizeof(R_));
-    int bad = 0;
     for (int l = 0; l < m->nloops; l++) {
         const vt_mloop *L = &m->loops[l];
         F_(loop_end) ends[2];
@@ -305,6 +303,17 @@ static int F_(ref_loops)(const vt_model *m, F_(ref_ws) *w, R_ *qdd, double *lamb
             }
         }
     }
+    free(Tb);
+}
+
+static int F_(ref_loops)(const vt_model *m, F_(ref_ws) *w, R_ *qdd, double *lambda_out, int *rank_out) {
+    const int nv = m->nv, r = m->nrows;
+    R_ *J = calloc((size_t)r * nv + 1, sizeof(R_)), *cd = calloc((size_t)r + 1, sizeof(R_));
+    R_ *Y = calloc((size_t)r * nv + 1, sizeof(R_)), *K = calloc((size_t)r * r + 1, sizeof(R_));
+    R_ *V = calloc((size_t)r * r + 1, sizeof(R_)), *ev = calloc((size_t)r + 1, sizeof(R_));
+    R_ *dd = calloc((size_t)r + 1, sizeof(R_)), *lam = calloc((size_t)r + 1, sizeof(R_));
+    int bad = 0;
+    F_(ref_loop_jacobian)(m, w, J, cd);
     /* Y = L^-1 J^T (column by row of J), K = Y^T Y, d = -cd - J qdd */
     for (int a = 0; a < r; a++) {
         R_ *y = Y + (size_t)a * nv;
@@ -403,7 +412,7 @@ apply:;
     }
     for (int q = 0; q < nv; q++) qdd[q] += g[q];
     if (lambda_out) for (int a = 0; a < r; a++) lambda_out[a] = (double)lam[a];
-    free(J); free(cd); free(Y); free(K); free(V); free(ev); free(dd); free(lam); free(Tb); free(K0); free(g);
+    free(J); free(cd); free(Y); free(K); free(V); free(ev); free(dd); free(lam); free(K0); free(g);
     return bad;
 }
 

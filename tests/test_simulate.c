@@ -139,8 +139,8 @@ static void test_energy(void **s) {
 /* a four-bar under gravity, 10 s: Baumgarte keeps phi bounded, no stabilization lets it grow */
 static void test_loop_stabilization(void **s) {
     (void)s;
-    double err_none = 0, err_baum = 0;
-    for (int stab = 0; stab < 2; stab++) {
+    double err_none = 0, err_baum = 0, err_proj = 0;
+    for (int stab = 0; stab < 3; stab++) {
         vt_builder *b = vt_builder_create();
         vt_error err;
         const char *names[3] = {"crank", "coupler", "rocker"}, *parents[3] = {"world", "crank", "world"};
@@ -180,10 +180,13 @@ static void test_loop_stabilization(void **s) {
             vt_loop_rates(m, d, phi, NULL);
             for (int k = 0; k < 3; k++) worst = fmax(worst, fabs(phi[k]));
         }
-        if (stab) err_baum = worst; else err_none = worst;
+        if (stab == 2) err_proj = worst;
+        else if (stab) err_baum = worst;
+        else err_none = worst;
         vt_sim_free(sim); vt_data_free(d); vt_model_free(m); vt_builder_free(b);
     }
-    print_message("four-bar, 10 s, RK4 1e-3: max |phi| none %.2e, Baumgarte %.2e\n", err_none, err_baum);
+    print_message("four-bar, 10 s, RK4 1e-3: max |phi| none %.2e, Baumgarte %.2e, projection %.2e\n", err_none, err_baum, err_proj);
+    assert_true(err_proj <= 1e-10);
     assert_true(err_baum <= 1e-6);
     assert_true(err_none > 10 * err_baum);
 }

@@ -233,7 +233,8 @@ typedef struct {
     vt_integrator method;
     double dt;          /* the step (euler, rk4) or the first step (adaptive) */
     double rtol, atol;  /* adaptive methods */
-    int stabilization;  /* 0 none, 1 Baumgarte */
+    int stabilization;  /* 0 none, 1 Baumgarte, 2 projection onto phi = 0 and J v = 0 after each step
+                           (fixed-step methods) or each output time (adaptive ones; dense, O(nv^3)) */
     double alpha, beta;
 } vt_sim_options;
 typedef struct vt_sim vt_sim;
@@ -248,6 +249,8 @@ VT_API long vt_sim_evaluations(const vt_sim *s);
 /* work done so far by applied forces minus the energy the dampers took (for the energy balance) */
 VT_API double vt_sim_work(const vt_sim *s);
 VT_API void vt_sim_free(vt_sim *s);
+/* with projection: the largest corrections made to q and v when the initial state was projected */
+VT_API void vt_sim_initial_correction(const vt_sim *s, double *dq, double *dv);
 /* the scene's `simulate` section (scene.md), defaults where absent: rk4, dt 1e-3, t_end 1,
  * rtol 1e-8, atol 1e-10, no stabilization, every step written. Returns 1 when the scene has one. */
 VT_API int vt_builder_sim_options(const vt_builder *b, vt_sim_options *o, double *t_end, int *output_every);

@@ -72,11 +72,6 @@ int cmd_simulate(int argc, char **argv) {
             return EXIT_USAGE;
         }
     }
-    if (o.stabilization == 2) {
-        fprintf(stderr, "vtdyn simulate: projection stabilization is not implemented in this version (use baumgarte)\n");
-        vt_model_free(m);
-        return EXIT_USAGE;
-    }
     FILE *f = out ? fopen(out, "w") : stdout;
     if (!f) { fprintf(stderr, "vtdyn simulate: %s: cannot write\n", out); vt_model_free(m); return EXIT_USAGE; }
     vt_data *d = vt_data_create(m);
@@ -85,6 +80,11 @@ int cmd_simulate(int argc, char **argv) {
     vt_sim *s = vt_sim_create(m, d, &o, &err);
     if (!s) { fprintf(stderr, "vtdyn: %s\n", err.msg); vt_data_free(d); vt_model_free(m); if (out) fclose(f); return EXIT_USAGE; }
     int nq = vt_model_nq(m), nv = vt_model_nv(m), nr = vt_model_loop_rows(m);
+    if (o.stabilization == 2 && nr) {
+        double dq, dv;
+        vt_sim_initial_correction(s, &dq, &dv);
+        fprintf(stderr, "simulate: initial state projected onto the constraints (max |dq| %.3g, max |dv| %.3g)\n", dq, dv);
+    }
     double *phi = malloc(sizeof(double) * (size_t)(nr + 1));
     fprintf(f, "t");
     for (int k = 0; k < nq; k++) fprintf(f, ",q%d", k);
