@@ -6,36 +6,6 @@
 #include <stdlib.h>
 #include <string.h>
 
-typedef struct {
-    char *s;
-    size_t len, cap;
-    int oom;
-} sbuf;
-
-static void put(sbuf *b, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
-static void put(sbuf *b, const char *fmt, ...) {
-    if (b->oom) return;
-    for (;;) {
-        va_list ap;
-        va_start(ap, fmt);
-        int n = vsnprintf(b->s + b->len, b->cap - b->len, fmt, ap);
-        va_end(ap);
-        if (n < 0) { b->oom = 1; return; }
-        if ((size_t)n < b->cap - b->len) { b->len += (size_t)n; return; }
-        size_t cap = 2 * b->cap + (size_t)n + 64;
-        char *p = realloc(b->s, cap);
-        if (!p) { b->oom = 1; return; }
-        b->s = p;
-        b->cap = cap;
-    }
-}
-
-static void putv(sbuf *b, const double *x, int n) {
-    put(b, "[");
-    for (int k = 0; k < n; k++) put(b, "%s%.17g", k ? ", " : "", x[k]);
-    put(b, "]");
-}
-
 static unsigned long long splitmix(unsigned long long *s) {
     unsigned long long z = (*s += 0x9E3779B97F4A7C15ULL);
     z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
@@ -54,7 +24,7 @@ static void rotvec_quat(const double r[3], double q[4]) {
 /* --loops K: ball loops from tips (x = 0.1 in a leaf's frame; spaced bodies of a chain) to another
  * tip or, every other one, to the world, each placed where its tip is, so that the initial state
  * satisfies it (phi = 0). The bodies are compiled once to find the tips. */
-static int add_loops(sbuf *b, int K, int n, vt_error *err) {
+static int add_loops(vt_strbuf *b, int K, int n, vt_error *err) {
     vt_builder *bl;
     if (vt_scene_parse(b->s, b->len, "generate", &bl, err) != VT_OK) return 0;
     vt_model *m = vt_compile(bl, err);
@@ -76,7 +46,7 @@ static int add_loops(sbuf *b, int K, int n, vt_error *err) {
         for (int k = 0; k < 2 * K && k < n; k++) tips[nt++] = (int)(((long long)(k + 1) * n) / (2 * K + 1));
     }
     b->len -= 3; /* reopen the document: drop "}\n" after "  ]\n" */
-    put(b, ",\n  \"loops\": [\n");
+    vt__sput(b, ",\n  \"loops\": [\n");
     for (int k = 0; k < K; k++) {
         /* 2K distinct tips, evenly spaced: loop k starts at the (2k)th and (even k) ends at the
          * (2k+1)th, so that no two loops join the same bodies */
@@ -85,23 +55,23 @@ static int add_loops(sbuf *b, int K, int n, vt_error *err) {
         vt_data_body_pose(d, ia, r, E);
         for (int c = 0; c < 3; c++) p[c] = r[c] + E[3 * c] * 0.1;
         double xa[3] = {0.1, 0, 0};
-        put(b, "    {\"name\": \"loop%d\", \"type\": \"ball\", \"a\": {\"body\": \"b%d\", \"xyz\": ", k, ia);
-        putv(b, xa, 3);
+        vt__sput(b, "    {\"name\": \"loop%d\", \"type\": \"ball\", \"a\": {\"body\": \"b%d\", \"xyz\": ", k, ia);
+        vt__sputv(b, xa, 3);
         int ib = tips[(int)(((long long)(2 * k + 1) * nt) / (2 * K))];
         if (k % 2 == 0 && ib != ia) { /* to another tip: the same point in that body's frame */
             double rb[3], Eb[9], x[3], t[3];
             vt_data_body_pose(d, ib, rb, Eb);
             for (int c = 0; c < 3; c++) t[c] = p[c] - rb[c];
             for (int c = 0; c < 3; c++) x[c] = Eb[c] * t[0] + Eb[3 + c] * t[1] + Eb[6 + c] * t[2];
-            put(b, "}, \"b\": {\"body\": \"b%d\", \"xyz\": ", ib);
-            putv(b, x, 3);
+            vt__sput(b, "}, \"b\": {\"body\": \"b%d\", \"xyz\": ", ib);
+            vt__sputv(b, x, 3);
         } else {
-            put(b, "}, \"b\": {\"body\": \"world\", \"xyz\": ");
-            putv(b, p, 3);
+            vt__sput(b, "}, \"b\": {\"body\": \"world\", \"xyz\": ");
+            vt__sputv(b, p, 3);
         }
-        put(b, "}}%s\n", k + 1 < K ? "," : "");
+        vt__sput(b, "}}%s\n", k + 1 < K ? "," : "");
     }
-    put(b, "  ]\n}\n");
+    vt__sput(b, "  ]\n}\n");
     free(tips);
     free(haschild);
     vt_data_free(d);
@@ -136,9 +106,9 @@ char *vt_generate(const vt_generate_options *o, vt_error *err) {
     }
     if (o->loops < 0 || o->flex < 0) { vt__fail(err, VT_E_INPUT, "--loops, --flex: must be >= 0"); return NULL; }
     unsigned long long seed = o->seed;
-    sbuf b = {0};
+    vt_strbuf b = {0};
     const double L = 0.1, mass = 1.0, Iy = mass * L * L / 12;
-    put(&b, "{\n  \"name\": \"%s %s n=%d%s seed=%llu\",\n  \"gravity\": [0, 0, -9.81],\n  \"bodies\": [\n", kind,
+    vt__sput(&b, "{\n  \"name\": \"%s %s n=%d%s seed=%llu\",\n  \"gravity\": [0, 0, -9.81],\n  \"bodies\": [\n", kind,
         joint, n, o->free_base ? " free-base" : "", seed);
     int kv = 0; /* velocity coordinates so far */
     for (int i = 0; i < n && !b.oom; i++) {
@@ -166,36 +136,36 @@ char *vt_generate(const vt_generate_options *o, vt_error *err) {
         kv += nv;
         double com[3] = {L / 2, 0, 0}, inertia[6] = {1e-5, Iy, Iy, 0, 0, 0};
         double xyz[3] = {parent < 0 ? 0 : L, 0, 0};
-        put(&b, "    {\"name\": \"b%d\", \"mass\": 1, \"com\": ", i);
-        putv(&b, com, 3);
-        put(&b, ", \"inertia\": ");
-        putv(&b, inertia, 6);
-        put(&b, ",\n     \"joint\": {\"type\": \"%s\", \"parent\": ", vt_joint_type_name(t));
-        if (parent < 0) put(&b, "\"world\"");
-        else put(&b, "\"b%d\"", parent);
-        put(&b, ", \"origin\": {\"xyz\": ");
-        putv(&b, xyz, 3);
-        put(&b, "}");
+        vt__sput(&b, "    {\"name\": \"b%d\", \"mass\": 1, \"com\": ", i);
+        vt__sputv(&b, com, 3);
+        vt__sput(&b, ", \"inertia\": ");
+        vt__sputv(&b, inertia, 6);
+        vt__sput(&b, ",\n     \"joint\": {\"type\": \"%s\", \"parent\": ", vt_joint_type_name(t));
+        if (parent < 0) vt__sput(&b, "\"world\"");
+        else vt__sput(&b, "\"b%d\"", parent);
+        vt__sput(&b, ", \"origin\": {\"xyz\": ");
+        vt__sputv(&b, xyz, 3);
+        vt__sput(&b, "}");
         static const double ey[3] = {0, 1, 0}, ez[3] = {0, 0, 1}, ex[3] = {1, 0, 0};
         if (t == VT_JOINT_REVOLUTE || t == VT_JOINT_CYLINDRICAL) {
-            put(&b, ", \"axis\": ");
-            putv(&b, i % 2 == 0 ? ey : ez, 3);
+            vt__sput(&b, ", \"axis\": ");
+            vt__sputv(&b, i % 2 == 0 ? ey : ez, 3);
         } else if (t == VT_JOINT_PRISMATIC) {
-            put(&b, ", \"axis\": ");
-            putv(&b, ex, 3);
+            vt__sput(&b, ", \"axis\": ");
+            vt__sputv(&b, ex, 3);
         } else if (t == VT_JOINT_UNIVERSAL) {
-            put(&b, ", \"axis1\": ");
-            putv(&b, ey, 3);
-            put(&b, ", \"axis2\": ");
-            putv(&b, ez, 3);
+            vt__sput(&b, ", \"axis1\": ");
+            vt__sputv(&b, ey, 3);
+            vt__sput(&b, ", \"axis2\": ");
+            vt__sputv(&b, ez, 3);
         }
-        put(&b, ", \"q\": ");
-        putv(&b, q, vt_joint_type_nq(t, 0));
-        put(&b, ", \"v\": ");
-        putv(&b, v, nv);
-        put(&b, "}}%s\n", i + 1 < n ? "," : "");
+        vt__sput(&b, ", \"q\": ");
+        vt__sputv(&b, q, vt_joint_type_nq(t, 0));
+        vt__sput(&b, ", \"v\": ");
+        vt__sputv(&b, v, nv);
+        vt__sput(&b, "}}%s\n", i + 1 < n ? "," : "");
     }
-    put(&b, "  ]\n}\n");
+    vt__sput(&b, "  ]\n}\n");
     if (!b.oom && o->loops > 0 && !add_loops(&b, o->loops, n, err)) {
         free(b.s);
         return NULL;

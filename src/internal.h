@@ -12,6 +12,14 @@
 VT_HIDDEN vt_status vt__fail(vt_error *err, vt_status code, const char *fmt, ...)
     __attribute__((format(printf, 3, 4)));
 VT_HIDDEN char *vt__strdup(const char *s);
+/* strbuf.c: growable text; oom set (and further writes dropped) when memory runs out */
+typedef struct {
+    char *s;
+    size_t len, cap;
+    int oom;
+} vt_strbuf;
+VT_HIDDEN void vt__sput(vt_strbuf *b, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+VT_HIDDEN void vt__sputv(vt_strbuf *b, const double *x, int n);
 
 /* ---- builder ---------------------------------------------------------------------------- */
 typedef struct {

@@ -566,136 +566,106 @@ vt_status vt_scene_load(const char *path, vt_builder **out, vt_error *err) {
 
 /* ---- writing: (vt_builder) => scene JSON, so that a URDF (or a system built in code) becomes a
  * scene file. Numbers with 17 significant digits: reading it back gives the same doubles. ---- */
-typedef struct {
-    char *s;
-    size_t len, cap;
-    int oom;
-} wbuf;
-
-static void wput(wbuf *b, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
-static void wput(wbuf *b, const char *fmt, ...) {
-    for (;;) {
-        if (b->oom) return;
-        va_list ap;
-        va_start(ap, fmt);
-        int n = vsnprintf(b->s ? b->s + b->len : NULL, b->s ? b->cap - b->len : 0, fmt, ap);
-        va_end(ap);
-        if (n < 0) { b->oom = 1; return; }
-        if (b->s && (size_t)n < b->cap - b->len) { b->len += (size_t)n; return; }
-        size_t cap = 2 * b->cap + (size_t)n + 256;
-        char *p = realloc(b->s, cap);
-        if (!p) { b->oom = 1; return; }
-        b->s = p;
-        b->cap = cap;
-    }
-}
-
-static void wvec(wbuf *b, const double *x, int n) {
-    wput(b, "[");
-    for (int k = 0; k < n; k++) wput(b, "%s%.17g", k ? ", " : "", x[k]);
-    wput(b, "]");
-}
-
-static void wstr(wbuf *b, const char *s) {
-    wput(b, "\"");
+static void wstr(vt_strbuf *b, const char *s) {
+    vt__sput(b, "\"");
     for (; *s; s++) {
         unsigned char c = (unsigned char)*s;
-        if (c == '"' || c == '\\') wput(b, "\\%c", c);
-        else if (c < 0x20) wput(b, "\\u%04x", c);
-        else wput(b, "%c", c);
+        if (c == '"' || c == '\\') vt__sput(b, "\\%c", c);
+        else if (c < 0x20) vt__sput(b, "\\u%04x", c);
+        else vt__sput(b, "%c", c);
     }
-    wput(b, "\"");
+    vt__sput(b, "\"");
 }
 
 char *vt_builder_to_json(const vt_builder *bl) {
-    wbuf b = {0};
+    vt_strbuf b = {0};
     static const char *const loop_types[] = {"ball", "hinge", "weld", "distance"};
-    wput(&b, "{\n \"name\": ");
+    vt__sput(&b, "{\n \"name\": ");
     wstr(&b, bl->name ? bl->name : "");
-    wput(&b, ",\n \"gravity\": ");
-    wvec(&b, bl->gravity, 3);
-    wput(&b, ",\n \"effects\": {");
-    for (int k = 0; k < 6; k++) wput(&b, "%s\"%s\": %s", k ? ", " : "", vt_effect_name(1 << k), (bl->effects >> k) & 1 ? "true" : "false");
-    wput(&b, "},\n \"bodies\": [");
+    vt__sput(&b, ",\n \"gravity\": ");
+    vt__sputv(&b, bl->gravity, 3);
+    vt__sput(&b, ",\n \"effects\": {");
+    for (int k = 0; k < 6; k++) vt__sput(&b, "%s\"%s\": %s", k ? ", " : "", vt_effect_name(1 << k), (bl->effects >> k) & 1 ? "true" : "false");
+    vt__sput(&b, "},\n \"bodies\": [");
     for (int i = 0; i < bl->nbodies; i++) {
         const vt_body_desc *d = &bl->bodies[i].d;
         int nq = vt_joint_type_nq(d->joint, d->nprim), nv = vt_joint_type_nv(d->joint, d->nprim);
-        wput(&b, "%s\n  {\"name\": ", i ? "," : "");
+        vt__sput(&b, "%s\n  {\"name\": ", i ? "," : "");
         wstr(&b, d->name);
-        wput(&b, ", \"mass\": %.17g, \"com\": ", d->mass);
-        wvec(&b, d->com, 3);
-        wput(&b, ", \"inertia\": ");
-        wvec(&b, d->inertia, 6);
-        wput(&b, ", \"force\": ");
-        wvec(&b, d->force, 3);
-        wput(&b, ", \"torque\": ");
-        wvec(&b, d->torque, 3);
-        wput(&b, ",\n   \"joint\": {\"type\": \"%s\", \"parent\": ", vt_joint_type_name(d->joint));
+        vt__sput(&b, ", \"mass\": %.17g, \"com\": ", d->mass);
+        vt__sputv(&b, d->com, 3);
+        vt__sput(&b, ", \"inertia\": ");
+        vt__sputv(&b, d->inertia, 6);
+        vt__sput(&b, ", \"force\": ");
+        vt__sputv(&b, d->force, 3);
+        vt__sput(&b, ", \"torque\": ");
+        vt__sputv(&b, d->torque, 3);
+        vt__sput(&b, ",\n   \"joint\": {\"type\": \"%s\", \"parent\": ", vt_joint_type_name(d->joint));
         wstr(&b, d->parent);
-        wput(&b, ", \"origin\": {\"xyz\": ");
-        wvec(&b, d->origin_xyz, 3);
-        wput(&b, ", \"rpy\": ");
-        wvec(&b, d->origin_rpy, 3);
-        wput(&b, "}");
+        vt__sput(&b, ", \"origin\": {\"xyz\": ");
+        vt__sputv(&b, d->origin_xyz, 3);
+        vt__sput(&b, ", \"rpy\": ");
+        vt__sputv(&b, d->origin_rpy, 3);
+        vt__sput(&b, "}");
         if (d->joint == VT_JOINT_REVOLUTE || d->joint == VT_JOINT_PRISMATIC || d->joint == VT_JOINT_CYLINDRICAL) {
-            wput(&b, ", \"axis\": ");
-            wvec(&b, d->axis, 3);
+            vt__sput(&b, ", \"axis\": ");
+            vt__sputv(&b, d->axis, 3);
         } else if (d->joint == VT_JOINT_UNIVERSAL) {
-            wput(&b, ", \"axis1\": ");
-            wvec(&b, d->axis, 3);
-            wput(&b, ", \"axis2\": ");
-            wvec(&b, d->axis2, 3);
+            vt__sput(&b, ", \"axis1\": ");
+            vt__sputv(&b, d->axis, 3);
+            vt__sput(&b, ", \"axis2\": ");
+            vt__sputv(&b, d->axis2, 3);
         } else if (d->joint == VT_JOINT_COMPOUND) {
-            wput(&b, ", \"primitives\": [");
+            vt__sput(&b, ", \"primitives\": [");
             for (int k = 0; k < d->nprim; k++) {
-                wput(&b, "%s{\"kind\": \"%s\", \"axis\": ", k ? ", " : "", d->prim_kind[k] == VT_PRIM_ROTATION ? "rotation" : "translation");
-                wvec(&b, d->prim_axis[k], 3);
-                wput(&b, "}");
+                vt__sput(&b, "%s{\"kind\": \"%s\", \"axis\": ", k ? ", " : "", d->prim_kind[k] == VT_PRIM_ROTATION ? "rotation" : "translation");
+                vt__sputv(&b, d->prim_axis[k], 3);
+                vt__sput(&b, "}");
             }
-            wput(&b, "]");
+            vt__sput(&b, "]");
         }
         if (nq) {
-            wput(&b, ", \"q\": ");
-            wvec(&b, d->q, nq);
-            wput(&b, ", \"v\": ");
-            wvec(&b, d->v, nv);
-            wput(&b, ", \"tau\": ");
-            wvec(&b, d->tau, nv);
+            vt__sput(&b, ", \"q\": ");
+            vt__sputv(&b, d->q, nq);
+            vt__sput(&b, ", \"v\": ");
+            vt__sputv(&b, d->v, nv);
+            vt__sput(&b, ", \"tau\": ");
+            vt__sputv(&b, d->tau, nv);
         }
         if (nq && d->joint != VT_JOINT_SPHERICAL && d->joint != VT_JOINT_FREE) {
-            wput(&b, ", \"spring\": {\"k\": ");
-            wvec(&b, d->spring_k, nq);
-            wput(&b, ", \"d\": ");
-            wvec(&b, d->spring_d, nq);
-            wput(&b, ", \"q_ref\": ");
-            wvec(&b, d->spring_qref, nq);
-            wput(&b, "}");
+            vt__sput(&b, ", \"spring\": {\"k\": ");
+            vt__sputv(&b, d->spring_k, nq);
+            vt__sput(&b, ", \"d\": ");
+            vt__sputv(&b, d->spring_d, nq);
+            vt__sput(&b, ", \"q_ref\": ");
+            vt__sputv(&b, d->spring_qref, nq);
+            vt__sput(&b, "}");
         }
-        wput(&b, "}}");
+        vt__sput(&b, "}}");
     }
-    wput(&b, "\n ]");
+    vt__sput(&b, "\n ]");
     if (bl->nloops) {
-        wput(&b, ",\n \"loops\": [");
+        vt__sput(&b, ",\n \"loops\": [");
         for (int l = 0; l < bl->nloops; l++) {
             const vt_loop_desc *L = &bl->loops[l];
-            wput(&b, "%s\n  {\"name\": ", l ? "," : "");
+            vt__sput(&b, "%s\n  {\"name\": ", l ? "," : "");
             wstr(&b, L->name);
-            wput(&b, ", \"type\": \"%s\"", loop_types[L->type]);
+            vt__sput(&b, ", \"type\": \"%s\"", loop_types[L->type]);
             for (int e = 0; e < 2; e++) {
-                wput(&b, ", \"%s\": {\"body\": ", e ? "b" : "a");
+                vt__sput(&b, ", \"%s\": {\"body\": ", e ? "b" : "a");
                 wstr(&b, L->body[e]);
-                wput(&b, ", \"xyz\": ");
-                wvec(&b, L->xyz[e], 3);
-                wput(&b, ", \"rpy\": ");
-                wvec(&b, L->rpy[e], 3);
-                wput(&b, "}");
+                vt__sput(&b, ", \"xyz\": ");
+                vt__sputv(&b, L->xyz[e], 3);
+                vt__sput(&b, ", \"rpy\": ");
+                vt__sputv(&b, L->rpy[e], 3);
+                vt__sput(&b, "}");
             }
-            if (L->type == VT_LOOP_DISTANCE) wput(&b, ", \"length\": %.17g", L->length);
-            wput(&b, "}");
+            if (L->type == VT_LOOP_DISTANCE) vt__sput(&b, ", \"length\": %.17g", L->length);
+            vt__sput(&b, "}");
         }
-        wput(&b, "\n ]");
+        vt__sput(&b, "\n ]");
     }
-    wput(&b, "\n}\n");
+    vt__sput(&b, "\n}\n");
     if (b.oom) { free(b.s); return NULL; }
     return b.s;
 }
