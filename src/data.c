@@ -253,3 +253,15 @@ void vt_model_mass_ratios(const vt_model *m, double *mn, double *mx) {
     *mn = lo;
     *mx = hi;
 }
+
+/* every spherical and free joint's quaternion in q to unit length */
+void vt__normalise_quaternions(const vt_model *m, double *q) {
+    for (int i = 0; i < m->n; i++) {
+        const vt_layout *L = &m->layout[i];
+        if (L->type != VT_JOINT_SPHERICAL && L->type != VT_JOINT_FREE) continue;
+        double *qt = q + L->q_offset + (L->type == VT_JOINT_FREE ? 3 : 0);
+        double s = sqrt(qt[0] * qt[0] + qt[1] * qt[1] + qt[2] * qt[2] + qt[3] * qt[3]);
+        if (s > 0)
+            for (int k = 0; k < 4; k++) qt[k] /= s;
+    }
+}

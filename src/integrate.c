@@ -42,17 +42,6 @@ int vt_integrator_from_name(const char *n) {
     return -1;
 }
 
-static void normalise_quaternions(const vt_model *m, double *q) {
-    for (int i = 0; i < m->n; i++) {
-        const vt_layout *L = &m->layout[i];
-        if (L->type != VT_JOINT_SPHERICAL && L->type != VT_JOINT_FREE) continue;
-        double *qt = q + L->q_offset + (L->type == VT_JOINT_FREE ? 3 : 0);
-        double s = sqrt(qt[0] * qt[0] + qt[1] * qt[1] + qt[2] * qt[2] + qt[3] * qt[3]);
-        if (s > 0)
-            for (int k = 0; k < 4; k++) qt[k] /= s;
-    }
-}
-
 /* One mass-weighted least-squares correction onto the constraint manifold: with J = C^Gamma T
  * and H the mass matrix at the data's q, x = -H^-1 J^T (J H^-1 J^T)^+ e (minimum norm over K's
  * eigenvalues above the rank tolerance). Dense, O(nv^3): for the looped mechanisms one integrates. */
@@ -276,7 +265,7 @@ vt_status vt_sim_advance(vt_sim *s, double t_out, vt_error *err) {
                 if (st != VT_OK) break;
                 for (int j = 0; j < ny; j++) s->y[j] += h / 6 * (k[0][j] + 2 * k[1][j] + 2 * k[2][j] + k[3][j]);
                 s->W = s->y[nq + nv];
-                normalise_quaternions(m, s->y);
+                vt__normalise_quaternions(m, s->y);
             }
             s->steps++;
             s->t = s->steps <= target ? (double)s->steps * s->o.dt : t_out;
@@ -332,7 +321,7 @@ vt_status vt_sim_advance(vt_sim *s, double t_out, vt_error *err) {
     }
     /* the data holds the state at s->t */
     memcpy(s->d->q, s->y, sizeof(double) * (size_t)nq);
-    normalise_quaternions(m, s->d->q);
+    vt__normalise_quaternions(m, s->d->q);
     memcpy(s->d->v, s->y + nq, sizeof(double) * (size_t)nv);
     return st;
 }

@@ -236,6 +236,7 @@ VT_HIDDEN int vt__use_parallel(const vt_model *m, const vt_data *d);
 VT_HIDDEN int vt__forward_parallel(const vt_model *m, vt_data *d, vt_status *st, vt_error *err);
 VT_HIDDEN vt_status vt__forward_impl(const vt_model *m, vt_data *d, int allow_parallel, vt_error *err);
 VT_HIDDEN void vt__joint_forces(const vt_model *m, vt_data *d);
+VT_HIDDEN void vt__normalise_quaternions(const vt_model *m, double *q);
 VT_HIDDEN void vt__kinematics_pass(const vt_model *m, vt_data *d, int want_vel, int want_world, int want_grav);
 
 #endif

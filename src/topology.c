@@ -314,11 +314,7 @@ vt_model *vt_compile(const vt_builder *b, vt_error *err) {
         memcpy(m->q0 + L->q_offset, d->q, (size_t)L->nq * sizeof(double));
         memcpy(m->v0 + L->v_offset, d->v, (size_t)L->nv * sizeof(double));
         memcpy(m->tau0 + L->v_offset, d->tau, (size_t)L->nv * sizeof(double));
-        if (d->joint == VT_JOINT_SPHERICAL || d->joint == VT_JOINT_FREE) {
-            double *qt = m->q0 + L->q_offset + (d->joint == VT_JOINT_FREE ? 3 : 0);
-            double s = sqrt(qt[0] * qt[0] + qt[1] * qt[1] + qt[2] * qt[2] + qt[3] * qt[3]);
-            for (int k = 0; k < 4; k++) qt[k] /= s;
-        } else {
+        if (d->joint != VT_JOINT_SPHERICAL && d->joint != VT_JOINT_FREE) {
             for (int k = 0; k < L->nq; k++)
                 if (d->spring_k[k] != 0 || d->spring_d[k] != 0) {
                     vt_spring *s = &m->springs[m->nsprings++];
@@ -330,6 +326,7 @@ vt_model *vt_compile(const vt_builder *b, vt_error *err) {
                 }
         }
     }
+    vt__normalise_quaternions(m, m->q0);
     for (int k = 0; k < n; k++) { /* applied body loads, pass order */
         const vt_body_desc *d = &b->bodies[m->scene_of_pass[k]].d;
         int any = 0;
