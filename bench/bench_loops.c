@@ -2,7 +2,7 @@
  * split into the passes, steps 3-5 (w_dot, H, K), step 6 (the solve) and step 7; and a 512-body
  * chain closed onto the world by one ball (Simbody, timed on this machine: 1284 ns per body).
  * CSV on stdout. Usage: bench_loops [seconds per case] */
-#define _POSIX_C_SOURCE 200809L
+#include "bench_util.h"
 #include "vtdyn/vtdyn.h"
 #include <stdio.h>
 #include <stdlib.h>
@@ -10,11 +10,6 @@
 #include <time.h>
 #include <unistd.h>
 
-static double now(void) {
-    struct timespec t;
-    clock_gettime(CLOCK_MONOTONIC, &t);
-    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
-}
 
 static double run_case(const char *kind, int n, int loops, double sec, double split[4]) {
     vt_generate_options o = {.kind = kind, .n = n, .joint = "revolute", .loops = loops, .seed = 1};
@@ -43,7 +38,7 @@ static double run_case(const char *kind, int n, int loops, double sec, double sp
 }
 
 int main(int argc, char **argv) {
-    if (!getenv("OMP_WAIT_POLICY")) { setenv("OMP_WAIT_POLICY", "passive", 1); execv("/proc/self/exe", argv); }
+    passive_wait(argv);
     double sec = argc > 1 ? atof(argv[1]) : 1.0;
     printf("topology,n,loops,ns_per_call,over_no_loops,passes_ns,w_H_K_ns,solve_ns,step7_ns\n");
     const char *kinds[] = {"binary", "random"};

@@ -1,7 +1,7 @@
 /* Branch-parallel speedup T(1 thread) / T(N threads), measured in the same run with the two
  * interleaved round by round (the median of per-round ratios), on generated trees; and the batch
  * API across instances. CSV on stdout. Usage: bench_parallel [threads] [seconds per case] */
-#define _POSIX_C_SOURCE 200809L
+#include "bench_util.h"
 #include "vtdyn/vtdyn.h"
 #include <math.h>
 #include <stdio.h>
@@ -10,15 +10,6 @@
 #include <time.h>
 #include <unistd.h>
 
-static double now(void) {
-    struct timespec t;
-    clock_gettime(CLOCK_MONOTONIC, &t);
-    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
-}
-static int cmp(const void *a, const void *b) {
-    double x = *(const double *)a, y = *(const double *)b;
-    return (x > y) - (x < y);
-}
 
 static vt_model *gen(const char *kind, int n, int grain) {
     vt_generate_options o = {.kind = kind, .n = n, .joint = "revolute", .seed = 1};
@@ -100,10 +91,7 @@ static void batch_case(int n, int count, int threads, double seconds) {
 }
 
 int main(int argc, char **argv) {
-    if (!getenv("OMP_WAIT_POLICY")) { /* see src/cli/main.c */
-        setenv("OMP_WAIT_POLICY", "passive", 1);
-        execv("/proc/self/exe", argv);
-    }
+    passive_wait(argv);
     int threads = argc > 1 ? atoi(argv[1]) : 2;
     double sec = argc > 2 ? atof(argv[2]) : 2.0;
     int grain = argc > 3 ? atoi(argv[3]) : 0;

@@ -1,7 +1,7 @@
 /* ns per body of one forward-dynamics call, single thread, on generated chains, binary trees and
  * random trees, n = 16 ... 65536; the dense reference timed in the same run (up to n = 2048).
  * CSV on stdout, then ratios. Usage: bench_scaling [max_n] [seconds_per_point] */
-#define _POSIX_C_SOURCE 200809L
+#include "bench_util.h"
 #include "vtdyn/vtdyn.h"
 #include <math.h>
 #include <stdio.h>
@@ -11,15 +11,6 @@
 
 void openblas_set_num_threads(int);
 
-static double now(void) {
-    struct timespec t;
-    clock_gettime(CLOCK_MONOTONIC, &t);
-    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
-}
-static int cmp(const void *a, const void *b) {
-    double x = *(const double *)a, y = *(const double *)b;
-    return (x > y) - (x < y);
-}
 
 /* median over rounds of ns per call */
 static double time_calls(const vt_model *m, vt_data *d, int reference, double seconds) {
