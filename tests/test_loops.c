@@ -161,22 +161,10 @@ static vt_model *four_bar(double g, double a, double c, double rr, double theta,
     vt_builder *b = vt_builder_create();
     vt_error err;
     const double lens[3] = {a, c, rr};
-    const char *names[3] = {"crank", "coupler", "rocker"}, *parents[3] = {"world", "crank", "world"};
-    double qs[3] = {theta, phc - theta, phr}, vs[3] = {w1, w2 - w1, w3};
+    double qs[3] = {theta, phc - theta, phr}, vs[3] = {w1, w2 - w1, w3}, ox[3] = {0, a, g};
     for (int i = 0; i < 3; i++) {
         vt_body_desc d;
-        vt_body_desc_init(&d);
-        d.name = names[i];
-        d.parent = parents[i];
-        d.mass = 1 + i;
-        d.com[0] = lens[i] / 2;
-        d.inertia[0] = 1e-3; d.inertia[1] = d.inertia[2] = d.mass * lens[i] * lens[i] / 12;
-        d.joint = VT_JOINT_REVOLUTE;
-        d.axis[0] = 0; d.axis[1] = 0; d.axis[2] = 1;
-        if (i == 1) d.origin_xyz[0] = a;
-        if (i == 2) d.origin_xyz[0] = g;
-        d.q[0] = qs[i];
-        d.v[0] = vs[i];
+        four_bar_link(&d, i, lens[i], ox[i], qs[i], vs[i]);
         if (vt_builder_add_body(b, &d, &err) < 0) fail_msg("%s", err.msg);
     }
     double g3[3] = {0, -9.81, 0}; /* gravity in the plane */
@@ -356,25 +344,14 @@ static void test_wrench_as_external_loads(void **s) {
         vt_error err;
         const double g3[3] = {0, -9.81, 0};
         vt_builder_set_gravity(cut, g3);
-        const char *names[3] = {"crank", "coupler", "rocker"}, *parents[3] = {"world", "crank", "world"};
         const double lens[3] = {0.4, 1.2, 0.8};
         double rp[3], Ep[9], pb[3], com[3];
         vt_data_body_pose(d, 2, rp, Ep);
         for (int c = 0; c < 3; c++) pb[c] = rp[c] + Ep[3 * c] * 0.8;
         for (int i = 0; i < 3; i++) {
             vt_body_desc bd;
-            vt_body_desc_init(&bd);
-            bd.name = names[i];
-            bd.parent = parents[i];
-            bd.mass = 1 + i;
-            bd.com[0] = lens[i] / 2;
-            bd.inertia[0] = 1e-3; bd.inertia[1] = bd.inertia[2] = bd.mass * lens[i] * lens[i] / 12;
-            bd.joint = VT_JOINT_REVOLUTE;
-            bd.axis[0] = 0; bd.axis[1] = 0; bd.axis[2] = 1;
-            if (i == 1) bd.origin_xyz[0] = 0.4;
-            if (i == 2) bd.origin_xyz[0] = 1.0;
-            bd.q[0] = vt_data_q(d)[i];
-            bd.v[0] = vt_data_v(d)[i];
+            const double ox[3] = {0, 0.4, 1.0};
+            four_bar_link(&bd, i, lens[i], ox[i], vt_data_q(d)[i], vt_data_v(d)[i]);
             double r[3], E[9];
             vt_data_body_pose(d, i, r, E);
             for (int c = 0; c < 3; c++) com[c] = r[c] + E[3 * c] * lens[i] / 2;

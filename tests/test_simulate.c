@@ -143,7 +143,6 @@ static void test_loop_stabilization(void **s) {
     for (int stab = 0; stab < 3; stab++) {
         vt_builder *b = vt_builder_create();
         vt_error err;
-        const char *names[3] = {"crank", "coupler", "rocker"}, *parents[3] = {"world", "crank", "world"};
         const double lens[3] = {0.4, 1.2, 0.8};
         /* a closed configuration: crank at 90 degrees */
         double A[2] = {0, 0.4}, D[2] = {1.0, 0}, dx = D[0] - A[0], dy = D[1] - A[1], dd = sqrt(dx * dx + dy * dy);
@@ -152,16 +151,8 @@ static void test_loop_stabilization(void **s) {
         double q[3] = {M_PI / 2, atan2(B[1] - A[1], B[0] - A[0]) - M_PI / 2, atan2(B[1], B[0] - 1.0)};
         for (int i = 0; i < 3; i++) {
             vt_body_desc d;
-            vt_body_desc_init(&d);
-            d.name = names[i];
-            d.parent = parents[i];
-            d.mass = 1 + i;
-            d.com[0] = lens[i] / 2;
-            d.inertia[0] = 1e-3; d.inertia[1] = d.inertia[2] = d.mass * lens[i] * lens[i] / 12;
-            d.joint = VT_JOINT_REVOLUTE;
-            if (i == 1) d.origin_xyz[0] = 0.4;
-            if (i == 2) d.origin_xyz[0] = 1.0;
-            d.q[0] = q[i];
+            const double ox[3] = {0, 0.4, 1.0};
+            four_bar_link(&d, i, lens[i], ox[i], q[i], 0);
             assert_true(vt_builder_add_body(b, &d, &err) >= 0);
         }
         double g3[3] = {0, -9.81, 0}, xa[3] = {1.2, 0, 0}, xb[3] = {0.8, 0, 0};

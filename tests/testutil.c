@@ -133,3 +133,19 @@ char *slurp(const char *path) {
     fclose(f);
     return s;
 }
+
+void four_bar_link(vt_body_desc *d, int i, double len, double origin_x, double q, double v) {
+    static const char *const names[3] = {"crank", "coupler", "rocker"}, *const parents[3] = {"world", "crank", "world"};
+    vt_body_desc_init(d);
+    d->name = names[i];
+    d->parent = parents[i];
+    d->mass = 1 + i;
+    d->com[0] = len / 2;
+    d->inertia[0] = 1e-3;
+    d->inertia[1] = d->inertia[2] = d->mass * len * len / 12;
+    d->joint = VT_JOINT_REVOLUTE;
+    d->axis[0] = 0; d->axis[1] = 0; d->axis[2] = 1;
+    d->origin_xyz[0] = origin_x;
+    d->q[0] = q;
+    d->v[0] = v;
+}

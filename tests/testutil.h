@@ -25,6 +25,11 @@ typedef struct {
 vt_builder *random_tree(rng *r, const rand_opts *o);
 vt_model *compile_ok(vt_builder *b);
 
+/* link i (0 crank, 1 coupler, 2 rocker) of a planar four-bar: a rod of length len along x with
+ * mass 1 + i, on a revolute joint about z at x = origin_x of its parent (the world, the crank, the
+ * world), at angle q and rate v */
+void four_bar_link(vt_body_desc *d, int i, double len, double origin_x, double q, double v);
+
 /* max |a - b| / max(1, max |b|) */
 double rel_err(const double *a, const double *b, int n);
 /* read a whole file (malloc'd) */
