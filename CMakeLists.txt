@@ -42,7 +42,7 @@ endif()
 
 include(GNUInstallDirs)
 set(VTDYN_SOURCES
-  src/error.c src/strbuf.c src/joints.c src/builder.c src/topology.c src/passes.c src/data.c
+  src/error.c src/strbuf.c src/joints.c src/builder.c src/topology.c src/passes.c src/modal.c src/data.c
   src/reference.c src/loops.c src/integrate.c src/parallel.c src/io/scene.c src/io/urdf.c src/generate.c)
 
 add_library(vtdyn_obj OBJECT ${VTDYN_SOURCES})

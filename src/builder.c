@@ -1,6 +1,8 @@
 /* Building and validating a system in code: (descriptions) => vt_builder. Nothing is computed
  * here; every error names the body and the field. */
 #include "internal.h"
+#include <lapacke.h>
+#include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -23,6 +25,8 @@ vt_builder *vt_builder_create(void) {
 }
 
 static void free_rec(vt_body_rec *r) {
+    free(r->flex);
+    free(r->node);
     free((char *)r->d.name);
     free((char *)r->d.joint_name);
     free((char *)r->d.parent);
@@ -78,7 +82,7 @@ void vt_builder_set_grain(vt_builder *b, int grain) { b->grain = grain > 0 ? gra
 void vt_builder_set_rank_tol(vt_builder *b, double tol) { b->rank_tol = tol > 0 ? tol : 0; }
 int vt_builder_nbodies(const vt_builder *b) { return b->nbodies; }
 
-int vt__builder_add_body_at(vt_builder *b, const vt_body_desc *d, int nm, const char *where, vt_error *err) {
+int vt__builder_add_body_at(vt_builder *b, const vt_body_desc *d, const char *where, vt_error *err) {
     if (vt__validate_body(d, where, b->lenient, err) != VT_OK) return -1;
     for (int i = 0; i < b->nbodies; i++)
         if (strcmp(b->bodies[i].d.name, d->name) == 0) {
@@ -93,8 +97,8 @@ int vt__builder_add_body_at(vt_builder *b, const vt_body_desc *d, int nm, const 
         b->cap = cap;
     }
     vt_body_rec *r = &b->bodies[b->nbodies];
+    memset(r, 0, sizeof *r);
     r->d = *d;
-    r->nm = nm;
     r->d.name = vt__strdup(d->name);
     r->d.joint_name = vt__strdup(d->joint_name ? d->joint_name : d->name);
     r->d.parent = vt__strdup(d->parent ? d->parent : "world");
@@ -109,7 +113,116 @@ int vt__builder_add_body_at(vt_builder *b, const vt_body_desc *d, int nm, const 
 int vt_builder_add_body(vt_builder *b, const vt_body_desc *d, vt_error *err) {
     char where[160];
     snprintf(where, sizeof where, "body '%.100s'", d->name ? d->name : "");
-    return vt__builder_add_body_at(b, d, 0, where, err);
+    return vt__builder_add_body_at(b, d, where, err);
+}
+
+int vt__sym_eig_min(int n, const double *A, double *lmin, double *asym) {
+    double *W = malloc((size_t)n * n * sizeof(double)), *ev = malloc((size_t)n * sizeof(double));
+    if (!W || !ev) { free(W); free(ev); return -1; }
+    *asym = 0;
+    double scale = 0;
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++) {
+            W[i * n + j] = A[i * n + j];
+            double e = fabs(A[i * n + j] - A[j * n + i]);
+            if (e > *asym) *asym = e;
+            if (fabs(A[i * n + j]) > scale) scale = fabs(A[i * n + j]);
+        }
+    *asym = scale > 0 ? *asym / scale : *asym;
+    int info = LAPACKE_dsyev(LAPACK_ROW_MAJOR, 'N', 'U', n, W, n, ev);
+    *lmin = info == 0 ? ev[0] : NAN;
+    double lmax = info == 0 ? ev[n - 1] : NAN;
+    if (lmax > 0 && *lmin < 0 && *lmin > -1e-12 * lmax) *lmin = 0;
+    free(W); free(ev);
+    return info;
+}
+
+static int all_finite(const double *x, int n) {
+    for (int k = 0; k < n; k++)
+        if (!isfinite(x[k])) return 0;
+    return 1;
+}
+
+vt_status vt__builder_set_flex_at(vt_builder *b, int body, int m, const double *Pt, const double *Pr,
+                                  const double *Mee, const double *Kee, const double *Dee, const double *eta,
+                                  const double *etad, const char *where, vt_error *err) {
+    if (body < 0 || body >= b->nbodies) return vt__fail(err, VT_E_INPUT, "%s: no body %d", where, body);
+    if (m < 1 || m > VT_MAX_MODES)
+        return vt__fail(err, VT_E_INPUT, "%s: %d modes (1 to %d are supported)", where, m, VT_MAX_MODES);
+    if (!Pt || !Pr || !Kee) return vt__fail(err, VT_E_INPUT, "%s: Pt, Pr and Kee are required", where);
+    double *f = calloc((size_t)VT_FLEX_SIZE(m), sizeof(double));
+    if (!f) return vt__fail(err, VT_E_NOMEM, "out of memory");
+    memcpy(f + VT_FLEX_PT(m), Pt, sizeof(double) * 3 * (size_t)m);
+    memcpy(f + VT_FLEX_PR(m), Pr, sizeof(double) * 3 * (size_t)m);
+    for (int i = 0; i < m; i++) f[VT_FLEX_MEE(m) + i * m + i] = 1;
+    if (Mee) memcpy(f + VT_FLEX_MEE(m), Mee, sizeof(double) * (size_t)(m * m));
+    memcpy(f + VT_FLEX_KEE(m), Kee, sizeof(double) * (size_t)(m * m));
+    if (Dee) memcpy(f + VT_FLEX_DEE(m), Dee, sizeof(double) * (size_t)(m * m));
+    if (eta) memcpy(f + VT_FLEX_ETA(m), eta, sizeof(double) * (size_t)m);
+    if (etad) memcpy(f + VT_FLEX_ETAD(m), etad, sizeof(double) * (size_t)m);
+    static const char *const names[] = {"Pt", "Pr", "Mee", "Kee", "Dee", "eta", "etad"};
+    const int off[] = {VT_FLEX_PT(m), VT_FLEX_PR(m), VT_FLEX_MEE(m), VT_FLEX_KEE(m), VT_FLEX_DEE(m), VT_FLEX_ETA(m),
+                       VT_FLEX_ETAD(m), VT_FLEX_SIZE(m)};
+    for (int t = 0; t < 7; t++)
+        if (!all_finite(f + off[t], off[t + 1] - off[t])) {
+            free(f);
+            return vt__fail(err, VT_E_INPUT, "%s.%s: not finite", where, names[t]);
+        }
+    for (int t = 0; t < 3; t++) {
+        double lmin, asym;
+        const char *nm = names[2 + t];
+        if (vt__sym_eig_min(m, f + off[2 + t], &lmin, &asym)) {
+            free(f);
+            return vt__fail(err, VT_E_INPUT, "%s.%s: cannot be analysed", where, nm);
+        }
+        vt_status st = VT_OK;
+        if (asym > 1e-12) st = vt__fail(err, VT_E_INPUT, "%s.%s: not symmetric", where, nm);
+        else if (t == 0 && !(lmin > 0))
+            st = vt__fail(err, VT_E_INPUT, "%s.%s: modal mass not positive definite (eigenvalue %.6g)", where, nm, lmin);
+        else if (t > 0 && lmin < 0)
+            st = vt__fail(err, VT_E_INPUT, "%s.%s: %s eigenvalue %.6g", where, nm,
+                          t == 1 ? "negative stiffness" : "negative damping", lmin);
+        if (st != VT_OK) { free(f); return st; }
+    }
+    vt_body_rec *r = &b->bodies[body];
+    free(r->flex);
+    r->flex = f;
+    r->nm = m;
+    return VT_OK;
+}
+
+vt_status vt__builder_set_node_at(vt_builder *b, int body, int m, const double *Phi, const double *Psi,
+                                  const char *where, vt_error *err) {
+    if (body < 0 || body >= b->nbodies) return vt__fail(err, VT_E_INPUT, "%s: no body %d", where, body);
+    if (m < 1 || m > VT_MAX_MODES) return vt__fail(err, VT_E_INPUT, "%s: %d modes", where, m);
+    double *f = calloc(6 * (size_t)m, sizeof(double));
+    if (!f) return vt__fail(err, VT_E_NOMEM, "out of memory");
+    if (Phi) memcpy(f, Phi, sizeof(double) * 3 * (size_t)m);
+    if (Psi) memcpy(f + 3 * m, Psi, sizeof(double) * 3 * (size_t)m);
+    if (!all_finite(f, 6 * m)) { free(f); return vt__fail(err, VT_E_INPUT, "%s: Phi, Psi: not finite", where); }
+    vt_body_rec *r = &b->bodies[body];
+    free(r->node);
+    r->node = f;
+    r->node_m = m;
+    return VT_OK;
+}
+
+static const char *body_where(const vt_builder *b, int body, const char *what, char *buf, size_t n) {
+    snprintf(buf, n, "body '%.100s'.%s", body >= 0 && body < b->nbodies ? b->bodies[body].d.name : "?", what);
+    return buf;
+}
+
+vt_status vt_builder_set_flex(vt_builder *b, int body, int m, const double *Pt, const double *Pr, const double *Mee,
+                              const double *Kee, const double *Dee, const double *eta, const double *etad,
+                              vt_error *err) {
+    char w[160];
+    return vt__builder_set_flex_at(b, body, m, Pt, Pr, Mee, Kee, Dee, eta, etad,
+                                   body_where(b, body, "flex", w, sizeof w), err);
+}
+
+vt_status vt_builder_set_node(vt_builder *b, int body, int m, const double *Phi, const double *Psi, vt_error *err) {
+    char w[160];
+    return vt__builder_set_node_at(b, body, m, Phi, Psi, body_where(b, body, "joint.node", w, sizeof w), err);
 }
 
 int vt__builder_add_loop(vt_builder *b, const vt_loop_desc *l, vt_error *err) {

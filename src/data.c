@@ -41,6 +41,16 @@ vt_data *vt_data_create(const vt_model *m) {
             double *S = d->S + 6 * m->pb[k].dof;
             S[3] = S[6 + 4] = S[12 + 5] = 1;
         }
+    d->pb = m->pb;
+    if (m->flex_locked) {
+        d->pbl = malloc(sizeof(vt_pbody) * n);
+        if (!d->pbl) { vt_data_free(d); return NULL; }
+        memcpy(d->pbl, m->pb, sizeof(vt_pbody) * n);
+        d->pb = d->pbl;
+    }
+    d->mws = calloc((size_t)m->mws_size + 1, sizeof(double));
+    d->acc_out = calloc(6 + VT_MAX_MODES, sizeof(double));
+    if (!d->mws || !d->acc_out) { vt_data_free(d); return NULL; }
     d->task_bad = malloc(sizeof(int) * (size_t)(m->ntasks + 1));
     if (!d->task_bad) { vt_data_free(d); return NULL; }
     d->threads = m->default_threads;
@@ -54,7 +64,7 @@ void vt_data_free(vt_data *d) {
     free(d->q); free(d->v); free(d->tau); free(d->qdd); free(d->tau_eff);
     free(d->El); free(d->rl); free(d->Ew); free(d->rw); free(d->gb); free(d->vel); free(d->bias);
     free(d->pcon); free(d->con); free(d->acc); free(d->fext); free(d->S); free(d->U); free(d->L);
-    free(d->apr); free(d->task_bad);
+    free(d->apr); free(d->task_bad); free(d->pbl); free(d->mws); free(d->acc_out);
     vt__loops_free(d);
     free(d);
 }
@@ -75,11 +85,21 @@ double *vt_data_q(vt_data *d) { return d->q; }
 double *vt_data_v(vt_data *d) { return d->v; }
 double *vt_data_tau(vt_data *d) { return d->tau; }
 const double *vt_data_qdd(const vt_data *d) { return d->qdd; }
-const double *vt_data_body_acc(const vt_data *d, int body) { return d->acc + 6 * d->m->pass_of_scene[body]; }
+const double *vt_data_body_acc(const vt_data *d, int body) {
+    const vt_model *m = d->m;
+    const int k = m->pass_of_scene[body];
+    const vt_layout *L = &m->layout[body];
+    if (!L->nm) return d->acc + 6 * k;
+    /* a modal body: [v_dot; w_dot; eta_ddot] */
+    memcpy(d->acc_out, d->acc + 6 * k, 6 * sizeof(double));
+    memcpy(d->acc_out + 6, d->qdd + L->v_offset + L->nv, sizeof(double) * (size_t)L->nm);
+    return d->acc_out;
+}
 const double *vt_data_body_vel(const vt_data *d, int body) { return d->vel + 6 * d->m->pass_of_scene[body]; }
 
 /* (q) => world poses of every body frame */
 void vt_kinematics(const vt_model *m, vt_data *d) {
+    if (m->flex_locked) vt__flex_lock(m, d);
     vt__kinematics_pass(m, d, 1, 1, 0);
     for (int k = 0; k < m->n; k++) {
         int p = m->pb[k].parent;
@@ -103,7 +123,11 @@ void vt_energy(const vt_model *m, vt_data *d, double *kinetic, double *potential
     vt_kinematics(m, d);
     double T = 0, V = 0;
     for (int k = 0; k < m->n; k++) {
-        const vt_pbody *P = &m->pb[k];
+        if (m->pb[k].mi >= 0 && m->mb[m->pb[k].mi].nm) {
+            vt__modal_energy(m, d, k, &T, &V);
+            continue;
+        }
+        const vt_pbody *P = &d->pb[k];
         const double *v = d->vel + 6 * k;
         double h[6];
         rb_momentum(P->mass, P->mc, P->Io, v, h);
@@ -151,6 +175,8 @@ void vt_qdot(const vt_model *m, const double *q, const double *v, double *qdot) 
             for (int k = 0; k < L->nq; k++) o[k] = vi[k];
             break;
         }
+        /* eta_dot; locked (flex off) modal coordinates stay where they are */
+        for (int k = 0; k < L->nm; k++) qdot[L->q_offset + L->nq + k] = m->flex_locked ? 0 : vi[L->nv + k];
     }
 }
 
@@ -184,6 +210,8 @@ void vt_integrate_q(const vt_model *m, double *q, const double *v, double h) {
             quat_step(qi + 3, vi + 3, h);
         } else
             for (int k = 0; k < L->nq; k++) qi[k] += h * vi[k];
+        if (!m->flex_locked)
+            for (int k = 0; k < L->nm; k++) qi[L->nq + k] += h * vi[L->nv + k];
     }
 }
 

@@ -33,8 +33,21 @@ enum { VT_LOOP_BALL = 0, VT_LOOP_HINGE, VT_LOOP_WELD, VT_LOOP_DISTANCE };
 
 typedef struct {
     vt_body_desc d;  /* strings below are owned copies */
-    int nm;          /* modal coordinates (flex); parsed but not yet supported by the passes */
+    int nm;          /* modal coordinates (flex) */
+    double *flex;    /* owned, nm > 0: Pt (3 x nm), Pr (3 x nm), Mee, Kee, Dee (nm x nm), eta, etad (nm) */
+    int node_m;      /* the joint's attachment node on a modal parent: its modes (0: no node) */
+    double *node;    /* owned: Phi (3 x node_m), Psi (3 x node_m) */
 } vt_body_rec;
+#define VT_MAX_MODES 64
+/* offsets in vt_body_rec.flex */
+#define VT_FLEX_PT(m) 0
+#define VT_FLEX_PR(m) (3 * (m))
+#define VT_FLEX_MEE(m) (6 * (m))
+#define VT_FLEX_KEE(m) (6 * (m) + (m) * (m))
+#define VT_FLEX_DEE(m) (6 * (m) + 2 * (m) * (m))
+#define VT_FLEX_ETA(m) (6 * (m) + 3 * (m) * (m))
+#define VT_FLEX_ETAD(m) (7 * (m) + 3 * (m) * (m))
+#define VT_FLEX_SIZE(m) (8 * (m) + 3 * (m) * (m))
 
 typedef struct {
     int present;
@@ -64,7 +77,15 @@ VT_HIDDEN int vt__builder_add_loop(vt_builder *b, const vt_loop_desc *l, vt_erro
 /* Semantic check of one body description; `where` prefixes messages (a JSON path or a body). */
 VT_HIDDEN vt_status vt__validate_body(const vt_body_desc *d, const char *where, int lenient, vt_error *err);
 VT_HIDDEN void vt__builder_warn(vt_builder *b, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
-VT_HIDDEN int vt__builder_add_body_at(vt_builder *b, const vt_body_desc *d, int nm, const char *where, vt_error *err);
+VT_HIDDEN int vt__builder_add_body_at(vt_builder *b, const vt_body_desc *d, const char *where, vt_error *err);
+/* flex and node data with `where` naming the place in messages (a JSON path or a body) */
+VT_HIDDEN vt_status vt__builder_set_flex_at(vt_builder *b, int body, int m, const double *Pt, const double *Pr,
+                                            const double *Mee, const double *Kee, const double *Dee,
+                                            const double *eta, const double *etad, const char *where, vt_error *err);
+VT_HIDDEN vt_status vt__builder_set_node_at(vt_builder *b, int body, int m, const double *Phi, const double *Psi,
+                                            const char *where, vt_error *err);
+/* smallest eigenvalue of a symmetric n x n matrix and its relative asymmetry; 0 on success */
+VT_HIDDEN int vt__sym_eig_min(int n, const double *A, double *lmin, double *asym);
 
 /* ---- model ------------------------------------------------------------------------------- */
 /* Kernel kinds: one per joint class that pays for its own code (passes.c). */
@@ -75,6 +96,7 @@ enum {
     VT_K_MULTI,     /* 2..6 dof chain of primitives (universal, planar, cylindrical, compound) */
     VT_K_SPH,       /* spherical: T_ii = [0; E3] */
     VT_K_FREE,      /* free: T_ii = E6 */
+    VT_K_MODAL,     /* a modal body, or a joint on a modal parent's node: dense (6+m) code (modal.c) */
     VT_K_COUNT
 };
 
@@ -82,8 +104,9 @@ enum {
 typedef struct {
     int parent;          /* pass index, -1: the world (frame N) */
     int kind;
-    int nq, nv;
+    int nq, nv;          /* the joint's (modal coordinates follow them in the layout) */
     int qoff, voff;      /* into q and v/qdd/tau (layout order) */
+    int mi;              /* index in model->mb (a modal body or a joint on a node), -1 */
     int dof;             /* pass-order dof offset: S, U, a' */
     int d2;              /* offset of the nv x nv factor of M'_i */
     int child_begin, nchild; /* into model->children (pass indices, scene order) */
@@ -122,6 +145,19 @@ typedef struct {
     double rho[2][3], Rl[2][9];
     double length;
 } vt_mloop;
+
+/* A modal body or a joint on a modal parent's node (modal.c). Pointers into model->modal_data. */
+typedef struct {
+    int body;            /* pass index */
+    int nm, nb, nt;      /* own modes, 6 + nm (body velocity), nv + nm (v'_i) */
+    int mp;              /* the parent's modes that the node couples; 0: no node */
+    int eta_q, eta_v;    /* own eta in q, eta_dot in v (layout) */
+    int peta_q, peta_v;  /* the parent's */
+    const double *Pt, *Pr, *Mee, *Kee, *Dee; /* own invariants (nm > 0) */
+    const double *Phi, *Psi;                 /* the node (mp > 0) */
+    double mc0[3], p00[3], R00[9];           /* undeformed first moment and joint frame (flex off) */
+    int ws;              /* its workspace in data->mws (flex on) */
+} vt_mbody;
 
 typedef struct {
     int v, q;            /* indices into v and q (layout order) */
@@ -176,6 +212,11 @@ struct vt_model {
     int *act_begin, *act_n, *act_loop, *act_off, *act_par;
     int nact, hsize;
     int *path_bodies, npath;  /* preorder */
+    /* modal bodies and node joints; flex_locked: modal bodies present, the flex effect off (they
+     * run the rigid kernels with their geometry at the current eta, data->pb) */
+    vt_mbody *mb;
+    int nmb, nmodal, flex_locked, mws_size;
+    double *modal_data;
     /* topology */
     vt_topology_summary topo;
     int *branch_first, *branch_len; /* pass indices */
@@ -184,6 +225,10 @@ struct vt_model {
 /* ---- data -------------------------------------------------------------------------------- */
 struct vt_data {
     const vt_model *m;
+    const vt_pbody *pb;  /* model->pb, or (flex off) pbl: the rigid kernels' geometry at the current eta */
+    vt_pbody *pbl;
+    double *mws;         /* modal kernels' workspace */
+    double *acc_out;     /* 6 + modes: vt_data_body_acc of a modal body */
     double *q, *v, *tau, *qdd;
     double *tau_eff;     /* tau + springs (layout order) */
     /* pass order workspace */
@@ -220,6 +265,15 @@ VT_HIDDEN void vt__kin_range(const vt_model *m, vt_data *d, int b, int e, int wa
 VT_HIDDEN int vt__back_range(const vt_model *m, vt_data *d, int b, int e);
 VT_HIDDEN void vt__fwd_range(const vt_model *m, vt_data *d, int b, int e);
 VT_HIDDEN void vt__applied_loads(const vt_model *m, vt_data *d);
+/* modal.c */
+VT_HIDDEN vt_status vt__modal_compile(vt_model *m, const vt_builder *b, vt_error *err);
+VT_HIDDEN void vt__modal_kin(const vt_model *m, vt_data *d, int k, int want_vel, int want_world, int want_grav);
+VT_HIDDEN int vt__modal_back(const vt_model *m, vt_data *d, int k, int vel, int grav, int app);
+VT_HIDDEN void vt__modal_fwd(const vt_model *m, vt_data *d, int k, int vel);
+VT_HIDDEN void vt__flex_lock(const vt_model *m, vt_data *d);
+VT_HIDDEN int vt__modal_mass_ok(const vt_model *m, const vt_data *d, int k);
+VT_HIDDEN void vt__modal_energy(const vt_model *m, vt_data *d, int k, double *T, double *V);
+VT_HIDDEN void vt__pbody_frame(vt_pbody *P, const double p0[3], const double R0[9]);
 VT_HIDDEN void vt__body_S(const vt_model *m, const vt_data *d, int k, double *S);
 VT_HIDDEN void vt__apply_DinvUt(const vt_model *m, const vt_data *d, int k, const double x[6], double *z);
 VT_HIDDEN void vt__apply_DinvSt(const vt_model *m, const vt_data *d, int k, const double f[6], double *z);

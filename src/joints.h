@@ -6,7 +6,12 @@
 #define VT_REAL double
 #define VT_SFX(name) name
 #define VT_SQRT sqrt
+#define VT_SIN sin
+#define VT_COS cos
 #include "joints_t.h"
+#include "modal_t.h"
+#undef VT_SIN
+#undef VT_COS
 #undef VT_REAL
 #undef VT_SFX
 #undef VT_SQRT
@@ -14,7 +19,12 @@
 #define VT_REAL long double
 #define VT_SFX(name) name##_l
 #define VT_SQRT sqrtl
+#define VT_SIN sinl
+#define VT_COS cosl
 #include "joints_t.h"
+#include "modal_t.h"
+#undef VT_SIN
+#undef VT_COS
 #undef VT_REAL
 #undef VT_SFX
 #undef VT_SQRT

@@ -24,7 +24,8 @@ static const double eye3[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
     case VT_K_PRI: LOOP(VT_K_PRI); break;                                                                    \
     case VT_K_MULTI: LOOP(VT_K_MULTI); break;                                                                \
     case VT_K_SPH: LOOP(VT_K_SPH); break;                                                                    \
-    default: LOOP(VT_K_FREE); break;                                                                         \
+    case VT_K_FREE: LOOP(VT_K_FREE); break;                                                                  \
+    default: MODAL_LOOP; break;                                                                              \
     }
 
 /* step 0: (tau, q, v) => tau_eff: applied joint forces plus joint spring-dampers */
@@ -41,7 +42,7 @@ void vt__joint_forces(const vt_model *m, vt_data *d) {
 /* local pose of body k's frame in its parent's: R_{i,i-1} as (E, r). Writes T_ii (MULTI) and
  * T_dot_ii v' (MULTI, into cd) where asked. */
 VT_INLINE void local_pose(const vt_model *m, vt_data *d, int kind, int k, double *cd) {
-    const vt_pbody *P = &m->pb[k];
+    const vt_pbody *P = &d->pb[k];
     const double *q = d->q + P->qoff;
     double *E = d->El + 9 * k, *r = d->rl + 3 * k;
     switch (kind) {
@@ -78,7 +79,7 @@ VT_INLINE void local_pose(const vt_model *m, vt_data *d, int kind, int k, double
 /* one body of step 1 */
 VT_INLINE void kin_body(const vt_model *m, vt_data *d, const int kind, const int k, const int want_vel,
                         const int want_world, const int want_grav) {
-            const vt_pbody *P = &m->pb[k];
+            const vt_pbody *P = &d->pb[k];
             double cd[6] = {0, 0, 0, 0, 0, 0};
             local_pose(m, d, kind, k, (want_vel && kind == VT_K_MULTI) ? cd : NULL);
             const double *E = d->El + 9 * k, *r = d->rl + 3 * k;
@@ -131,8 +132,10 @@ void vt__kin_range(const vt_model *m, vt_data *d, int b, int e, int want_vel, in
     for (int ru = m->run_of[b]; ru < m->nruns && m->runs[ru].begin < e; ru++) {
         const int lo = m->runs[ru].begin > b ? m->runs[ru].begin : b, hi = m->runs[ru].end < e ? m->runs[ru].end : e;
 #define LOOP(K) for (int k = lo; k < hi; k++) kin_body(m, d, K, k, want_vel, want_world, want_grav)
+#define MODAL_LOOP for (int k = lo; k < hi; k++) vt__modal_kin(m, d, k, want_vel, want_world, want_grav)
         DISPATCH_KIND(m->runs[ru].kind);
 #undef LOOP
+#undef MODAL_LOOP
     }
 }
 
@@ -166,8 +169,13 @@ static inline void chol_solve(int K, const double *L, double *x) {
     }
 }
 
-static vt_status singular(const vt_model *m, int k, vt_error *err) {
+static vt_status singular(const vt_model *m, const vt_data *d, int k, vt_error *err) {
     int i = m->scene_of_pass[k];
+    if (!vt__modal_mass_ok(m, d, k))
+        return vt__fail(err, VT_E_SINGULAR,
+                        "body '%s': the modal mass matrix M_i(eta) is not positive definite at this eta (the "
+                        "deformation is too large for the small-deformation model)",
+                        m->body_name[i]);
     return vt__fail(err, VT_E_SINGULAR,
                     "joint '%s' (body '%s'): the articulated inertia M'_i (Eq. 36) is singular: the joint "
                     "moves no inertia (massless subtree?)",
@@ -177,7 +185,7 @@ static vt_status singular(const vt_model *m, int k, vt_error *err) {
 /* one body of step 2; 0 when M'_i is singular */
 VT_INLINE int back_body(const vt_model *m, vt_data *d, const int kind, const int k, const int vel, const int grav,
                         const int app) {
-            const vt_pbody *P = &m->pb[k];
+            const vt_pbody *P = &d->pb[k];
             sym6 Ms;          /* M*_i, Eq. (34) */
             sym6_rigid(P->mass, P->mc, P->Io, &Ms);
             double p[6] = {0, 0, 0, 0, 0, 0}; /* p_i: f_i plus the children's articulated bias */
@@ -337,8 +345,10 @@ int vt__back_range(const vt_model *m, vt_data *d, int b, int e) {
     for (int ru = m->run_of[e - 1]; ru >= 0 && m->runs[ru].end > b; ru--) {
         const int lo = m->runs[ru].begin > b ? m->runs[ru].begin : b, hi = m->runs[ru].end < e ? m->runs[ru].end : e;
 #define LOOP(K) for (int k = hi - 1; k >= lo; k--) if (!back_body(m, d, K, k, vel, grav, app)) return k
+#define MODAL_LOOP for (int k = hi - 1; k >= lo; k--) if (vt__modal_back(m, d, k, vel, grav, app) <= 0) return k
         DISPATCH_KIND(m->runs[ru].kind);
 #undef LOOP
+#undef MODAL_LOOP
     }
     return -1;
 }
@@ -423,8 +433,10 @@ void vt__fwd_range(const vt_model *m, vt_data *d, int b, int e) {
     for (int ru = m->run_of[b]; ru < m->nruns && m->runs[ru].begin < e; ru++) {
         const int lo = m->runs[ru].begin > b ? m->runs[ru].begin : b, hi = m->runs[ru].end < e ? m->runs[ru].end : e;
 #define LOOP(K) for (int k = lo; k < hi; k++) fwd_body(m, d, K, k, vel, loops)
+#define MODAL_LOOP for (int k = lo; k < hi; k++) vt__modal_fwd(m, d, k, vel)
         DISPATCH_KIND(m->runs[ru].kind);
 #undef LOOP
+#undef MODAL_LOOP
     }
 }
 
@@ -452,7 +464,7 @@ static vt_status check_finite(const vt_model *m, const vt_data *d, vt_error *err
         if (!isfinite(d->qdd[k])) {
             int body = 0;
             for (int i = 0; i < m->n; i++)
-                if (k >= m->layout[i].v_offset && k < m->layout[i].v_offset + m->layout[i].nv) body = i;
+                if (k >= m->layout[i].v_offset && k < m->layout[i].v_offset + m->layout[i].nv + m->layout[i].nm) body = i;
             return vt__fail(err, VT_E_NUMERIC,
                             "joint '%s': the acceleration is not finite (ill-posed or overflowing state)",
                             m->joint_name[body]);
@@ -467,6 +479,7 @@ vt_status vt__forward_impl(const vt_model *m, vt_data *d, int allow_parallel, vt
     struct timespec t0, t1;
     if (d->profile) clock_gettime(CLOCK_MONOTONIC, &t0);
     vt__joint_forces(m, d);
+    if (m->flex_locked) vt__flex_lock(m, d);
     d->have_world_pos = 0;
     int bad;
     const int loops = (m->plan & VT_EFFECT_LOOPS) != 0, cb = d->cb != NULL && (m->plan & VT_EFFECT_APPLIED);
@@ -495,7 +508,7 @@ vt_status vt__forward_impl(const vt_model *m, vt_data *d, int allow_parallel, vt
         clock_gettime(CLOCK_MONOTONIC, &t1);
         d->prof_ns[0] += 1e9 * (double)(t1.tv_sec - t0.tv_sec) + (double)(t1.tv_nsec - t0.tv_nsec);
     }
-    if (bad >= 0) return singular(m, bad, err);
+    if (bad >= 0) return singular(m, d, bad, err);
     return check_finite(m, d, err);
 }
 

@@ -52,7 +52,7 @@ static int chol_solve_l(int n, long double *H, long double *b) {
 
 static int dof_body(const vt_model *m, int dof) {
     for (int i = 0; i < m->n; i++)
-        if (dof >= m->layout[i].v_offset && dof < m->layout[i].v_offset + m->layout[i].nv) return i;
+        if (dof >= m->layout[i].v_offset && dof < m->layout[i].v_offset + m->layout[i].nv + m->layout[i].nm) return i;
     return 0;
 }
 
@@ -65,15 +65,41 @@ vt_status vt_reference_forward_loops(const vt_model *m, const vt_data *d, int pr
                                      double *body_acc, double *lambda, int *rank, vt_error *err) {
     const int n = m->n, nv = m->nv;
     const int loops = (m->plan & VT_EFFECT_LOOPS) != 0;
+    const int modal = (m->plan & VT_EFFECT_FLEX) != 0;
     int info = 0, bad = 0;
+    if (m->flex_locked) vt__flex_lock(m, (vt_data *)d); /* the geometry at the data's eta */
+    /* modal models: body Jacobians, sum of (6 + m_i) rows and node matrices G, by pass index */
+    int *jo = NULL, *go = NULL;
+    void *J = NULL, *G = NULL;
+    if (modal) {
+        jo = malloc(sizeof(int) * (size_t)(n + 1));
+        go = malloc(sizeof(int) * (size_t)(n + 1));
+        if (!jo || !go) { free(jo); free(go); return vt__fail(err, VT_E_NOMEM, "out of memory"); }
+        jo[0] = go[0] = 0;
+        for (int k = 0; k < n; k++) {
+            const int mi = m->pb[k].mi;
+            jo[k + 1] = jo[k] + 6 + (mi >= 0 ? m->mb[mi].nm : 0);
+            go[k + 1] = go[k] + 6 * (mi >= 0 ? m->mb[mi].mp : 0);
+        }
+        size_t es = precision ? sizeof(long double) : sizeof(double);
+        if ((double)jo[n] * (double)nv > 1.5e8) {
+            free(jo); free(go);
+            return vt__fail(err, VT_E_NOMEM, "the model is too large for the dense reference with modal bodies");
+        }
+        J = calloc((size_t)jo[n] * (size_t)nv + 1, es);
+        G = calloc((size_t)go[n] + 1, es);
+        if (!J || !G) { free(jo); free(go); free(J); free(G); return vt__fail(err, VT_E_NOMEM, "out of memory"); }
+    }
     if (precision == 0) {
         ref_ws w;
         if (!ref_ws_alloc(&w, n, nv)) { ref_ws_free(&w); return vt__fail(err, VT_E_NOMEM, "out of memory"); }
-        ref_assemble(m, d, &w);
+        if (modal) ref_assemble_modal(m, d, &w, J, G, jo, go);
+        else ref_assemble(m, d, &w);
         if (nv > 0) info = LAPACKE_dposv(LAPACK_ROW_MAJOR, 'L', nv, 1, w.H, nv, w.rhs, 1);
         if (info == 0 && loops) bad = ref_loops(m, &w, w.rhs, lambda, rank);
         if (info == 0) {
-            ref_body_acc(m, &w, w.rhs);
+            if (modal) ref_body_acc_modal(m, &w, w.rhs, J, jo);
+            else ref_body_acc(m, &w, w.rhs);
             if (qdd) memcpy(qdd, w.rhs, (size_t)nv * sizeof(double));
             if (body_acc)
                 for (int i = 0; i < n; i++) memcpy(body_acc + 6 * i, w.acc + 6 * m->pass_of_scene[i], 6 * sizeof(double));
@@ -82,11 +108,13 @@ vt_status vt_reference_forward_loops(const vt_model *m, const vt_data *d, int pr
     } else {
         ref_ws_l w;
         if (!ref_ws_alloc_l(&w, n, nv)) { ref_ws_free_l(&w); return vt__fail(err, VT_E_NOMEM, "out of memory"); }
-        ref_assemble_l(m, d, &w);
+        if (modal) ref_assemble_modal_l(m, d, &w, J, G, jo, go);
+        else ref_assemble_l(m, d, &w);
         info = nv > 0 ? chol_solve_l(nv, w.H, w.rhs) : 0;
         if (info == 0 && loops) bad = ref_loops_l(m, &w, w.rhs, lambda, rank);
         if (info == 0) {
-            ref_body_acc_l(m, &w, w.rhs);
+            if (modal) ref_body_acc_modal_l(m, &w, w.rhs, J, jo);
+            else ref_body_acc_l(m, &w, w.rhs);
             if (qdd) for (int k = 0; k < nv; k++) qdd[k] = (double)w.rhs[k];
             if (body_acc)
                 for (int i = 0; i < n; i++)
@@ -94,6 +122,7 @@ vt_status vt_reference_forward_loops(const vt_model *m, const vt_data *d, int pr
         }
         ref_ws_free_l(&w);
     }
+    free(jo); free(go); free(J); free(G);
     if (info != 0) {
         int i = dof_body(m, info > 0 ? info - 1 : 0);
         return vt__fail(err, VT_E_SINGULAR,

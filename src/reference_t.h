@@ -81,7 +81,7 @@ static void F_(ref_assemble)(const vt_model *m, const vt_data *d, F_(ref_ws) *w)
         }
     /* kinematics, velocities, b_i; Newton-Euler with v'_dot = 0: a0_i, f_i = M a0 - f_ext */
     for (int k = 0; k < n; k++) {
-        const vt_pbody *P = &m->pb[k];
+        const vt_pbody *P = &d->pb[k]; /* the geometry at the current eta when flex is off */
         R_ q[7], qd[6], Ej[9], rj[3], cd[6], R0[9], p0[3], t[3];
         for (int c = 0; c < P->nq; c++) q[c] = d->q[P->qoff + c];
         for (int c = 0; c < P->nv; c++) qd[c] = vel ? d->v[P->voff + c] : 0;
@@ -191,6 +191,188 @@ static void F_(ref_assemble)(const vt_model *m, const vt_data *d, F_(ref_ws) *w)
                 for (int c = 0; c < 6; c++) Fc[c] = t[c];
                 b = B->parent;
             }
+        }
+    }
+}
+
+/* Models with modal bodies (flex on): body Jacobians J_i ((6 + m_i) x nv, V_i = J_i v) and bias
+ * accelerations c_i (V_dot_i = J_i v_dot + c_i) by the recursion V_i = R_{i,i-1} V_{i-1} + T_ii v'_i,
+ * then H = sum J_i^T M_i(eta) J_i and rhs = tau_eff + sum J_i^T (f_i - M_i c_i): the joint-space
+ * equations assembled from model.md's definitions, without the passes' recursion. J (sum of
+ * (6 + m_i) rows, nv columns) and the per-body node matrices G are the caller's. */
+static void F_(ref_assemble_modal)(const vt_model *m, const vt_data *d, F_(ref_ws) *w, R_ *J, R_ *G, const int *jo,
+                                   const int *go) {
+    const int n = m->n, nv = m->nv;
+    const int vel = (m->plan & VT_EFFECT_VELOCITY) != 0, grav = (m->plan & VT_EFFECT_GRAVITY) != 0;
+    const int app = (m->plan & VT_EFFECT_APPLIED) != 0, spr = (m->plan & VT_EFFECT_SPRINGS) != 0;
+    R_ *V = calloc((size_t)nv + 1, sizeof(R_)), *Q = calloc((size_t)m->nq + 1, sizeof(R_));
+    R_ *c = calloc((size_t)jo[n] + 1, sizeof(R_));
+    int *cols = malloc(sizeof(int) * ((size_t)nv + 1));
+    for (int k = 0; k < nv; k++) V[k] = (R_)d->v[k];
+    for (int k = 0; k < m->nq; k++) Q[k] = (R_)d->q[k];
+    for (int k = 0; k < nv; k++) w->rhs[k] = app ? (R_)d->tau[k] : 0;
+    for (int k = 0; k < nv * nv; k++) w->H[k] = 0;
+    if (spr)
+        for (int s = 0; s < m->nsprings; s++) {
+            const vt_spring *sp = &m->springs[s];
+            w->rhs[sp->v] += -(R_)sp->k * ((R_)d->q[sp->q] - (R_)sp->qref) - (R_)sp->d * (R_)d->v[sp->v];
+        }
+    for (int k = 0; k < n; k++) {
+        const vt_pbody *P = &m->pb[k];
+        const vt_mbody *B = P->mi >= 0 ? &m->mb[P->mi] : NULL;
+        const int nm = B ? B->nm : 0, mp = B ? B->mp : 0, nb = 6 + nm;
+        R_ q[7], qd[6], Ej[9], rj[3], cd[6], pn[3], Rn[9], th[3], t[3], gd[6] = {0, 0, 0, 0, 0, 0};
+        for (int i = 0; i < P->nq; i++) q[i] = (R_)d->q[P->qoff + i];
+        for (int i = 0; i < P->nv; i++) qd[i] = vel ? (R_)d->v[P->voff + i] : 0;
+        R_ *S = w->S + 6 * P->dof, *Gk = G + go[k];
+        F_(joint_kin)(&m->jg[k], q, qd, Ej, rj, S, cd);
+        if (mp) {
+            R_ ep[VT_MAX_MODES], epd[VT_MAX_MODES];
+            for (int i = 0; i < mp; i++) { ep[i] = Q[B->peta_q + i]; epd[i] = vel ? V[B->peta_v + i] : 0; }
+            F_(node_pose)(mp, B->Phi, B->Psi, ep, P->p0, P->R0, pn, Rn, th);
+            F_(node_rates)(mp, B->Phi, B->Psi, pn, th, epd, Gk, gd);
+        } else {
+            for (int i = 0; i < 3; i++) pn[i] = (R_)P->p0[i];
+            for (int i = 0; i < 9; i++) Rn[i] = (R_)P->R0[i];
+        }
+        R_ *E = w->El + 9 * k, *r = w->rl + 3 * k;
+        F_(m3_mul)(Rn, Ej, E);
+        F_(m3_mulv)(Rn, rj, t);
+        for (int i = 0; i < 3; i++) r[i] = pn[i] + t[i];
+        if (P->parent >= 0) {
+            F_(m3_mul)(w->Ew + 9 * P->parent, E, w->Ew + 9 * k);
+            F_(m3_mulv)(w->Ew + 9 * P->parent, r, t);
+            for (int i = 0; i < 3; i++) w->rw[3 * k + i] = w->rw[3 * P->parent + i] + t[i];
+        } else {
+            for (int i = 0; i < 9; i++) w->Ew[9 * k + i] = E[i];
+            for (int i = 0; i < 3; i++) w->rw[3 * k + i] = r[i];
+        }
+        /* J_k = [X (J_p,rigid + G J_p,modal); 0] + T_kk at its own columns */
+        R_ *Jk = J + (size_t)jo[k] * nv, *ck = c + jo[k];
+        for (int i = 0; i < nb * nv; i++) Jk[i] = 0;
+        R_ base[6] = {0, 0, 0, 0, 0, 0}, cpar[6] = {0, 0, 0, 0, 0, 0}, x[6];
+        if (P->parent >= 0) {
+            const R_ *Jp = J + (size_t)jo[P->parent] * nv, *cp = c + jo[P->parent];
+            for (int col = 0; col < nv; col++) {
+                R_ y[6];
+                for (int a = 0; a < 6; a++) {
+                    R_ s = Jp[(size_t)a * nv + col];
+                    for (int i = 0; i < mp; i++) s += Gk[6 * i + a] * Jp[(size_t)(6 + i) * nv + col];
+                    y[a] = s;
+                }
+                F_(sv_xform_motion)(E, r, y, x);
+                for (int a = 0; a < 6; a++) Jk[(size_t)a * nv + col] = x[a];
+            }
+            for (int a = 0; a < 6; a++) {
+                R_ s = cp[a];
+                for (int i = 0; i < mp; i++) s += Gk[6 * i + a] * cp[6 + i];
+                cpar[a] = s;
+            }
+            F_(sv_xform_motion)(E, r, cpar, base);
+        }
+        for (int j = 0; j < P->nv; j++)
+            for (int a = 0; a < 6; a++) Jk[(size_t)a * nv + P->voff + j] += S[6 * j + a];
+        for (int i = 0; i < nm; i++) Jk[(size_t)(6 + i) * nv + B->eta_v + i] = 1;
+        /* V_k = J_k v; c_k = X c_p' + b_k, b_k = V x u_rel - u x n + X G_dot eta_dot_p + T_dot rho */
+        R_ Vk[6 + VT_MAX_MODES];
+        for (int a = 0; a < nb; a++) {
+            R_ s = 0;
+            for (int col = 0; col < nv; col++) s += Jk[(size_t)a * nv + col] * V[col];
+            Vk[a] = s;
+        }
+        for (int a = 0; a < nb; a++) ck[a] = 0;
+        if (vel) {
+            R_ u[6] = {0, 0, 0, 0, 0, 0}, nn[6] = {0, 0, 0, 0, 0, 0}, ur[6], g2[6], y[6];
+            for (int j = 0; j < P->nv; j++)
+                for (int a = 0; a < 6; a++) u[a] += S[6 * j + a] * qd[j];
+            for (int i = 0; i < mp; i++) {
+                R_ gi[6];
+                F_(sv_xform_motion)(E, r, Gk + 6 * i, gi);
+                for (int a = 0; a < 6; a++) nn[a] += gi[a] * V[B->peta_v + i];
+            }
+            for (int a = 0; a < 6; a++) ur[a] = u[a] + nn[a];
+            F_(sv_crm)(Vk, ur, x);
+            F_(sv_xform_motion)(E, r, gd, g2);
+            F_(sv_crm)(u, nn, y);
+            for (int a = 0; a < 6; a++) ck[a] = base[a] + x[a] + cd[a] + (mp ? g2[a] - y[a] : 0);
+        } else
+            for (int a = 0; a < 6; a++) ck[a] = base[a];
+        for (int a = 0; a < 6; a++) w->bias[6 * k + a] = ck[a];
+        /* M_k(eta) and f_k */
+        R_ eta[VT_MAX_MODES], M[(6 + VT_MAX_MODES) * (6 + VT_MAX_MODES)], f[6 + VT_MAX_MODES], MV[6 + VT_MAX_MODES];
+        for (int i = 0; i < nm; i++) eta[i] = Q[B->eta_q + i];
+        F_(modal_mass)(nm, P->mass, P->mc, P->Io, B ? B->Pt : NULL, B ? B->Pr : NULL, B ? B->Mee : NULL, eta, M);
+        for (int a = 0; a < nb; a++) f[a] = 0;
+        if (vel) {
+            for (int a = 0; a < nb; a++) {
+                R_ s = 0;
+                for (int b2 = 0; b2 < nb; b2++) s += M[a * nb + b2] * Vk[b2];
+                MV[a] = s;
+            }
+            F_(modal_inertial)(nm, B ? B->Pt : NULL, Vk, MV, f);
+        }
+        if (grav) {
+            R_ g[3] = {m->gravity[0], m->gravity[1], m->gravity[2]}, gb[3];
+            F_(m3t_mulv)(w->Ew + 9 * k, g, gb);
+            F_(modal_gravity)(nm, P->mass, P->mc, B ? B->Pt : NULL, eta, gb, f);
+        }
+        if (spr && nm) {
+            R_ ed[VT_MAX_MODES];
+            for (int i = 0; i < nm; i++) ed[i] = (R_)d->v[B->eta_v + i];
+            F_(modal_strain)(nm, B->Kee, B->Dee, eta, ed, f + 6);
+        }
+        for (int a2 = 0; a2 < m->napplied; a2++)
+            if (m->applied[a2].body == k) {
+                R_ F[3] = {m->applied[a2].force[0], m->applied[a2].force[1], m->applied[a2].force[2]};
+                R_ T[3] = {m->applied[a2].torque[0], m->applied[a2].torque[1], m->applied[a2].torque[2]};
+                R_ cm[3] = {m->com[3 * k], m->com[3 * k + 1], m->com[3 * k + 2]}, Fb[3], Tb[3];
+                F_(m3t_mulv)(w->Ew + 9 * k, F, Fb);
+                F_(m3t_mulv)(w->Ew + 9 * k, T, Tb);
+                F_(v3_cross)(cm, Fb, t);
+                for (int i = 0; i < 3; i++) { f[i] += Fb[i]; f[3 + i] += t[i] + Tb[i]; }
+            }
+        for (int a = 0; a < nb; a++) { /* f - M c */
+            R_ s = 0;
+            for (int b2 = 0; b2 < nb; b2++) s += M[a * nb + b2] * ck[b2];
+            f[a] -= s;
+        }
+        /* the columns where J_k is nonzero, then H += J^T M J, rhs += J^T (f - M c) */
+        int nc = 0;
+        for (int col = 0; col < nv; col++) {
+            int nz = 0;
+            for (int a = 0; a < nb && !nz; a++) nz = Jk[(size_t)a * nv + col] != 0;
+            if (nz) cols[nc++] = col;
+        }
+        for (int ia = 0; ia < nc; ia++) {
+            const int ca = cols[ia];
+            R_ MJ[6 + VT_MAX_MODES];
+            for (int a = 0; a < nb; a++) {
+                R_ s = 0;
+                for (int b2 = 0; b2 < nb; b2++) s += M[a * nb + b2] * Jk[(size_t)b2 * nv + ca];
+                MJ[a] = s;
+            }
+            for (int ib = 0; ib < nc; ib++) {
+                const int cb = cols[ib];
+                R_ s = 0;
+                for (int a = 0; a < nb; a++) s += Jk[(size_t)a * nv + cb] * MJ[a];
+                w->H[(size_t)cb * nv + ca] += s;
+            }
+            R_ s = 0;
+            for (int a = 0; a < nb; a++) s += Jk[(size_t)a * nv + ca] * f[a];
+            w->rhs[ca] += s;
+        }
+    }
+    free(V); free(Q); free(c); free(cols);
+}
+
+/* after the solve, modal models: v_dot_i = J_i rigid rows qdd + c_i */
+static void F_(ref_body_acc_modal)(const vt_model *m, F_(ref_ws) *w, const R_ *qdd, const R_ *J, const int *jo) {
+    for (int k = 0; k < m->n; k++) {
+        const R_ *Jk = J + (size_t)jo[k] * m->nv;
+        for (int a = 0; a < 6; a++) {
+            R_ s = w->bias[6 * k + a];
+            for (int col = 0; col < m->nv; col++) s += Jk[(size_t)a * m->nv + col] * qdd[col];
+            w->acc[6 * k + a] = s;
         }
     }
 }

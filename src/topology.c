@@ -59,8 +59,23 @@ void vt_model_free(vt_model *m) {
         for (int l = 0; l < m->nloops; l++) free(m->loop_name[l]);
     free(m->loops); free(m->loop_name); free(m->act_begin); free(m->act_n); free(m->act_loop);
     free(m->act_off); free(m->act_par); free(m->path_bodies);
+    free(m->mb); free(m->modal_data);
     free(m->name);
     free(m);
+}
+
+/* the joint's input frame (p0, R0) and what the 1-DOF kernels precompute from it */
+void vt__pbody_frame(vt_pbody *P, const double p0[3], const double R0[9]) {
+    memcpy(P->p0, p0, sizeof P->p0);
+    memcpy(P->R0, R0, sizeof P->R0);
+    if (P->kind == VT_K_REV) { /* R0 [a]x and R0 [a]x^2 */
+        const double *a = P->axis;
+        double K[9] = {0, -a[2], a[1], a[2], 0, -a[0], -a[1], a[0], 0}, K2[9];
+        m3_mul(K, K, K2);
+        m3_mul(P->R0, K, P->RK);
+        m3_mul(P->R0, K2, P->RK2);
+    }
+    if (P->kind == VT_K_PRI) m3_mulv(P->R0, P->axis, P->R0a);
 }
 
 static int joint_kind(const vt_jgeom *g) {
@@ -130,12 +145,6 @@ static vt_status resolve_parents(const vt_builder *b, int *parent, vt_error *err
 vt_model *vt_compile(const vt_builder *b, vt_error *err) {
     int n = b->nbodies;
     if (n < 1) { vt__fail(err, VT_E_INPUT, "bodies: at least one body is required"); return NULL; }
-    for (int i = 0; i < n; i++)
-        if (b->bodies[i].nm > 0) {
-            vt__fail(err, VT_E_UNSUPPORTED,
-                     "bodies[%d].flex: modal (nonrigid) bodies are not implemented in this version", i);
-            return NULL;
-        }
     vt_model *m = calloc(1, sizeof *m);
     int *parent = malloc((size_t)n * sizeof *parent);
     int *nch = calloc((size_t)n + 1, sizeof *nch);
@@ -182,11 +191,11 @@ vt_model *vt_compile(const vt_builder *b, vt_error *err) {
         L->parent = parent[i];
         L->nq = vt_joint_type_nq(d->joint, d->nprim);
         L->nv = vt_joint_type_nv(d->joint, d->nprim);
-        L->nm = 0;
+        L->nm = b->bodies[i].nm;
         L->q_offset = nq;
         L->v_offset = nv;
-        nq += L->nq;
-        nv += L->nv;
+        nq += L->nq + L->nm;
+        nv += L->nv + L->nm;
     }
     m->nq = nq;
     m->nv = nv;
@@ -238,17 +247,11 @@ vt_model *vt_compile(const vt_builder *b, vt_error *err) {
         P->child_begin = ci;
         P->nchild = nch[i + 1];
         for (int c = cbeg[i + 1]; c < cbeg[i + 2]; c++) m->children[ci++] = m->pass_of_scene[clist[c]];
-        memcpy(P->p0, d->origin_xyz, sizeof P->p0);
-        rpy_to_mat(d->origin_rpy, P->R0);
+        P->mi = -1;
         if (g->nprim >= 1) memcpy(P->axis, g->prim_axis[0], sizeof P->axis);
-        if (P->kind == VT_K_REV) {
-            const double *a = P->axis;
-            double K[9] = {0, -a[2], a[1], a[2], 0, -a[0], -a[1], a[0], 0}, K2[9];
-            m3_mul(K, K, K2);
-            m3_mul(P->R0, K, P->RK);
-            m3_mul(P->R0, K2, P->RK2);
-        }
-        if (P->kind == VT_K_PRI) m3_mulv(P->R0, P->axis, P->R0a);
+        double R0[9];
+        rpy_to_mat(d->origin_rpy, R0);
+        vt__pbody_frame(P, d->origin_xyz, R0);
         /* M_i: I_o = I_c + m (c.c E3 - c c^T) */
         double mass = d->mass, c[3] = {d->com[0], d->com[1], d->com[2]};
         double cc = v3_dot(c, c);
@@ -266,19 +269,6 @@ vt_model *vt_compile(const vt_builder *b, vt_error *err) {
     for (int k = n - 1; k >= 0; k--) {
         m->subtree_size[k] = 1;
         for (int c = 0; c < m->pb[k].nchild; c++) m->subtree_size[k] += m->subtree_size[m->children[m->pb[k].child_begin + c]];
-    }
-    /* kernel runs */
-    m->run_of = malloc((size_t)n * sizeof(int));
-    if (!m->run_of) goto nomem;
-    m->nruns = 0;
-    for (int k = 0; k < n; k++) {
-        if (m->nruns == 0 || m->runs[m->nruns - 1].kind != m->pb[k].kind) {
-            m->runs[m->nruns].kind = m->pb[k].kind;
-            m->runs[m->nruns].begin = k;
-            m->nruns++;
-        }
-        m->runs[m->nruns - 1].end = k + 1;
-        m->run_of[k] = m->nruns - 1;
     }
     /* branches: maximal unbranched paths, contiguous in preorder */
     {
@@ -314,6 +304,11 @@ vt_model *vt_compile(const vt_builder *b, vt_error *err) {
         memcpy(m->q0 + L->q_offset, d->q, (size_t)L->nq * sizeof(double));
         memcpy(m->v0 + L->v_offset, d->v, (size_t)L->nv * sizeof(double));
         memcpy(m->tau0 + L->v_offset, d->tau, (size_t)L->nv * sizeof(double));
+        if (L->nm) {
+            const double *f = b->bodies[i].flex;
+            memcpy(m->q0 + L->q_offset + L->nq, f + VT_FLEX_ETA(L->nm), (size_t)L->nm * sizeof(double));
+            memcpy(m->v0 + L->v_offset + L->nv, f + VT_FLEX_ETAD(L->nm), (size_t)L->nm * sizeof(double));
+        }
         if (d->joint != VT_JOINT_SPHERICAL && d->joint != VT_JOINT_FREE) {
             for (int k = 0; k < L->nq; k++)
                 if (d->spring_k[k] != 0 || d->spring_d[k] != 0) {
@@ -346,11 +341,35 @@ vt_model *vt_compile(const vt_builder *b, vt_error *err) {
     if ((e & VT_EFFECT_SPRINGS) && m->nsprings > 0) m->plan |= VT_EFFECT_SPRINGS;
     if (e & VT_EFFECT_APPLIED) m->plan |= VT_EFFECT_APPLIED;
     if (!(m->plan & VT_EFFECT_APPLIED)) m->napplied = 0;
+    if (vt__modal_compile(m, b, err) != VT_OK) goto fail; /* kinds of modal bodies; flex, springs */
+    /* kernel runs */
+    m->run_of = malloc((size_t)n * sizeof(int));
+    if (!m->run_of) goto nomem;
+    m->nruns = 0;
+    for (int k = 0; k < n; k++) {
+        if (m->nruns == 0 || m->runs[m->nruns - 1].kind != m->pb[k].kind) {
+            m->runs[m->nruns].kind = m->pb[k].kind;
+            m->runs[m->nruns].begin = k;
+            m->nruns++;
+        }
+        m->runs[m->nruns - 1].end = k + 1;
+        m->run_of[k] = m->nruns - 1;
+    }
 
     m->grain = b->grain;
     vt__schedule_build(m);
     if (!m->tasks) goto nomem;
     if (vt__loops_compile(m, b, err) != VT_OK) goto fail;
+    if (m->plan & VT_EFFECT_LOOPS) /* steps 3-7 run on rigid paths only in this version */
+        for (int t = 0; t < m->npath; t++)
+            if (m->pb[m->path_bodies[t]].kind == VT_K_MODAL) {
+                int i = m->scene_of_pass[m->path_bodies[t]];
+                vt__fail(err, VT_E_UNSUPPORTED,
+                         "bodies[%d] ('%s'): a loop's path to the world runs through this modal body or node joint; "
+                         "loops through modal bodies are not implemented in this version (switch flex or loops off)",
+                         i, m->body_name[i]);
+                goto fail;
+            }
     free(parent); free(nch); free(cbeg); free(clist); free(stack);
     return m;
 nomem:

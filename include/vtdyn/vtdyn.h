@@ -134,6 +134,17 @@ VT_API void vt_builder_set_grain(vt_builder *b, int grain);
 VT_API int vt_builder_add_loop(vt_builder *b, const char *name, const char *type, const char *body_a,
                                const double xyz_a[3], const double rpy_a[3], const char *body_b,
                                const double xyz_b[3], const double rpy_b[3], double length, vt_error *err);
+/* A nonrigid (modal) body (model.md "Nonrigid (modal) body"): m modal coordinates with the
+ * invariants Pt, Pr (3 x m), Mee, Kee, Dee (m x m), all row-major in body axes; Mee NULL: identity,
+ * Dee NULL: zero; eta, etad (initial modal coordinates and rates) NULL: zero. Mee must be symmetric
+ * positive definite, Kee and Dee symmetric positive semi-definite. body: its index. */
+VT_API vt_status vt_builder_set_flex(vt_builder *b, int body, int m, const double *Pt, const double *Pr,
+                                     const double *Mee, const double *Kee, const double *Dee, const double *eta,
+                                     const double *etad, vt_error *err);
+/* An attachment node for body's joint on its modal parent: Phi, Psi (3 x m, m = the parent's modes,
+ * row-major, parent axes): the joint frame moves by Phi eta and turns by exp([Psi eta]x). */
+VT_API vt_status vt_builder_set_node(vt_builder *b, int body, int m, const double *Phi, const double *Psi,
+                                     vt_error *err);
 /* The rank tolerance of K: singular values above tol times the largest count (default 1e-10). */
 VT_API void vt_builder_set_rank_tol(vt_builder *b, double tol);
 VT_API int vt_builder_nbodies(const vt_builder *b);

@@ -25,18 +25,35 @@ int cmd_accel(int argc, char **argv) {
     if (!d) { vt_model_free(m); fprintf(stderr, "vtdyn: out of memory\n"); return EXIT_COMPUTE; }
     if (state && (rc = cli_apply_state(m, d, state))) { vt_data_free(d); vt_model_free(m); return rc; }
     int n = vt_model_nbodies(m), nv = vt_model_nv(m);
-    double *qdd = malloc(sizeof(double) * (size_t)(nv + 1)), *acc = malloc(sizeof(double) * 6 * (size_t)n);
+    /* body_acc: 6 numbers per body, 6 + modes for a modal body ([v_dot; w_dot; eta_ddot]) */
+    int *aoff = malloc(sizeof(int) * (size_t)(n + 1)), *alen = malloc(sizeof(int) * (size_t)(n + 1));
+    if (!aoff || !alen) { free(aoff); free(alen); vt_data_free(d); vt_model_free(m); return EXIT_COMPUTE; }
+    aoff[0] = 0;
+    for (int i = 0; i < n; i++) {
+        vt_layout L;
+        vt_model_layout(m, i, &L);
+        alen[i] = 6 + L.nm;
+        aoff[i + 1] = aoff[i] + alen[i];
+    }
+    double *qdd = malloc(sizeof(double) * (size_t)(nv + 1)), *acc = malloc(sizeof(double) * (size_t)aoff[n]);
     vt_error err;
     vt_status st;
     int nloops = vt_model_nloops(m), rank = 0;
     double *lambda = malloc(sizeof(double) * (size_t)(vt_model_loop_rows(m) + 1));
     double *wrench = malloc(sizeof(double) * 6 * (size_t)(nloops + 1));
-    if (reference) st = vt_reference_forward(m, d, 0, qdd, acc, &err);
-    else {
+    if (reference) {
+        st = vt_reference_forward(m, d, 0, qdd, acc, &err);
+        for (int i = n - 1; i >= 0 && st == VT_OK; i--) { /* 6 per body -> the layout above */
+            vt_layout L;
+            vt_model_layout(m, i, &L);
+            memmove(acc + aoff[i], acc + 6 * i, 6 * sizeof(double));
+            memcpy(acc + aoff[i] + 6, qdd + L.v_offset + L.nv, sizeof(double) * (size_t)L.nm);
+        }
+    } else {
         st = vt_forward(m, d, &err);
         if (st == VT_OK) {
             memcpy(qdd, vt_data_qdd(d), sizeof(double) * (size_t)nv);
-            for (int i = 0; i < n; i++) memcpy(acc + 6 * i, vt_data_body_acc(d, i), 6 * sizeof(double));
+            for (int i = 0; i < n; i++) memcpy(acc + aoff[i], vt_data_body_acc(d, i), sizeof(double) * (size_t)alen[i]);
             if (nloops) memcpy(lambda, vt_data_loop_lambda(d), sizeof(double) * (size_t)vt_model_loop_rows(m));
             for (int l = 0; l < nloops; l++) vt_data_loop_wrench(d, l, wrench + 6 * l);
             rank = vt_data_loop_rank(d);
@@ -44,7 +61,7 @@ int cmd_accel(int argc, char **argv) {
     }
     if (st != VT_OK) {
         fprintf(stderr, "vtdyn: %s: %s\n", c.scene, err.msg);
-        free(qdd); free(acc); free(lambda); free(wrench); vt_data_free(d); vt_model_free(m);
+        free(qdd); free(acc); free(lambda); free(wrench); free(aoff); free(alen); vt_data_free(d); vt_model_free(m);
         return EXIT_COMPUTE;
     }
     double ke, pe;
@@ -66,7 +83,7 @@ int cmd_accel(int argc, char **argv) {
     fprintf(f, ",\n \"body_acc\": [");
     for (int i = 0; i < n; i++) {
         fprintf(f, "%s\n  ", i ? "," : "");
-        cli_json_numbers(f, acc + 6 * i, 6);
+        cli_json_numbers(f, acc + aoff[i], alen[i]);
     }
     int nl = vt_model_nloops(m), nr = vt_model_loop_rows(m);
     fprintf(f, "\n ],\n \"loop_lambda\": ");
@@ -78,7 +95,7 @@ int cmd_accel(int argc, char **argv) {
     }
     fprintf(f, "%s],\n \"loop_rank\": %d,\n", nl ? "\n " : "", rank);
     fprintf(f, " \"energy\": {\"kinetic\": %.17g, \"potential\": %.17g}\n}\n", ke, pe);
-    free(qdd); free(acc); free(lambda); free(wrench); vt_data_free(d); vt_model_free(m);
+    free(qdd); free(acc); free(lambda); free(wrench); free(aoff); free(alen); vt_data_free(d); vt_model_free(m);
     if (fflush(f) != 0 || ferror(f)) { fprintf(stderr, "vtdyn: cannot write the output\n"); return EXIT_COMPUTE; }
     return 0;
 }

@@ -123,61 +123,44 @@ static int matrix(ctx *c, const cJSON *x, const char *path, int rows, int *cols,
     return 0;
 }
 
-static int sym_eig_min(int n, const double *A, double *lmin, double *asym) {
-    double *W = malloc((size_t)n * n * sizeof(double)), *ev = malloc((size_t)n * sizeof(double));
-    if (!W || !ev) { free(W); free(ev); return -1; }
-    *asym = 0;
-    double scale = 0;
-    for (int i = 0; i < n; i++)
-        for (int j = 0; j < n; j++) {
-            W[i * n + j] = A[i * n + j];
-            double e = fabs(A[i * n + j] - A[j * n + i]);
-            if (e > *asym) *asym = e;
-            if (fabs(A[i * n + j]) > scale) scale = fabs(A[i * n + j]);
-        }
-    *asym = scale > 0 ? *asym / scale : *asym;
-    int info = LAPACKE_dsyev(LAPACK_ROW_MAJOR, 'N', 'U', n, W, n, ev);
-    *lmin = info == 0 ? ev[0] : NAN;
-    double lmax = info == 0 ? ev[n - 1] : NAN;
-    if (lmax > 0 && *lmin < 0 && *lmin > -1e-12 * lmax) *lmin = 0;
-    free(W); free(ev);
-    return info;
-}
-
-/* flex: parsed and checked; the passes do not support modal bodies yet (compile says so) */
-static int parse_flex(ctx *c, const cJSON *fx, const char *path, int *nm) {
+/* flex: shapes checked here (JSON paths); the values go through the builder, which checks the
+ * matrices (symmetry, definiteness) and reports them at the same paths */
+static int parse_flex(ctx *c, const cJSON *fx, const char *path, int *nm, double **out) {
     static const char *const keys[] = {"Pt", "Pr", "Mee", "Kee", "Dee", "eta", "etad", NULL};
     if (check_keys(c, fx, path, keys)) return -1;
     char sub[PATH_MAX_];
-    double buf[3 * 64], M[64 * 64];
+    double buf[3 * VT_MAX_MODES];
     const cJSON *Pt = cJSON_GetObjectItemCaseSensitive(fx, "Pt");
     subpath(sub, path, "Pt");
     if (!Pt) return failf(c, sub, "missing (it sets the number of modes)");
     int m = -1;
-    if (matrix(c, Pt, sub, 3, &m, buf, 3 * 64)) return -1;
+    if (matrix(c, Pt, sub, 3, &m, buf, 3 * VT_MAX_MODES)) return -1;
+    double *f = calloc((size_t)VT_FLEX_SIZE(m) + 1, sizeof(double));
+    if (!f) { c->st = vt__fail(c->err, VT_E_NOMEM, "out of memory"); return -1; }
+    memcpy(f + VT_FLEX_PT(m), buf, sizeof(double) * 3 * (size_t)m);
+    for (int i = 0; i < m; i++) f[VT_FLEX_MEE(m) + i * m + i] = 1;
     const cJSON *Pr = cJSON_GetObjectItemCaseSensitive(fx, "Pr");
     subpath(sub, path, "Pr");
-    if (!Pr) return failf(c, sub, "missing");
-    if (matrix(c, Pr, sub, 3, &m, buf, 3 * 64)) return -1;
+    if (!Pr) { free(f); return failf(c, sub, "missing"); }
+    if (matrix(c, Pr, sub, 3, &m, f + VT_FLEX_PR(m), 3 * VT_MAX_MODES)) { free(f); return -1; }
     static const char *const mats[] = {"Mee", "Kee", "Dee"};
+    const int off[] = {VT_FLEX_MEE(m), VT_FLEX_KEE(m), VT_FLEX_DEE(m)};
     for (int t = 0; t < 3; t++) {
         const cJSON *X = cJSON_GetObjectItemCaseSensitive(fx, mats[t]);
         subpath(sub, path, mats[t]);
         if (!X) {
-            if (t == 1) return failf(c, sub, "missing");
+            if (t == 1) { free(f); return failf(c, sub, "missing"); }
             continue;
         }
         int cols = m;
-        if (matrix(c, X, sub, m, &cols, M, 64 * 64)) return -1;
-        double lmin, asym;
-        if (sym_eig_min(m, M, &lmin, &asym)) return failf(c, sub, "cannot be analysed");
-        if (asym > 1e-12) return failf(c, sub, "not symmetric");
-        if (t == 0 && !(lmin > 0)) return failf(c, sub, "modal mass not positive definite (eigenvalue %.6g)", lmin);
-        if (t > 0 && lmin < 0)
-            return failf(c, sub, "%s eigenvalue %.6g", t == 1 ? "negative stiffness" : "negative damping", lmin);
+        if (matrix(c, X, sub, m, &cols, f + off[t], m * m)) { free(f); return -1; }
     }
-    if (opt_vec(c, fx, path, "eta", m, buf) || opt_vec(c, fx, path, "etad", m, buf)) return -1;
+    if (opt_vec(c, fx, path, "eta", m, f + VT_FLEX_ETA(m)) || opt_vec(c, fx, path, "etad", m, f + VT_FLEX_ETAD(m))) {
+        free(f);
+        return -1;
+    }
     *nm = m;
+    *out = f;
     return 0;
 }
 
@@ -187,7 +170,7 @@ static int parse_origin(ctx *c, const cJSON *o, const char *path, double xyz[3],
     return opt_vec(c, o, path, "xyz", 3, xyz) || opt_vec(c, o, path, "rpy", 3, rpy);
 }
 
-static int parse_joint(ctx *c, const cJSON *j, const char *path, vt_body_desc *d, int *has_node) {
+static int parse_joint(ctx *c, const cJSON *j, const char *path, vt_body_desc *d, int *has_node, double *node) {
     static const char *const keys[] = {"type", "parent", "origin", "axis", "axis1", "axis2", "primitives",
                                        "q", "v", "spring", "tau", "node", NULL};
     if (check_keys(c, j, path, keys)) return -1;
@@ -271,7 +254,18 @@ static int parse_joint(ctx *c, const cJSON *j, const char *path, vt_body_desc *d
         subpath(sub, path, "node");
         static const char *const nkeys[] = {"Phi", "Psi", NULL};
         if (check_keys(c, x, sub, nkeys)) return -1;
-        *has_node = 1;
+        int m = -1;
+        char s2[PATH_MAX_];
+        static const char *const mats[] = {"Phi", "Psi"};
+        double tmp[3 * VT_MAX_MODES];
+        for (int t = 0; t < 2; t++) {
+            const cJSON *X = cJSON_GetObjectItemCaseSensitive(x, mats[t]);
+            subpath(s2, sub, mats[t]);
+            if (!X) return failf(c, s2, "missing");
+            if (matrix(c, X, s2, 3, &m, t ? tmp : node, 3 * VT_MAX_MODES)) return -1;
+        }
+        memcpy(node + 3 * m, tmp, sizeof(double) * 3 * (size_t)m);
+        *has_node = m;
     }
     return 0;
 }
@@ -299,14 +293,30 @@ static int parse_body(ctx *c, vt_builder *b, const cJSON *o, int i, int *has_nod
     x = cJSON_GetObjectItemCaseSensitive(o, "joint");
     subpath(sub, path, "joint");
     if (!x) return failf(c, sub, "missing");
-    if (parse_joint(c, x, sub, &d, has_node)) return -1;
+    double node[6 * VT_MAX_MODES];
+    if (parse_joint(c, x, sub, &d, has_node, node)) return -1;
     int nm = 0;
+    double *flex = NULL;
     if ((x = cJSON_GetObjectItemCaseSensitive(o, "flex"))) {
         subpath(sub, path, "flex");
-        if (parse_flex(c, x, sub, &nm)) return -1;
+        if (parse_flex(c, x, sub, &nm, &flex)) return -1;
     }
     vt_error e2;
-    if (vt__builder_add_body_at(b, &d, nm, path, &e2) < 0) {
+    int k = vt__builder_add_body_at(b, &d, path, &e2);
+    if (k >= 0 && nm > 0) {
+        int m = nm;
+        if (vt__builder_set_flex_at(b, k, m, flex + VT_FLEX_PT(m), flex + VT_FLEX_PR(m), flex + VT_FLEX_MEE(m),
+                                    flex + VT_FLEX_KEE(m), flex + VT_FLEX_DEE(m), flex + VT_FLEX_ETA(m),
+                                    flex + VT_FLEX_ETAD(m), sub, &e2) != VT_OK)
+            k = -1;
+    }
+    free(flex);
+    if (k >= 0 && *has_node) {
+        char np[PATH_MAX_];
+        snprintf(np, sizeof np, "%s.joint.node", path);
+        if (vt__builder_set_node_at(b, k, *has_node, node, node + 3 * *has_node, np, &e2) != VT_OK) k = -1;
+    }
+    if (k < 0) {
         c->st = vt__fail(c->err, e2.code, "%s: %s", c->src, e2.msg);
         return -1;
     }
@@ -481,7 +491,6 @@ vt_status vt_scene_parse(const char *text, size_t len, const char *source, vt_bu
     if (!bad && !bodies) bad = failf(&c, "bodies", "missing");
     if (!bad && !cJSON_IsArray(bodies)) bad = failf(&c, "bodies", "expected an array, got %s", type_name(bodies));
     if (!bad && cJSON_GetArraySize(bodies) < 1) bad = failf(&c, "bodies", "at least one body is required");
-    char **node_parent = NULL;
     int nb = bad ? 0 : cJSON_GetArraySize(bodies);
     int *has_node = nb ? calloc((size_t)nb, sizeof(int)) : NULL;
     if (nb && !has_node) bad = -1, c.st = vt__fail(err, VT_E_NOMEM, "out of memory");
@@ -499,14 +508,15 @@ vt_status vt_scene_parse(const char *text, size_t len, const char *source, vt_bu
         int pi = -1;
         for (int k = 0; k < b->nbodies; k++)
             if (strcmp(b->bodies[k].d.name, p) == 0) pi = k;
-        if (pi < 0 || b->bodies[pi].nm == 0) {
-            char path[PATH_MAX_];
-            snprintf(path, sizeof path, "bodies[%d].joint.node", i);
+        char path[PATH_MAX_];
+        snprintf(path, sizeof path, "bodies[%d].joint.node", i);
+        if (pi < 0 || b->bodies[pi].nm == 0)
             bad = failf(&c, path, "the parent '%s' has no flex (an attachment node needs a modal parent)", p);
-        }
+        else if (b->bodies[pi].nm != has_node[i])
+            bad = failf(&c, path, "Phi and Psi have %d columns, the parent '%s' has %d modes", has_node[i], p,
+                        b->bodies[pi].nm);
     }
     free(has_node);
-    free(node_parent);
     if (!bad && (x = cJSON_GetObjectItemCaseSensitive(root, "loops"))) {
         if (!cJSON_IsArray(x)) bad = failf(&c, "loops", "expected an array, got %s", type_name(x));
         i = 0;
@@ -577,6 +587,16 @@ static void wstr(vt_strbuf *b, const char *s) {
     vt__sput(b, "\"");
 }
 
+/* an array of rows */
+static void wmatrix(vt_strbuf *b, const double *A, int rows, int cols) {
+    vt__sput(b, "[");
+    for (int r = 0; r < rows; r++) {
+        if (r) vt__sput(b, ", ");
+        vt__sputv(b, A + r * cols, cols);
+    }
+    vt__sput(b, "]");
+}
+
 char *vt_builder_to_json(const vt_builder *bl) {
     vt_strbuf b = {0};
     static const char *const loop_types[] = {"ball", "hinge", "weld", "distance"};
@@ -641,7 +661,35 @@ char *vt_builder_to_json(const vt_builder *bl) {
             vt__sputv(&b, d->spring_qref, nq);
             vt__sput(&b, "}");
         }
-        vt__sput(&b, "}}");
+        const vt_body_rec *R = &bl->bodies[i];
+        if (R->node_m) {
+            vt__sput(&b, ", \"node\": {\"Phi\": ");
+            wmatrix(&b, R->node, 3, R->node_m);
+            vt__sput(&b, ", \"Psi\": ");
+            wmatrix(&b, R->node + 3 * R->node_m, 3, R->node_m);
+            vt__sput(&b, "}");
+        }
+        vt__sput(&b, "}");
+        if (R->nm) {
+            const int m = R->nm;
+            const double *f = R->flex;
+            vt__sput(&b, ",\n   \"flex\": {\"Pt\": ");
+            wmatrix(&b, f + VT_FLEX_PT(m), 3, m);
+            vt__sput(&b, ", \"Pr\": ");
+            wmatrix(&b, f + VT_FLEX_PR(m), 3, m);
+            vt__sput(&b, ", \"Mee\": ");
+            wmatrix(&b, f + VT_FLEX_MEE(m), m, m);
+            vt__sput(&b, ", \"Kee\": ");
+            wmatrix(&b, f + VT_FLEX_KEE(m), m, m);
+            vt__sput(&b, ", \"Dee\": ");
+            wmatrix(&b, f + VT_FLEX_DEE(m), m, m);
+            vt__sput(&b, ", \"eta\": ");
+            vt__sputv(&b, f + VT_FLEX_ETA(m), m);
+            vt__sput(&b, ", \"etad\": ");
+            vt__sputv(&b, f + VT_FLEX_ETAD(m), m);
+            vt__sput(&b, "}");
+        }
+        vt__sput(&b, "}");
     }
     vt__sput(&b, "\n ]");
     if (bl->nloops) {

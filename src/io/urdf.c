@@ -235,7 +235,7 @@ static vt_status build(uctx *c, xmlNode *robot, int floating_base) {
         if (skip_joint >= 0 && origin(c, J[skip_joint], d.origin_xyz, d.origin_rpy) < 0) { st = c->err->code; goto done; }
         if (inertial(c, &L[float_link], &d) < 0) { st = c->err->code; goto done; }
         check_inertia(c, L[float_link].name, &d);
-        if (vt__builder_add_body_at(c->b, &d, 0, "root_joint", c->err) < 0) { st = c->err->code; goto done; }
+        if (vt__builder_add_body_at(c->b, &d, "root_joint", c->err) < 0) { st = c->err->code; goto done; }
     }
     int nmassless = 0;
     char massless[300] = "";
@@ -303,7 +303,7 @@ static vt_status build(uctx *c, xmlNode *robot, int floating_base) {
         {
             char where[256];
             snprintf(where, sizeof where, "%s:%ld: joint '%s'", c->path, xmlGetLineNo(x), nm);
-            if (vt__builder_add_body_at(c->b, &d, 0, where, c->err) < 0) st = c->err->code;
+            if (vt__builder_add_body_at(c->b, &d, where, c->err) < 0) st = c->err->code;
         }
     next:
         xmlFree(nm);
