@@ -79,6 +79,95 @@ static int add_loops(vt_strbuf *b, int K, int n, vt_error *err) {
     return !b->oom;
 }
 
+/* --flex M: the bending modes of a uniform cantilever beam (the body: length L along x from its
+ * joint, mass m), alternating between the y and z planes; j-th mode of a plane phi_j(xi), xi = x/L,
+ * with cos b cosh b = -1 and int phi^2 = 1. Invariants by Simpson's rule on the mode shapes:
+ * Pt = m int phi e, Pr = m int xi L phi (e_x x e), Mee = m int phi_i phi_j, Kee = omega_j^2 Mee (first
+ * frequency 100 rad/s, omega ~ b^2), Dee = 0; the tip node: Phi = phi(1) e, Psi = phi'(1)/L (e_x x e). */
+typedef struct { double b, c, D, sg; } beam_mode;
+static double beam_root(int j) {
+    double b = (2 * j - 1) * M_PI / 2;
+    if (j == 1) b = 1.8751;
+    for (int it = 0; it < 50; it++) { /* f = cos b + 1 / cosh b */
+        double f = cos(b) + 1 / cosh(b), fp = -sin(b) - sinh(b) / (cosh(b) * cosh(b));
+        double db = f / fp;
+        b -= db;
+        if (fabs(db) < 1e-15 * b) break;
+    }
+    return b;
+}
+static beam_mode beam_mode_of(int j) {
+    beam_mode M;
+    M.b = beam_root(j);
+    M.D = sinh(M.b) + sin(M.b);
+    M.sg = (cosh(M.b) + cos(M.b)) / M.D;
+    M.c = sin(M.b) - cos(M.b) - exp(-M.b); /* (1 - sigma) D */
+    return M;
+}
+/* phi and dphi/dxi, written without the cancellation of cosh - sigma sinh */
+static void beam_phi(const beam_mode *M, double xi, double *phi, double *dphi) {
+    double x = M->b * xi, e = exp(-x);
+    *phi = e + M->c * sinh(x) / M->D - cos(x) + M->sg * sin(x);
+    *dphi = M->b * (-e + M->c * cosh(x) / M->D + sin(x) + M->sg * cos(x));
+}
+
+static void beam_invariants(int nm, double mass, double L, double *Pt, double *Pr, double *Mee, double *Kee,
+                            double *Phi, double *Psi) {
+    beam_mode *B = malloc(sizeof(beam_mode) * (size_t)nm);
+    double *scale = malloc(sizeof(double) * (size_t)nm);
+    const int N = 4000;
+    for (int i = 0; i < nm; i++) B[i] = beam_mode_of(i / 2 + 1);
+    for (int t = 0; t < 3 * nm; t++) Pt[t] = Pr[t] = Phi[t] = Psi[t] = 0;
+    for (int t = 0; t < nm * nm; t++) Mee[t] = Kee[t] = 0;
+    double *I1 = calloc((size_t)nm, sizeof(double)), *Ix = calloc((size_t)nm, sizeof(double));
+    double *I2 = calloc((size_t)(nm * nm), sizeof(double));
+    for (int s = 0; s <= N; s++) {
+        double xi = (double)s / N, w = (s == 0 || s == N) ? 1 : (s % 2 ? 4 : 2);
+        w /= 3.0 * N;
+        double ph[VT_MAX_MODES], dp;
+        for (int i = 0; i < nm; i++) beam_phi(&B[i], xi, &ph[i], &dp);
+        for (int i = 0; i < nm; i++) {
+            I1[i] += w * ph[i];
+            Ix[i] += w * xi * ph[i];
+            for (int j = 0; j < nm; j++)
+                if ((i & 1) == (j & 1)) I2[i * nm + j] += w * ph[i] * ph[j];
+        }
+    }
+    for (int i = 0; i < nm; i++) scale[i] = 1 / sqrt(I2[i * nm + i]);
+    const double w1 = 100, b1 = B[0].b;
+    for (int i = 0; i < nm; i++) {
+        const int z = i & 1; /* even modes bend in y, odd ones in z */
+        const double si = scale[i];
+        Pt[(z ? 2 : 1) * nm + i] = mass * I1[i] * si;
+        /* e_x x e_y = e_z, e_x x e_z = -e_y */
+        if (z) Pr[1 * nm + i] = -mass * L * Ix[i] * si;
+        else Pr[2 * nm + i] = mass * L * Ix[i] * si;
+        for (int j = 0; j < nm; j++)
+            if ((i & 1) == (j & 1)) Mee[i * nm + j] = mass * I2[i * nm + j] * si * scale[j];
+        double ph, dp;
+        beam_phi(&B[i], 1, &ph, &dp);
+        Phi[(z ? 2 : 1) * nm + i] = ph * si;
+        if (z) Psi[1 * nm + i] = -dp * si / L;
+        else Psi[2 * nm + i] = dp * si / L;
+    }
+    for (int i = 0; i < nm; i++) { /* orthogonal modes: Mee diagonal up to quadrature error */
+        for (int j = 0; j < nm; j++)
+            if (i != j) Mee[i * nm + j] = 0;
+        double om = w1 * (B[i].b / b1) * (B[i].b / b1);
+        Kee[i * nm + i] = om * om * Mee[i * nm + i];
+    }
+    free(B); free(scale); free(I1); free(Ix); free(I2);
+}
+
+static void put_matrix(vt_strbuf *b, const double *A, int rows, int cols) {
+    vt__sput(b, "[");
+    for (int r = 0; r < rows; r++) {
+        if (r) vt__sput(b, ", ");
+        vt__sputv(b, A + r * cols, cols);
+    }
+    vt__sput(b, "]");
+}
+
 static const vt_joint_type mixed_cycle[] = {VT_JOINT_REVOLUTE, VT_JOINT_REVOLUTE, VT_JOINT_SPHERICAL,
                                             VT_JOINT_PRISMATIC, VT_JOINT_UNIVERSAL, VT_JOINT_REVOLUTE,
                                             VT_JOINT_CYLINDRICAL, VT_JOINT_PLANAR};
@@ -100,14 +189,24 @@ char *vt_generate(const vt_generate_options *o, vt_error *err) {
         vt__fail(err, VT_E_INPUT, "--joint: unknown joint '%s' (revolute, spherical, prismatic, mixed)", joint);
         return NULL;
     }
-    if (o->flex > 0) {
-        vt__fail(err, VT_E_UNSUPPORTED, "--flex: modal bodies are not implemented in this version");
+    if (o->loops < 0 || o->flex < 0) { vt__fail(err, VT_E_INPUT, "--loops, --flex: must be >= 0"); return NULL; }
+    if (o->flex > VT_MAX_MODES) { vt__fail(err, VT_E_INPUT, "--flex: at most %d modes", VT_MAX_MODES); return NULL; }
+    if (o->flex > 0 && o->loops > 0) {
+        vt__fail(err, VT_E_UNSUPPORTED, "--flex with --loops: loops through modal bodies are not implemented");
         return NULL;
     }
-    if (o->loops < 0 || o->flex < 0) { vt__fail(err, VT_E_INPUT, "--loops, --flex: must be >= 0"); return NULL; }
+    const int nm = o->flex;
+    double *fl = NULL;
+    if (nm) {
+        fl = malloc(sizeof(double) * (size_t)(12 * nm + 2 * nm * nm));
+        if (!fl) { vt__fail(err, VT_E_NOMEM, "out of memory"); return NULL; }
+    }
     unsigned long long seed = o->seed;
     vt_strbuf b = {0};
     const double L = 0.1, mass = 1.0, Iy = mass * L * L / 12;
+    double *Pt = fl, *Pr = fl + 3 * nm, *Mee = fl + 6 * nm, *Kee = fl + 6 * nm + nm * nm;
+    double *Phi = Kee + nm * nm, *Psi = Phi + 3 * nm;
+    if (nm) beam_invariants(nm, mass, L, Pt, Pr, Mee, Kee, Phi, Psi);
     vt__sput(&b, "{\n  \"name\": \"%s %s n=%d%s seed=%llu\",\n  \"gravity\": [0, 0, -9.81],\n  \"bodies\": [\n", kind,
         joint, n, o->free_base ? " free-base" : "", seed);
     int kv = 0; /* velocity coordinates so far */
@@ -163,9 +262,39 @@ char *vt_generate(const vt_generate_options *o, vt_error *err) {
         vt__sputv(&b, q, vt_joint_type_nq(t, 0));
         vt__sput(&b, ", \"v\": ");
         vt__sputv(&b, v, nv);
-        vt__sput(&b, "}}%s\n", i + 1 < n ? "," : "");
+        if (nm && parent >= 0) { /* the parent's tip node */
+            vt__sput(&b, ",\n      \"node\": {\"Phi\": ");
+            put_matrix(&b, Phi, 3, nm);
+            vt__sput(&b, ", \"Psi\": ");
+            put_matrix(&b, Psi, 3, nm);
+            vt__sput(&b, "}");
+        }
+        vt__sput(&b, "}");
+        if (nm) { /* a small deformation (the model is a small-deformation one: M_i(eta) stays positive definite
+                    * only while Pt eta is small against the slender beam's axial inertia) and rate */
+            double eta[VT_MAX_MODES], etad[VT_MAX_MODES], zero[VT_MAX_MODES * VT_MAX_MODES];
+            for (int k = 0; k < nm; k++) { eta[k] = 1e-4 * sin(i + k + 1); etad[k] = 1e-2 * cos(i + k + 1); }
+            for (int k = 0; k < nm * nm; k++) zero[k] = 0;
+            vt__sput(&b, ",\n     \"flex\": {\"Pt\": ");
+            put_matrix(&b, Pt, 3, nm);
+            vt__sput(&b, ", \"Pr\": ");
+            put_matrix(&b, Pr, 3, nm);
+            vt__sput(&b, ", \"Mee\": ");
+            put_matrix(&b, Mee, nm, nm);
+            vt__sput(&b, ", \"Kee\": ");
+            put_matrix(&b, Kee, nm, nm);
+            vt__sput(&b, ", \"Dee\": ");
+            put_matrix(&b, zero, nm, nm);
+            vt__sput(&b, ", \"eta\": ");
+            vt__sputv(&b, eta, nm);
+            vt__sput(&b, ", \"etad\": ");
+            vt__sputv(&b, etad, nm);
+            vt__sput(&b, "}");
+        }
+        vt__sput(&b, "}%s\n", i + 1 < n ? "," : "");
     }
     vt__sput(&b, "  ]\n}\n");
+    free(fl);
     if (!b.oom && o->loops > 0 && !add_loops(&b, o->loops, n, err)) {
         free(b.s);
         return NULL;

@@ -193,6 +193,13 @@ static void F_(ref_assemble)(const vt_model *m, const vt_data *d, F_(ref_ws) *w)
             }
         }
     }
+    /* modal coordinates locked (flex off): eta_ddot = 0 */
+    for (int i = 0; i < n; i++)
+        for (int k = 0; k < m->layout[i].nm; k++) {
+            const int c = m->layout[i].v_offset + m->layout[i].nv + k;
+            w->H[(size_t)c * nv + c] = 1;
+            w->rhs[c] = 0;
+        }
 }
 
 /* Models with modal bodies (flex on): body Jacobians J_i ((6 + m_i) x nv, V_i = J_i v) and bias

@@ -95,6 +95,27 @@ static void test_bitwise_with_loops(void **s) {
         }
 }
 
+/* with modal bodies (generate --flex): the dense modal kernels inside the same tasks */
+static void test_bitwise_with_modal_bodies(void **s) {
+    (void)s;
+    const char *kinds[] = {"chain", "binary", "random", "comb"};
+    for (int k = 0; k < 4; k++) {
+        vt_generate_options o = {.kind = kinds[k], .n = 200, .joint = "mixed", .flex = 1 + k, .seed = 6};
+        vt_error err;
+        char *t = vt_generate(&o, &err);
+        assert_non_null(t);
+        vt_builder *b;
+        assert_int_equal(vt_scene_parse(t, strlen(t), "flex", &b, &err), VT_OK);
+        free(t);
+        vt_builder_set_grain(b, 8);
+        vt_model *m = compile_ok(b);
+        if (k == 1 || k == 2) assert_true(vt_model_tasks(m) > 1);
+        same_bits(m);
+        vt_model_free(m);
+        vt_builder_free(b);
+    }
+}
+
 static void test_bitwise_random_trees(void **s) {
     (void)s;
     rng r = {31337};
@@ -193,6 +214,7 @@ static void test_singular_in_parallel(void **s) {
 int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_bitwise_generated),
+        cmocka_unit_test(test_bitwise_with_modal_bodies),
         cmocka_unit_test(test_bitwise_random_trees),
         cmocka_unit_test(test_bitwise_with_loops),
         cmocka_unit_test(test_parallel_vs_reference),

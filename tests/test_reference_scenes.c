@@ -17,6 +17,7 @@ static int flat(const cJSON *a, double *out, int cap) {
 }
 
 static void check_scene(const char *name, int expect_supported) {
+    (void)expect_supported;
     char path[512], refp[512];
     snprintf(path, sizeof path, "%s/data/reference/%s.json", VTDYN_SHARED_DIR, name);
     snprintf(refp, sizeof refp, "%s/data/reference/%s.ref.json", VTDYN_SHARED_DIR, name);
@@ -25,12 +26,6 @@ static void check_scene(const char *name, int expect_supported) {
     assert_int_equal(vt_scene_load(path, &b, &err), VT_OK);
     vt_model *m = vt_compile(b, &err);
     vt_builder_free(b);
-    if (!expect_supported) {
-        /* loops and modal bodies land with their own issues; until then the engine must refuse them */
-        assert_null(m);
-        assert_int_equal(err.code, VT_E_UNSUPPORTED);
-        return;
-    }
     if (!m) fail_msg("%s: %s", name, err.msg);
     vt_data *d = vt_data_create(m);
     assert_int_equal(vt_forward(m, d, &err), VT_OK);
@@ -39,7 +34,14 @@ static void check_scene(const char *name, int expect_supported) {
     cJSON *ref = cJSON_Parse(txt);
     free(txt);
     int n = vt_model_nbodies(m), nv = vt_model_nv(m);
-    double *buf = malloc(sizeof(double) * (size_t)(6 * n + nv + 8));
+    /* body_acc: 6 per body, 6 + modes for modal bodies */
+    int nacc = 0;
+    for (int k = 0; k < n; k++) {
+        vt_layout L;
+        vt_model_layout(m, k, &L);
+        nacc += 6 + L.nm;
+    }
+    double *buf = malloc(sizeof(double) * (size_t)(nacc + nv + 8));
     /* layout */
     const cJSON *lay = cJSON_GetObjectItem(ref, "layout");
     assert_int_equal(cJSON_GetArraySize(lay), n);
@@ -52,13 +54,19 @@ static void check_scene(const char *name, int expect_supported) {
         assert_int_equal(L.nv, cJSON_GetObjectItem(e, "nv")->valueint);
         assert_int_equal(L.q_offset, cJSON_GetObjectItem(e, "q_offset")->valueint);
         assert_int_equal(L.v_offset, cJSON_GetObjectItem(e, "v_offset")->valueint);
+        assert_int_equal(L.nm, cJSON_GetObjectItem(e, "nm")->valueint);
     }
     assert_int_equal(flat(cJSON_GetObjectItem(ref, "qdd"), buf, nv), nv);
     double e1 = rel_err(vt_data_qdd(d), buf, nv);
-    assert_int_equal(flat(cJSON_GetObjectItem(ref, "body_acc"), buf, 6 * n), 6 * n);
-    double *acc = malloc(sizeof(double) * 6 * (size_t)n);
-    for (int k = 0; k < n; k++) memcpy(acc + 6 * k, vt_data_body_acc(d, k), 6 * sizeof(double));
-    double e2 = rel_err(acc, buf, 6 * n);
+    assert_int_equal(flat(cJSON_GetObjectItem(ref, "body_acc"), buf, nacc), nacc);
+    double *acc = malloc(sizeof(double) * (size_t)nacc);
+    for (int k = 0, o = 0; k < n; k++) {
+        vt_layout L;
+        vt_model_layout(m, k, &L);
+        memcpy(acc + o, vt_data_body_acc(d, k), sizeof(double) * (size_t)(6 + L.nm));
+        o += 6 + L.nm;
+    }
+    double e2 = rel_err(acc, buf, nacc);
     const cJSON *en = cJSON_GetObjectItem(ref, "energy");
     double ke, pe, rk = cJSON_GetObjectItem(en, "kinetic")->valuedouble, rp = cJSON_GetObjectItem(en, "potential")->valuedouble;
     vt_energy(m, d, &ke, &pe);
@@ -93,11 +101,8 @@ static void test_tree_effects_off(void **s) { (void)s; check_scene("tree-effects
 static void test_tree_free_base(void **s) { (void)s; check_scene("tree-free-base-n20", 1); }
 static void test_loop_chain6_ball(void **s) { (void)s; check_scene("loop-chain6-ball", 1); }
 static void test_loop_chain8_weld(void **s) { (void)s; check_scene("loop-chain8-weld", 1); }
-static void test_flex_refused(void **s) {
-    (void)s;
-    check_scene("flex-mixed-n06", 0);
-    check_scene("flex-mixed-n12", 0);
-}
+static void test_flex_mixed_n06(void **s) { (void)s; check_scene("flex-mixed-n06", 1); }
+static void test_flex_mixed_n12(void **s) { (void)s; check_scene("flex-mixed-n12", 1); }
 
 int main(void) {
     const struct CMUnitTest tests[] = {
@@ -106,7 +111,8 @@ int main(void) {
         cmocka_unit_test(test_tree_free_base),
         cmocka_unit_test(test_loop_chain6_ball),
         cmocka_unit_test(test_loop_chain8_weld),
-        cmocka_unit_test(test_flex_refused),
+        cmocka_unit_test(test_flex_mixed_n06),
+        cmocka_unit_test(test_flex_mixed_n12),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

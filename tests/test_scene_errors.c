@@ -80,8 +80,17 @@ static const bad_case cases[] = {
     {"{\"bodies\": [{\"name\": \"a\", \"mass\": 1, \"inertia\": [1, 1, 1, 0, 0, 0], \"joint\": {\"type\": \"fixed\", \"parent\": \"world\"},"
      " \"flex\": {\"Pt\": [[0, 0], [0, 0], [1, 1]], \"Pr\": [[0, 0], [0, 0], [0, 0]], \"Kee\": [[1, 0], [0, -2]]}}]}",
      "bodies[0].flex.Kee: negative stiffness eigenvalue", 2},
-    {"{\"bodies\": [" BODY("") ", {\"name\": \"b\", \"mass\": 1, \"inertia\": [1, 1, 1, 0, 0, 0], \"joint\": {\"type\": \"fixed\", \"parent\": \"a\", \"node\": {\"Phi\": [[0], [0], [1]]}}}]}",
+    {"{\"bodies\": [" BODY("") ", {\"name\": \"b\", \"mass\": 1, \"inertia\": [1, 1, 1, 0, 0, 0], \"joint\": {\"type\": \"fixed\", \"parent\": \"a\", \"node\": {\"Phi\": [[0], [0], [1]], \"Psi\": [[0], [0], [0]]}}}]}",
      "bodies[1].joint.node: the parent 'a' has no flex", 2},
+    {"{\"bodies\": [" BODY("") ", {\"name\": \"b\", \"mass\": 1, \"inertia\": [1, 1, 1, 0, 0, 0], \"joint\": {\"type\": \"fixed\", \"parent\": \"a\", \"node\": {\"Phi\": [[0], [0], [1]]}}}]}",
+     "bodies[1].joint.node.Psi: missing", 2},
+    {"{\"bodies\": [{\"name\": \"a\", \"mass\": 1, \"inertia\": [1, 1, 1, 0, 0, 0], \"joint\": {\"type\": \"revolute\", \"parent\": \"world\"},"
+     " \"flex\": {\"Pt\": [[0, 0], [0, 0], [0.1, 0]], \"Pr\": [[0, 0], [0, 0], [0, 0]], \"Kee\": [[1, 0], [0, 1]]}},"
+     " {\"name\": \"b\", \"mass\": 1, \"inertia\": [1, 1, 1, 0, 0, 0], \"joint\": {\"type\": \"fixed\", \"parent\": \"a\", \"node\": {\"Phi\": [[0], [0], [1]], \"Psi\": [[0], [0], [0]]}}}]}",
+     "bodies[1].joint.node: Phi and Psi have 1 columns, the parent 'a' has 2 modes", 2},
+    {"{\"bodies\": [{\"name\": \"a\", \"mass\": 1, \"inertia\": [1, 1, 1, 0, 0, 0], \"joint\": {\"type\": \"revolute\", \"parent\": \"world\"},"
+     " \"flex\": {\"Pt\": [[0], [0], [0.1]], \"Pr\": [[0], [0], [0]], \"Kee\": [[1]], \"Dee\": [[-1]]}}]}",
+     "bodies[0].flex.Dee: negative damping eigenvalue", 2},
 };
 
 static int run_cli(const char *args, char *out, size_t cap, char *errbuf, size_t ecap) {

@@ -93,7 +93,7 @@ vt_builder *random_tree(rng *r, const rand_opts *o) {
         if (t != VT_JOINT_SPHERICAL && t != VT_JOINT_FREE)
             for (int k = 0; k < nq; k++) {
                 d.spring_k[k] = rng_range(r, 0, 5) * d.mass;
-                d.spring_d[k] = rng_range(r, 0, 1) * d.mass;
+                d.spring_d[k] = rng_range(r, 0, 1) * d.mass * (o->no_damping ? 0 : 1);
                 d.spring_qref[k] = rng_range(r, -1, 1);
             }
         if (rng_uniform(r) < 0.3)
