@@ -14,6 +14,7 @@ option(VTDYN_NATIVE "Compile with -march=native (not portable)" OFF)
 option(VTDYN_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(VTDYN_TESTS "Build the tests" ON)
 option(VTDYN_BENCH "Build the benchmarks" ON)
+option(VTDYN_MODAL "Compile the modal-body kernels (OFF: rigid bodies only, for measuring what modal support costs)" ON)
 set(VTDYN_SHARED_DIR "${CMAKE_CURRENT_SOURCE_DIR}/../shared" CACHE PATH
     "The shared/ folder (spec, reference data, URDF models)")
 
@@ -32,6 +33,9 @@ foreach(l sundials_arkode sundials_cvode sundials_nvecserial sundials_sunmatrixd
 endforeach()
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter -Wno-format-truncation)
+if(NOT VTDYN_MODAL)
+  add_compile_definitions(VT_NO_MODAL)
+endif()
 if(VTDYN_NATIVE)
   add_compile_options(-march=native)
 endif()

@@ -12,7 +12,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-static const double zero6[6] = {0, 0, 0, 0, 0, 0};
+static const double zero6[6] __attribute__((unused)) = {0, 0, 0, 0, 0, 0};
 
 /* a kernel's workspace in data->mws */
 typedef struct {
@@ -42,7 +42,7 @@ static inline mws_t ws_of(const vt_model *m, const vt_data *d, const vt_mbody *B
 }
 
 /* in-place Cholesky of a symmetric n x n (row-major, both triangles set): lower factor; 0 if not PD */
-static int chol_inplace(int n, double *A) {
+__attribute__((unused)) static int chol_inplace(int n, double *A) {
     for (int j = 0; j < n; j++) {
         double s = A[j * n + j];
         for (int t = 0; t < j; t++) s -= A[j * n + t] * A[j * n + t];
@@ -57,7 +57,7 @@ static int chol_inplace(int n, double *A) {
     }
     return 1;
 }
-static void chol_solve_inplace(int n, const double *L, double *x) {
+__attribute__((unused)) static void chol_solve_inplace(int n, const double *L, double *x) {
     for (int i = 0; i < n; i++) {
         double s = x[i];
         for (int t = 0; t < i; t++) s -= L[i * n + t] * x[t];
@@ -70,7 +70,7 @@ static void chol_solve_inplace(int n, const double *L, double *x) {
     }
 }
 
-static void sym6_to_dense(const sym6 *M, double *D, int ld) {
+__attribute__((unused)) static void sym6_to_dense(const sym6 *M, double *D, int ld) {
     const double A[9] = {M->A[0], M->A[3], M->A[4], M->A[3], M->A[1], M->A[5], M->A[4], M->A[5], M->A[2]};
     const double C[9] = {M->C[0], M->C[3], M->C[4], M->C[3], M->C[1], M->C[5], M->C[4], M->C[5], M->C[2]};
     for (int i = 0; i < 3; i++)
@@ -81,7 +81,7 @@ static void sym6_to_dense(const sym6 *M, double *D, int ld) {
             D[(3 + i) * ld + 3 + j] = C[3 * i + j];
         }
 }
-static void dense_to_sym6(const double *D, int ld, sym6 *M) {
+__attribute__((unused)) static void dense_to_sym6(const double *D, int ld, sym6 *M) {
     M->A[0] = D[0]; M->A[1] = D[ld + 1]; M->A[2] = D[2 * ld + 2];
     M->A[3] = D[1]; M->A[4] = D[2]; M->A[5] = D[ld + 2];
     for (int i = 0; i < 3; i++)
@@ -115,6 +115,14 @@ vt_status vt__modal_compile(vt_model *m, const vt_builder *b, vt_error *err) {
     }
     m->nmodal = nmodal;
     if (!nmb) return VT_OK;
+#ifdef VT_NO_MODAL
+    for (int k = 0; k < m->n; k++) {
+        const vt_body_rec *R = &b->bodies[m->scene_of_pass[k]];
+        if (R->nm || R->node_m)
+            return vt__fail(err, VT_E_UNSUPPORTED, "body '%s': modal bodies and nodes need a build with VTDYN_MODAL=ON",
+                            R->d.name);
+    }
+#endif
     m->mb = calloc((size_t)nmb, sizeof *m->mb);
     m->modal_data = calloc(ndata + 1, sizeof(double));
     if (!m->mb || !m->modal_data) return vt__fail(err, VT_E_NOMEM, "out of memory");
@@ -192,6 +200,7 @@ void vt__flex_lock(const vt_model *m, vt_data *d) {
     }
 }
 
+#ifndef VT_NO_MODAL
 /* ---- step 1 ------------------------------------------------------------------------------ */
 /* (q, v) => (R_{i,i-1} with the node, G, v_i by Eq. 6 with v_i = R v_{i-1} + T_ii v'_i, b_i by Eq. 8) */
 void vt__modal_kin(const vt_model *m, vt_data *d, int k, int want_vel, int want_world, int want_grav) {
@@ -448,6 +457,10 @@ void vt__modal_fwd(const vt_model *m, vt_data *d, int k, int vel) {
             for (int c = 0; c < 6; c++) acc[c] += w.S[6 * a + c] * qa;
     }
 }
+
+#else
+int vt__modal_mass_ok(const vt_model *m, const vt_data *d, int k) { return 1; }
+#endif
 
 /* kinetic 1/2 V^T M(eta) V, gravity -g . (m r + R S), strain 1/2 eta^T Kee eta (effects that are on) */
 void vt__modal_energy(const vt_model *m, vt_data *d, int k, double *T, double *V) {

@@ -24,9 +24,15 @@ static const double eye3[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
     case VT_K_PRI: LOOP(VT_K_PRI); break;                                                                    \
     case VT_K_MULTI: LOOP(VT_K_MULTI); break;                                                                \
     case VT_K_SPH: LOOP(VT_K_SPH); break;                                                                    \
-    case VT_K_FREE: LOOP(VT_K_FREE); break;                                                                  \
-    default: MODAL_LOOP; break;                                                                              \
+    DISPATCH_MODAL                                                                                           \
     }
+#ifdef VT_NO_MODAL /* built without modal bodies: the rigid kernels alone, reading the model's geometry */
+#define DISPATCH_MODAL default: LOOP(VT_K_FREE); break;
+#define PB_BASE(m, d) ((m)->pb)
+#else
+#define DISPATCH_MODAL case VT_K_FREE: LOOP(VT_K_FREE); break; default: MODAL_LOOP; break;
+#define PB_BASE(m, d) ((d)->pb) /* the geometry at the current eta when flex is off */
+#endif
 
 /* step 0: (tau, q, v) => tau_eff: applied joint forces plus joint spring-dampers */
 void vt__joint_forces(const vt_model *m, vt_data *d) {
@@ -41,8 +47,10 @@ void vt__joint_forces(const vt_model *m, vt_data *d) {
 
 /* local pose of body k's frame in its parent's: R_{i,i-1} as (E, r). Writes T_ii (MULTI) and
  * T_dot_ii v' (MULTI, into cd) where asked. */
-VT_INLINE void local_pose(const vt_model *m, vt_data *d, int kind, int k, double *cd) {
-    const vt_pbody *P = &d->pb[k];
+/* pb: the bodies' geometry (PB_BASE), read once per range so that the calls in the kernels (sin, cos)
+ * do not make the compiler reload it */
+VT_INLINE void local_pose(const vt_model *m, vt_data *d, const vt_pbody *pb, int kind, int k, double *cd) {
+    const vt_pbody *P = &pb[k];
     const double *q = d->q + P->qoff;
     double *E = d->El + 9 * k, *r = d->rl + 3 * k;
     switch (kind) {
@@ -77,11 +85,11 @@ VT_INLINE void local_pose(const vt_model *m, vt_data *d, int kind, int k, double
 }
 
 /* one body of step 1 */
-VT_INLINE void kin_body(const vt_model *m, vt_data *d, const int kind, const int k, const int want_vel,
+VT_INLINE void kin_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const int kind, const int k, const int want_vel,
                         const int want_world, const int want_grav) {
-            const vt_pbody *P = &d->pb[k];
+            const vt_pbody *P = &pb[k];
             double cd[6] = {0, 0, 0, 0, 0, 0};
-            local_pose(m, d, kind, k, (want_vel && kind == VT_K_MULTI) ? cd : NULL);
+            local_pose(m, d, pb, kind, k, (want_vel && kind == VT_K_MULTI) ? cd : NULL);
             const double *E = d->El + 9 * k, *r = d->rl + 3 * k;
             if (want_world) { /* world pose: rotation and origin */
                 const double *Ep = P->parent >= 0 ? d->Ew + 9 * P->parent : eye3;
@@ -128,10 +136,21 @@ VT_INLINE void kin_body(const vt_model *m, vt_data *d, const int kind, const int
 
 /* step 1 over the pass-order range [b, e), parents first: (q, v) => (R_{i,i-1}, T_ii, v_i by Eq. 6,
  * b_i by Eq. 8; world rotations, gravity in body axes). Dispatch once per run of same-kind bodies. */
+/* One function per kernel kind and stage (not inlined into the dispatcher): each is compiled on its
+ * own, so that what one kind's code needs (the modal kernels' calls, say) cannot change how another
+ * kind's loop is optimised. The call costs once per run of bodies. */
+#define KIN_RUN(K)                                                                                           \
+    static __attribute__((noinline)) void kin_run_##K(const vt_model *m, vt_data *d, const vt_pbody *pb, int lo,  \
+                                                      int hi, int want_vel, int want_world, int want_grav) { \
+        for (int k = lo; k < hi; k++) kin_body(m, d, pb, K, k, want_vel, want_world, want_grav);           \
+    }
+KIN_RUN(VT_K_FIXED) KIN_RUN(VT_K_REV) KIN_RUN(VT_K_PRI) KIN_RUN(VT_K_MULTI) KIN_RUN(VT_K_SPH) KIN_RUN(VT_K_FREE)
+
 void vt__kin_range(const vt_model *m, vt_data *d, int b, int e, int want_vel, int want_world, int want_grav) {
+    const vt_pbody *const pb = PB_BASE(m, d);
     for (int ru = m->run_of[b]; ru < m->nruns && m->runs[ru].begin < e; ru++) {
         const int lo = m->runs[ru].begin > b ? m->runs[ru].begin : b, hi = m->runs[ru].end < e ? m->runs[ru].end : e;
-#define LOOP(K) for (int k = lo; k < hi; k++) kin_body(m, d, K, k, want_vel, want_world, want_grav)
+#define LOOP(K) kin_run_##K(m, d, pb, lo, hi, want_vel, want_world, want_grav)
 #define MODAL_LOOP for (int k = lo; k < hi; k++) vt__modal_kin(m, d, k, want_vel, want_world, want_grav)
         DISPATCH_KIND(m->runs[ru].kind);
 #undef LOOP
@@ -183,9 +202,9 @@ static vt_status singular(const vt_model *m, const vt_data *d, int k, vt_error *
 }
 
 /* one body of step 2; 0 when M'_i is singular */
-VT_INLINE int back_body(const vt_model *m, vt_data *d, const int kind, const int k, const int vel, const int grav,
+VT_INLINE int back_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const int kind, const int k, const int vel, const int grav,
                         const int app) {
-            const vt_pbody *P = &d->pb[k];
+            const vt_pbody *P = &pb[k];
             sym6 Ms;          /* M*_i, Eq. (34) */
             sym6_rigid(P->mass, P->mc, P->Io, &Ms);
             double p[6] = {0, 0, 0, 0, 0, 0}; /* p_i: f_i plus the children's articulated bias */
@@ -338,17 +357,31 @@ VT_INLINE int back_body(const vt_model *m, vt_data *d, const int kind, const int
 /* step 2 over [b, e), children first: (R_{i,i-1}, T_ii, b_i, M_i, f_i) => (M*_i, M'_i factor, N'_ii
  * via U, a'_i, and the parent's shares R^T M* A and R^T (p - M* a)), Eqs. 34, 36, 29, 28, 27.
  * Returns the largest pass index whose M'_i is singular (the first one a serial sweep meets), or -1. */
+#define BACK_RUN(K)                                                                                          \
+    static __attribute__((noinline)) int back_run_##K(const vt_model *m, vt_data *d, const vt_pbody *pb, int lo,  \
+                                                      int hi, int vel, int grav, int app) {                  \
+        for (int k = hi - 1; k >= lo; k--)                                                                   \
+            if (!back_body(m, d, pb, K, k, vel, grav, app)) return k;                                        \
+        return -1;                                                                                           \
+    }
+BACK_RUN(VT_K_FIXED) BACK_RUN(VT_K_REV) BACK_RUN(VT_K_PRI) BACK_RUN(VT_K_MULTI) BACK_RUN(VT_K_SPH) BACK_RUN(VT_K_FREE)
+
 int vt__back_range(const vt_model *m, vt_data *d, int b, int e) {
     const int vel = (m->plan & VT_EFFECT_VELOCITY) != 0;
     const int grav = (m->plan & VT_EFFECT_GRAVITY) != 0;
     const int app = m->napplied > 0 || (d->cb != NULL && (m->plan & VT_EFFECT_APPLIED));
+    const vt_pbody *const pb = PB_BASE(m, d);
     for (int ru = m->run_of[e - 1]; ru >= 0 && m->runs[ru].end > b; ru--) {
         const int lo = m->runs[ru].begin > b ? m->runs[ru].begin : b, hi = m->runs[ru].end < e ? m->runs[ru].end : e;
-#define LOOP(K) for (int k = hi - 1; k >= lo; k--) if (!back_body(m, d, K, k, vel, grav, app)) return k
-#define MODAL_LOOP for (int k = hi - 1; k >= lo; k--) if (vt__modal_back(m, d, k, vel, grav, app) <= 0) return k
+        int bad = -1;
+#define LOOP(K) bad = back_run_##K(m, d, pb, lo, hi, vel, grav, app)
+#define MODAL_LOOP                                                                                           \
+    for (int k = hi - 1; k >= lo && bad < 0; k--)                                                            \
+        if (vt__modal_back(m, d, k, vel, grav, app) <= 0) bad = k
         DISPATCH_KIND(m->runs[ru].kind);
 #undef LOOP
 #undef MODAL_LOOP
+        if (bad >= 0) return bad;
     }
     return -1;
 }
@@ -428,11 +461,18 @@ VT_INLINE void fwd_body(const vt_model *m, vt_data *d, const int kind, const int
 
 /* step 8 over [b, e), parents first: (A'_{i,i-1}, a'_i, v_dot_{i-1}) => v'_dot_i (Eq. 25), v_dot_i (Eq. 7):
  * v'_dot_i = a'_i - M'^-1 U^T (R_{i,i-1} v_dot_{i-1}),  v_dot_i = R_{i,i-1} v_dot_{i-1} + T_ii v'_dot_i + b_i */
+#define FWD_RUN(K)                                                                                           \
+    static __attribute__((noinline)) void fwd_run_##K(const vt_model *m, vt_data *d, int lo, int hi, int vel,    \
+                                                      int loops) {                                           \
+        for (int k = lo; k < hi; k++) fwd_body(m, d, K, k, vel, loops);                                      \
+    }
+FWD_RUN(VT_K_FIXED) FWD_RUN(VT_K_REV) FWD_RUN(VT_K_PRI) FWD_RUN(VT_K_MULTI) FWD_RUN(VT_K_SPH) FWD_RUN(VT_K_FREE)
+
 void vt__fwd_range(const vt_model *m, vt_data *d, int b, int e) {
     const int vel = (m->plan & VT_EFFECT_VELOCITY) != 0, loops = (m->plan & VT_EFFECT_LOOPS) != 0;
     for (int ru = m->run_of[b]; ru < m->nruns && m->runs[ru].begin < e; ru++) {
         const int lo = m->runs[ru].begin > b ? m->runs[ru].begin : b, hi = m->runs[ru].end < e ? m->runs[ru].end : e;
-#define LOOP(K) for (int k = lo; k < hi; k++) fwd_body(m, d, K, k, vel, loops)
+#define LOOP(K) fwd_run_##K(m, d, lo, hi, vel, loops)
 #define MODAL_LOOP for (int k = lo; k < hi; k++) vt__modal_fwd(m, d, k, vel)
         DISPATCH_KIND(m->runs[ru].kind);
 #undef LOOP
