@@ -83,7 +83,8 @@ static int add_loops(vt_strbuf *b, int K, int n, vt_error *err) {
  * joint, mass m), alternating between the y and z planes; j-th mode of a plane phi_j(xi), xi = x/L,
  * with cos b cosh b = -1 and int phi^2 = 1. Invariants by Simpson's rule on the mode shapes:
  * Pt = m int phi e, Pr = m int xi L phi (e_x x e), Mee = m int phi_i phi_j, Kee = omega_j^2 Mee (first
- * frequency 100 rad/s, omega ~ b^2), Dee = 0; the tip node: Phi = phi(1) e, Psi = phi'(1)/L (e_x x e). */
+ * frequency 2000 rad/s, omega ~ b^2: a stiff metal rod, so that the small-deformation model holds under
+ * the weight of long chains), Dee = 0; the tip node: Phi = phi(1) e, Psi = phi'(1)/L (e_x x e). */
 typedef struct { double b, c, D, sg; } beam_mode;
 static double beam_root(int j) {
     double b = (2 * j - 1) * M_PI / 2;
@@ -111,14 +112,14 @@ static void beam_phi(const beam_mode *M, double xi, double *phi, double *dphi) {
     *dphi = M->b * (-e + M->c * cosh(x) / M->D + sin(x) + M->sg * cos(x));
 }
 
-static void beam_invariants(int nm, double mass, double L, double *Pt, double *Pr, double *Mee, double *Kee,
-                            double *Phi, double *Psi) {
+static void beam_invariants(int nm, double mass, double L, double w1, double zeta, double *Pt, double *Pr,
+                            double *Mee, double *Kee, double *Dee, double *Phi, double *Psi) {
     beam_mode *B = malloc(sizeof(beam_mode) * (size_t)nm);
     double *scale = malloc(sizeof(double) * (size_t)nm);
     const int N = 4000;
     for (int i = 0; i < nm; i++) B[i] = beam_mode_of(i / 2 + 1);
     for (int t = 0; t < 3 * nm; t++) Pt[t] = Pr[t] = Phi[t] = Psi[t] = 0;
-    for (int t = 0; t < nm * nm; t++) Mee[t] = Kee[t] = 0;
+    for (int t = 0; t < nm * nm; t++) Mee[t] = Kee[t] = Dee[t] = 0;
     double *I1 = calloc((size_t)nm, sizeof(double)), *Ix = calloc((size_t)nm, sizeof(double));
     double *I2 = calloc((size_t)(nm * nm), sizeof(double));
     for (int s = 0; s <= N; s++) {
@@ -134,7 +135,7 @@ static void beam_invariants(int nm, double mass, double L, double *Pt, double *P
         }
     }
     for (int i = 0; i < nm; i++) scale[i] = 1 / sqrt(I2[i * nm + i]);
-    const double w1 = 100, b1 = B[0].b;
+    const double b1 = B[0].b;
     for (int i = 0; i < nm; i++) {
         const int z = i & 1; /* even modes bend in y, odd ones in z */
         const double si = scale[i];
@@ -155,6 +156,7 @@ static void beam_invariants(int nm, double mass, double L, double *Pt, double *P
             if (i != j) Mee[i * nm + j] = 0;
         double om = w1 * (B[i].b / b1) * (B[i].b / b1);
         Kee[i * nm + i] = om * om * Mee[i * nm + i];
+        Dee[i * nm + i] = 2 * zeta * om * Mee[i * nm + i]; /* modal damping ratio zeta */
     }
     free(B); free(scale); free(I1); free(Ix); free(I2);
 }
@@ -190,6 +192,10 @@ char *vt_generate(const vt_generate_options *o, vt_error *err) {
         return NULL;
     }
     if (o->loops < 0 || o->flex < 0) { vt__fail(err, VT_E_INPUT, "--loops, --flex: must be >= 0"); return NULL; }
+    if (o->flex_stiffness < 0 || o->flex_damping < 0 || !isfinite(o->flex_stiffness) || !isfinite(o->flex_damping)) {
+        vt__fail(err, VT_E_INPUT, "--flex-stiffness, --flex-damping: must be finite and >= 0");
+        return NULL;
+    }
     if (o->flex > VT_MAX_MODES) { vt__fail(err, VT_E_INPUT, "--flex: at most %d modes", VT_MAX_MODES); return NULL; }
     if (o->flex > 0 && o->loops > 0) {
         vt__fail(err, VT_E_UNSUPPORTED, "--flex with --loops: loops through modal bodies are not implemented");
@@ -198,15 +204,17 @@ char *vt_generate(const vt_generate_options *o, vt_error *err) {
     const int nm = o->flex;
     double *fl = NULL;
     if (nm) {
-        fl = malloc(sizeof(double) * (size_t)(12 * nm + 2 * nm * nm));
+        fl = malloc(sizeof(double) * (size_t)(12 * nm + 3 * nm * nm));
         if (!fl) { vt__fail(err, VT_E_NOMEM, "out of memory"); return NULL; }
     }
     unsigned long long seed = o->seed;
     vt_strbuf b = {0};
     const double L = 0.1, mass = 1.0, Iy = mass * L * L / 12;
     double *Pt = fl, *Pr = fl + 3 * nm, *Mee = fl + 6 * nm, *Kee = fl + 6 * nm + nm * nm;
-    double *Phi = Kee + nm * nm, *Psi = Phi + 3 * nm;
-    if (nm) beam_invariants(nm, mass, L, Pt, Pr, Mee, Kee, Phi, Psi);
+    double *Dee = Kee + nm * nm, *Phi = Dee + nm * nm, *Psi = Phi + 3 * nm;
+    /* first clamped-beam frequency: 2000 rad/s, or flex_stiffness times the rigid scale sqrt(g / L) */
+    const double w1 = o->flex_stiffness > 0 ? o->flex_stiffness * sqrt(9.81 / L) : 2000;
+    if (nm) beam_invariants(nm, mass, L, w1, o->flex_damping, Pt, Pr, Mee, Kee, Dee, Phi, Psi);
     vt__sput(&b, "{\n  \"name\": \"%s %s n=%d%s seed=%llu\",\n  \"gravity\": [0, 0, -9.81],\n  \"bodies\": [\n", kind,
         joint, n, o->free_base ? " free-base" : "", seed);
     int kv = 0; /* velocity coordinates so far */
@@ -272,9 +280,13 @@ char *vt_generate(const vt_generate_options *o, vt_error *err) {
         vt__sput(&b, "}");
         if (nm) { /* a small deformation (the model is a small-deformation one: M_i(eta) stays positive definite
                     * only while Pt eta is small against the slender beam's axial inertia) and rate */
-            double eta[VT_MAX_MODES], etad[VT_MAX_MODES], zero[VT_MAX_MODES * VT_MAX_MODES];
-            for (int k = 0; k < nm; k++) { eta[k] = 1e-4 * sin(i + k + 1); etad[k] = 1e-2 * cos(i + k + 1); }
-            for (int k = 0; k < nm * nm; k++) zero[k] = 0;
+            double eta[VT_MAX_MODES], etad[VT_MAX_MODES];
+            /* with a given stiffness the modes start at rest (their energy would swamp the rigid one) */
+            const int deformed = !(o->flex_stiffness > 0);
+            for (int k = 0; k < nm; k++) {
+                eta[k] = deformed ? 1e-4 * sin(i + k + 1) : 0;
+                etad[k] = deformed ? 1e-2 * cos(i + k + 1) : 0;
+            }
             vt__sput(&b, ",\n     \"flex\": {\"Pt\": ");
             put_matrix(&b, Pt, 3, nm);
             vt__sput(&b, ", \"Pr\": ");
@@ -284,7 +296,7 @@ char *vt_generate(const vt_generate_options *o, vt_error *err) {
             vt__sput(&b, ", \"Kee\": ");
             put_matrix(&b, Kee, nm, nm);
             vt__sput(&b, ", \"Dee\": ");
-            put_matrix(&b, zero, nm, nm);
+            put_matrix(&b, Dee, nm, nm);
             vt__sput(&b, ", \"eta\": ");
             vt__sputv(&b, eta, nm);
             vt__sput(&b, ", \"etad\": ");

@@ -26,6 +26,7 @@ struct vt_sim {
     vt_error last;   /* the dynamics' error inside a SUNDIALS right-hand side */
     double dq0, dv0; /* the initial projection's corrections (max norms) */
     int failed;
+    long steps_base;  /* steps taken before the last restart of the adaptive integrator */
     SUNContext ctx;
     N_Vector nv;
     void *mem;
@@ -132,6 +133,18 @@ static double power(const vt_model *m, vt_data *d) {
     }
     if (m->plan & VT_EFFECT_SPRINGS)
         for (int s = 0; s < m->nsprings; s++) P -= m->springs[s].d * d->v[m->springs[s].v] * d->v[m->springs[s].v];
+    for (int i = 0; i < m->nmb; i++) { /* modal bodies: Dee's dissipation; locked ones do not move */
+        const vt_mbody *B = &m->mb[i];
+        const double *ed = d->v + B->eta_v;
+        if (m->flex_locked) {
+            if (m->plan & VT_EFFECT_APPLIED)
+                for (int k = 0; k < B->nm; k++) P -= d->tau[B->eta_v + k] * ed[k];
+            continue;
+        }
+        if (!(m->plan & VT_EFFECT_SPRINGS)) continue;
+        for (int a = 0; a < B->nm; a++)
+            for (int c = 0; c < B->nm; c++) P -= ed[a] * B->Dee[a * B->nm + c] * ed[c];
+    }
     return P;
 }
 
@@ -151,14 +164,21 @@ static vt_status rhs(vt_sim *s, const double *y, double *yd, vt_error *err) {
     return VT_OK;
 }
 
+/* SUNDIALS reports through our status and message, never on stderr (the library does not print) */
+static void sun_quiet(int code, const char *module, const char *function, char *msg, void *user) {
+    (void)code; (void)module; (void)function; (void)msg; (void)user;
+}
+
 static int sun_rhs(sunrealtype t, N_Vector y, N_Vector yd, void *user) {
     (void)t;
     vt_sim *s = user;
-    if (rhs(s, N_VGetArrayPointer(y), N_VGetArrayPointer(yd), &s->last) != VT_OK) {
-        s->failed = 1;
-        return -1; /* unrecoverable */
-    }
-    return 0;
+    vt_status st = rhs(s, N_VGetArrayPointer(y), N_VGetArrayPointer(yd), &s->last);
+    if (st == VT_OK) return 0;
+    s->failed = 1;
+    /* a trial stage outside where the model holds (a modal mass no longer positive definite, a
+     * non-finite result): recoverable, the solver retries with a smaller step and reports the last
+     * reason if it cannot get past */
+    return st == VT_E_SINGULAR || st == VT_E_NUMERIC ? 1 : -1;
 }
 
 void vt_sim_free(vt_sim *s) {
@@ -209,6 +229,7 @@ vt_sim *vt_sim_create(const vt_model *m, vt_data *d, const vt_sim_options *o, vt
             flag = s->mem ? ERKStepSetTableNum(s->mem, ARKODE_DORMAND_PRINCE_7_4_5) : -1;
             if (!flag) flag = ERKStepSStolerances(s->mem, o->rtol, o->atol);
             if (!flag) flag = ERKStepSetUserData(s->mem, s);
+            if (!flag) flag = ERKStepSetErrHandlerFn(s->mem, sun_quiet, NULL);
             if (!flag) flag = ERKStepSetMaxNumSteps(s->mem, 100000000L);
             if (!flag && o->dt > 0) flag = ERKStepSetInitStep(s->mem, o->dt);
         } else {
@@ -216,6 +237,7 @@ vt_sim *vt_sim_create(const vt_model *m, vt_data *d, const vt_sim_options *o, vt
             flag = s->mem ? CVodeInit(s->mem, sun_rhs, 0.0, s->nv) : -1;
             if (!flag) flag = CVodeSStolerances(s->mem, o->rtol, o->atol);
             if (!flag) flag = CVodeSetUserData(s->mem, s);
+            if (!flag) flag = CVodeSetErrHandlerFn(s->mem, sun_quiet, NULL);
             if (!flag) flag = CVodeSetMaxNumSteps(s->mem, 100000000L);
             if (!flag && o->dt > 0) flag = CVodeSetInitStep(s->mem, o->dt);
             if (!flag) {
@@ -286,10 +308,40 @@ vt_status vt_sim_advance(vt_sim *s, double t_out, vt_error *err) {
         double tr = s->t;
         int flag;
         if (s->o.method == VT_INT_DOPRI5) {
-            flag = ERKStepEvolve(s->mem, t_out, s->nv, &tr, ARK_NORMAL);
-            long ns = 0;
-            ERKStepGetNumSteps(s->mem, &ns);
-            s->steps = ns;
+            /* one step at a time up to t_out, keeping the last accepted state: when a stage steps
+             * outside where the model holds (a too long trial step on a stiff system: a modal mass
+             * no longer positive definite), ERKStep cannot shrink that step itself, so we restart
+             * from the last accepted state with a quarter of the last step */
+            double *keep = s->y; /* the state at time tr (the last accepted one) */
+            int restarts = 0;
+            flag = 0;
+            ERKStepSetStopTime(s->mem, t_out);
+            while (tr < t_out) {
+                s->failed = 0;
+                s->last.code = VT_OK;
+                double tn;
+                flag = ERKStepEvolve(s->mem, t_out, s->nv, &tn, ARK_ONE_STEP);
+                long ns = 0;
+                ERKStepGetNumSteps(s->mem, &ns);
+                s->steps = s->steps_base + ns;
+                if (flag >= 0) {
+                    tr = tn;
+                    memcpy(keep, N_VGetArrayPointer(s->nv), sizeof(double) * (size_t)ny);
+                    if (flag == ARK_TSTOP_RETURN) break;
+                    continue;
+                }
+                if (!s->failed || s->last.code == VT_OK || ++restarts > 50) break;
+                double h = 0;
+                ERKStepGetLastStep(s->mem, &h);
+                if (!(h > 0)) ERKStepGetCurrentStep(s->mem, &h);
+                if (!(h > 0)) h = s->o.dt > 0 ? s->o.dt : 1e-3;
+                s->steps_base = s->steps;
+                memcpy(N_VGetArrayPointer(s->nv), keep, sizeof(double) * (size_t)ny);
+                if (ERKStepReInit(s->mem, sun_rhs, tr, s->nv) != 0 || ERKStepSetInitStep(s->mem, h / 4) != 0 ||
+                    ERKStepSetStopTime(s->mem, t_out) != 0)
+                    break;
+            }
+            memcpy(N_VGetArrayPointer(s->nv), keep, sizeof(double) * (size_t)ny);
         } else {
             flag = CVode(s->mem, t_out, s->nv, &tr, CV_NORMAL);
             long ns = 0;
@@ -300,7 +352,7 @@ vt_status vt_sim_advance(vt_sim *s, double t_out, vt_error *err) {
         s->W = s->y[nq + nv];
         if (flag < 0) {
             s->t = tr;
-            if (s->failed) st = vt__fail(err, s->last.code, "simulate: the step at t = %.9g failed: %s", tr, s->last.msg);
+            if (s->failed && s->last.code != VT_OK) st = vt__fail(err, s->last.code, "simulate: the step at t = %.9g failed: %s", tr, s->last.msg);
             else st = vt__fail(err, VT_E_NUMERIC, "simulate: the integrator failed at t = %.9g (SUNDIALS flag %d: %s)", tr, flag,
                                flag == -3 || flag == -4 ? "the error test or the corrector failed repeatedly: stiff or diverging" : "see SUNDIALS");
         } else {

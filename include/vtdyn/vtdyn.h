@@ -349,8 +349,11 @@ typedef struct {
     const char *joint;
     int free_base;
     int loops;
-    int flex;
+    int flex;                /* modes per body: a uniform cantilever's bending modes, tip nodes */
     unsigned long long seed;
+    double flex_stiffness;   /* > 0: first modal frequency = this times sqrt(g / L), modes at rest
+                                (0: 2000 rad/s, small initial deformation) */
+    double flex_damping;     /* modal damping ratio (Dee = 2 zeta omega Mee), default 0 */
 } vt_generate_options;
 VT_API char *vt_generate(const vt_generate_options *o, vt_error *err);
 

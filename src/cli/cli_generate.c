@@ -25,11 +25,18 @@ int cmd_generate(int argc, char **argv) {
         else if (!strcmp(a, "--seed") && has) { if (int_arg(a, argv[++i], 0, 0x7fffffffffffffffLL, &v)) return EXIT_USAGE; o.seed = (unsigned long long)v; }
         else if (!strcmp(a, "--loops") && has) { if (int_arg(a, argv[++i], 0, 1000000, &v)) return EXIT_USAGE; o.loops = (int)v; }
         else if (!strcmp(a, "--flex") && has) { if (int_arg(a, argv[++i], 0, 64, &v)) return EXIT_USAGE; o.flex = (int)v; }
+        else if ((!strcmp(a, "--flex-stiffness") || !strcmp(a, "--flex-damping")) && has) {
+            char *end;
+            double x = strtod(argv[++i], &end);
+            if (*end || !(x >= 0) || x > 1e12) { fprintf(stderr, "vtdyn generate: %s needs a number >= 0\n", a); return EXIT_USAGE; }
+            if (a[7] == 's') o.flex_stiffness = x;
+            else o.flex_damping = x;
+        }
         else if (!strcmp(a, "--joint") && has) o.joint = argv[++i];
         else if (!strcmp(a, "--free-base")) o.free_base = 1;
         else if (!strcmp(a, "--help")) {
             printf("usage: vtdyn generate chain|binary|random|comb --n N [--joint revolute|spherical|prismatic|mixed] "
-                   "[--free-base] [--seed S] [--loops K] [--flex M]\n");
+                   "[--free-base] [--seed S] [--loops K] [--flex M [--flex-stiffness R] [--flex-damping ZETA]]\n");
             return 0;
         } else if (a[0] != '-' && !o.kind) o.kind = a;
         else { fprintf(stderr, "vtdyn generate: unknown option '%s'\n", a); return EXIT_USAGE; }

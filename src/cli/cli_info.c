@@ -19,11 +19,13 @@ int cmd_info(int argc, char **argv) {
     vt_model *m;
     int rc = cli_load_model(&c, &m);
     if (rc) return rc;
-    int n = vt_model_nbodies(m), count[VT_JOINT_NTYPES] = {0};
+    int n = vt_model_nbodies(m), count[VT_JOINT_NTYPES] = {0}, nmodal = 0, nmbodies = 0;
     for (int i = 0; i < n; i++) {
         vt_layout L;
         vt_model_layout(m, i, &L);
         count[L.type]++;
+        nmodal += L.nm;
+        nmbodies += L.nm > 0;
     }
     vt_topology_summary T;
     vt_model_topology(m, &T);
@@ -33,8 +35,8 @@ int cmd_info(int argc, char **argv) {
     if (json) {
         printf("{\n \"name\": ");
         cli_json_string(stdout, vt_model_name(m));
-        printf(",\n \"bodies\": %d, \"dof\": %d, \"nq\": %d, \"modal_coordinates\": 0,\n \"joints\": {", n,
-               vt_model_nv(m), vt_model_nq(m));
+        printf(",\n \"bodies\": %d, \"dof\": %d, \"nq\": %d, \"modal_coordinates\": %d, \"modal_bodies\": %d,\n \"joints\": {", n,
+               vt_model_nv(m), vt_model_nq(m), nmodal, nmbodies);
         int first = 1;
         for (int t = 0; t < VT_JOINT_NTYPES; t++)
             if (count[t]) { printf("%s\"%s\": %d", first ? "" : ", ", vt_joint_type_name(t), count[t]); first = 0; }
@@ -72,7 +74,8 @@ int cmd_info(int argc, char **argv) {
     } else {
         printf("scene:        %s (%s)\n", c.scene, vt_model_name(m));
         printf("bodies:       %d\n", n);
-        printf("dof:          %d velocity coordinates, %d coordinates, 0 modal\n", vt_model_nv(m), vt_model_nq(m));
+        printf("dof:          %d velocity coordinates, %d coordinates, %d modal (on %d bodies)\n", vt_model_nv(m),
+               vt_model_nq(m), nmodal, nmbodies);
         printf("joints:      ");
         for (int t = 0; t < VT_JOINT_NTYPES; t++)
             if (count[t]) printf(" %s %d", vt_joint_type_name(t), count[t]);
