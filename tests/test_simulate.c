@@ -43,6 +43,45 @@ static double max_diff(const double *a, const double *b, int n) {
     return e;
 }
 
+/* The stiff modal arm: two flexible links (2 bending modes each) whose first modal frequency is 1e4
+ * times the rigid scale sqrt(g / L), with 5% modal damping, released from rest. At the same accuracy
+ * (every q and v within 1e-7 of an RK4 reference at t = 0.2 s) the implicit BDF needs at least 10x
+ * fewer right-hand sides than Dormand-Prince, whose steps the fast modes hold at their stability
+ * limit whatever the tolerance. Jacobians by finite differences count as right-hand sides. */
+static void test_stiff_modal_arm(void **s) {
+    (void)s;
+    vt_generate_options g = {.kind = "chain", .n = 2, .joint = "revolute", .flex = 2, .flex_stiffness = 1e4,
+                             .flex_damping = 0.05};
+    vt_error err;
+    char *t = vt_generate(&g, &err);
+    assert_non_null(t);
+    vt_builder *b;
+    assert_int_equal(vt_scene_parse(t, strlen(t), "arm", &b, &err), VT_OK);
+    free(t);
+    vt_model *m = compile_ok(b);
+    vt_builder_free(b);
+    const int ny = vt_model_nq(m) + vt_model_nv(m);
+    const double T = 0.2, target = 1e-7;
+    double *ref = malloc(sizeof(double) * (size_t)ny), *y = malloc(sizeof(double) * (size_t)ny);
+    long ev;
+    run(m, VT_INT_RK4, 2e-6, 0, T, ref, NULL);
+    long best[2] = {-1, -1};
+    double err_at[2] = {0, 0};
+    const vt_integrator methods[2] = {VT_INT_DOPRI5, VT_INT_BDF};
+    for (int k = 0; k < 2; k++)
+        for (double rtol = 1e-4; rtol >= 1e-12 && best[k] < 0; rtol *= 0.1) {
+            run(m, methods[k], 0, rtol, T, y, &ev);
+            double e = max_diff(y, ref, ny);
+            if (e <= target) { best[k] = ev; err_at[k] = e; }
+        }
+    print_message("stiff modal arm, error <= %.0e at t = %.1f: DOPRI %ld evaluations (error %.1e), BDF %ld (%.1e): %.0fx\n",
+                  target, T, best[0], err_at[0], best[1], err_at[1], (double)best[0] / (double)best[1]);
+    assert_true(best[0] > 0 && best[1] > 0);
+    assert_true(best[0] >= 10 * best[1]);
+    free(ref); free(y);
+    vt_model_free(m);
+}
+
 static void test_orders(void **s) {
     (void)s;
     vt_model *m = chain(5, "revolute", 0);
@@ -239,6 +278,7 @@ int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_orders),
         cmocka_unit_test(test_dopri_meets_tolerance),
+        cmocka_unit_test(test_stiff_modal_arm),
         cmocka_unit_test(test_energy),
         cmocka_unit_test(test_loop_stabilization),
         cmocka_unit_test(test_intermediate_axis),
