@@ -42,6 +42,7 @@ static double time_calls(const vt_model *m, vt_data *d, int reference, double se
 }
 
 int main(int argc, char **argv) {
+    passive_wait(argv);
     int max_n = argc > 1 ? atoi(argv[1]) : 65536;
     double sec = argc > 2 ? atof(argv[2]) : 0.25;
     int ref_max = 2048;
@@ -61,6 +62,7 @@ int main(int argc, char **argv) {
             vt_model *m = vt_compile(b, &err);
             vt_builder_free(b);
             vt_data *d = vt_data_create(m);
+            vt_data_set_threads(d, 1);
             double t = time_calls(m, d, 0, sec);
             double tr = n <= ref_max ? time_calls(m, d, 1, sec) : NAN;
             printf("%s,%d,%d,%.1f,%.2f,%.1f,%.2f\n", kinds[k], n, vt_model_nv(m), t, t / n, tr, tr / t);

@@ -27,6 +27,7 @@ struct vt_sim {
     double dq0, dv0; /* the initial projection's corrections (max norms) */
     int failed;
     long steps_base;  /* steps taken before the last restart of the adaptive integrator */
+    double *y_int, t_int; /* DOPRI: its last accepted (internal) state and time */
     SUNContext ctx;
     N_Vector nv;
     void *mem;
@@ -191,7 +192,7 @@ void vt_sim_free(vt_sim *s) {
     if (s->A) SUNMatDestroy(s->A);
     if (s->nv) N_VDestroy(s->nv);
     if (s->ctx) SUNContext_Free(&s->ctx);
-    free(s->y); free(s->k1); free(s->k2); free(s->k3); free(s->k4); free(s->tmp);
+    free(s->y); free(s->k1); free(s->k2); free(s->k3); free(s->k4); free(s->tmp); free(s->y_int);
     free(s);
 }
 
@@ -209,7 +210,8 @@ vt_sim *vt_sim_create(const vt_model *m, vt_data *d, const vt_sim_options *o, vt
     size_t n = (size_t)s->ny;
     s->y = calloc(n, sizeof(double)); s->k1 = calloc(n, sizeof(double)); s->k2 = calloc(n, sizeof(double));
     s->k3 = calloc(n, sizeof(double)); s->k4 = calloc(n, sizeof(double)); s->tmp = calloc(n, sizeof(double));
-    if (!s->y || !s->k1 || !s->k2 || !s->k3 || !s->k4 || !s->tmp) { vt_sim_free(s); vt__fail(err, VT_E_NOMEM, "out of memory"); return NULL; }
+    s->y_int = calloc(n, sizeof(double));
+    if (!s->y || !s->k1 || !s->k2 || !s->k3 || !s->k4 || !s->tmp || !s->y_int) { vt_sim_free(s); vt__fail(err, VT_E_NOMEM, "out of memory"); return NULL; }
     vt_data_set_baumgarte(d, o->stabilization == 1 ? o->alpha : 0, o->stabilization == 1 ? o->beta : 0);
     if (o->stabilization == 2 && m->nloops) { /* the initial state onto the manifold first */
         if (project(m, d, &s->dq0, &s->dv0, err) != VT_OK) { vt_sim_free(s); return NULL; }
@@ -223,6 +225,7 @@ vt_sim *vt_sim_create(const vt_model *m, vt_data *d, const vt_sim_options *o, vt
             return NULL;
         }
         memcpy(N_VGetArrayPointer(s->nv), s->y, sizeof(double) * n);
+        memcpy(s->y_int, s->y, sizeof(double) * n);
         int flag;
         if (o->method == VT_INT_DOPRI5) {
             s->mem = ERKStepCreate(sun_rhs, 0.0, s->nv, s->ctx);
@@ -308,15 +311,15 @@ vt_status vt_sim_advance(vt_sim *s, double t_out, vt_error *err) {
         double tr = s->t;
         int flag;
         if (s->o.method == VT_INT_DOPRI5) {
-            /* one step at a time up to t_out, keeping the last accepted state: when a stage steps
-             * outside where the model holds (a too long trial step on a stiff system: a modal mass
-             * no longer positive definite), ERKStep cannot shrink that step itself, so we restart
-             * from the last accepted state with a quarter of the last step */
-            double *keep = s->y; /* the state at time tr (the last accepted one) */
+            /* one internal step at a time until t_out is passed, keeping the last accepted state, then
+             * the dense output at t_out (steps are not cut at output times). When a stage steps
+             * outside where the model holds (a too long trial step on a stiff system: a modal mass no
+             * longer positive definite), ERKStep cannot shrink that step itself: we restart from the
+             * last accepted state with a quarter of the last step. */
+            double *keep = s->y_int, tin = s->t_int;
             int restarts = 0;
             flag = 0;
-            ERKStepSetStopTime(s->mem, t_out);
-            while (tr < t_out) {
+            while (tin < t_out) {
                 s->failed = 0;
                 s->last.code = VT_OK;
                 double tn;
@@ -325,9 +328,8 @@ vt_status vt_sim_advance(vt_sim *s, double t_out, vt_error *err) {
                 ERKStepGetNumSteps(s->mem, &ns);
                 s->steps = s->steps_base + ns;
                 if (flag >= 0) {
-                    tr = tn;
+                    tin = tn;
                     memcpy(keep, N_VGetArrayPointer(s->nv), sizeof(double) * (size_t)ny);
-                    if (flag == ARK_TSTOP_RETURN) break;
                     continue;
                 }
                 if (!s->failed || s->last.code == VT_OK || ++restarts > 50) break;
@@ -337,11 +339,16 @@ vt_status vt_sim_advance(vt_sim *s, double t_out, vt_error *err) {
                 if (!(h > 0)) h = s->o.dt > 0 ? s->o.dt : 1e-3;
                 s->steps_base = s->steps;
                 memcpy(N_VGetArrayPointer(s->nv), keep, sizeof(double) * (size_t)ny);
-                if (ERKStepReInit(s->mem, sun_rhs, tr, s->nv) != 0 || ERKStepSetInitStep(s->mem, h / 4) != 0 ||
-                    ERKStepSetStopTime(s->mem, t_out) != 0)
-                    break;
+                if (ERKStepReInit(s->mem, sun_rhs, tin, s->nv) != 0 || ERKStepSetInitStep(s->mem, h / 4) != 0) break;
             }
-            memcpy(N_VGetArrayPointer(s->nv), keep, sizeof(double) * (size_t)ny);
+            s->t_int = tin;
+            if (flag >= 0 && tin > t_out) {
+                if (ERKStepGetDky(s->mem, t_out, 0, s->nv) != 0) memcpy(N_VGetArrayPointer(s->nv), keep, sizeof(double) * (size_t)ny);
+                else tr = t_out;
+            } else {
+                memcpy(N_VGetArrayPointer(s->nv), keep, sizeof(double) * (size_t)ny);
+                tr = tin;
+            }
         } else {
             flag = CVode(s->mem, t_out, s->nv, &tr, CV_NORMAL);
             long ns = 0;
@@ -365,8 +372,11 @@ vt_status vt_sim_advance(vt_sim *s, double t_out, vt_error *err) {
                     memcpy(s->y, s->d->q, sizeof(double) * (size_t)nq);
                     memcpy(s->y + nq, s->d->v, sizeof(double) * (size_t)nv);
                     memcpy(N_VGetArrayPointer(s->nv), s->y, sizeof(double) * (size_t)ny);
-                    if (s->o.method == VT_INT_DOPRI5) ERKStepReInit(s->mem, sun_rhs, s->t, s->nv);
-                    else CVodeReInit(s->mem, s->t, s->nv);
+                    if (s->o.method == VT_INT_DOPRI5) {
+                        ERKStepReInit(s->mem, sun_rhs, s->t, s->nv);
+                        memcpy(s->y_int, s->y, sizeof(double) * (size_t)ny);
+                        s->t_int = s->t;
+                    } else CVodeReInit(s->mem, s->t, s->nv);
                 }
             }
         }
