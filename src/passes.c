@@ -498,6 +498,25 @@ void vt__kinematics_pass(const vt_model *m, vt_data *d, int want_vel, int want_w
     vt__kin_range(m, d, 0, m->n, want_vel, want_world, want_grav);
 }
 
+/* on a failure only (nothing is paid when all is well): a non-finite number in the state itself is
+ * the cause to report, naming the coordinate and its joint */
+static vt_status bad_state(const vt_model *m, const vt_data *d, vt_error *err) {
+    const struct { const double *x; int n; const char *name; } arr[3] = {{d->q, m->nq, "q"}, {d->v, m->nv, "v"}, {d->tau, m->nv, "tau"}};
+    for (int a = 0; a < 3; a++)
+        for (int k = 0; k < arr[a].n; k++)
+            if (!isfinite(arr[a].x[k])) {
+                int body = 0;
+                for (int i = 0; i < m->n; i++) {
+                    const vt_layout *L = &m->layout[i];
+                    int off = a == 0 ? L->q_offset : L->v_offset, len = a == 0 ? L->nq + L->nm : L->nv + L->nm;
+                    if (k >= off && k < off + len) body = i;
+                }
+                return vt__fail(err, VT_E_NUMERIC, "the state is not finite: %s[%d] = %g (joint '%s')", arr[a].name, k,
+                                arr[a].x[k], m->joint_name[body]);
+            }
+    return VT_OK;
+}
+
 /* the output guard: never hand out a non-finite number as a result */
 static vt_status check_finite(const vt_model *m, const vt_data *d, vt_error *err) {
     for (int k = 0; k < m->nv; k++)
@@ -548,8 +567,10 @@ vt_status vt__forward_impl(const vt_model *m, vt_data *d, int allow_parallel, vt
         clock_gettime(CLOCK_MONOTONIC, &t1);
         d->prof_ns[0] += 1e9 * (double)(t1.tv_sec - t0.tv_sec) + (double)(t1.tv_nsec - t0.tv_nsec);
     }
-    if (bad >= 0) return singular(m, d, bad, err);
-    return check_finite(m, d, err);
+    if (bad >= 0) return bad_state(m, d, err) != VT_OK ? VT_E_NUMERIC : singular(m, d, bad, err);
+    vt_status st = check_finite(m, d, err);
+    if (st != VT_OK && bad_state(m, d, err) != VT_OK) return VT_E_NUMERIC;
+    return st;
 }
 
 vt_status vt_forward(const vt_model *m, vt_data *d, vt_error *err) { return vt__forward_impl(m, d, 1, err); }

@@ -10,6 +10,7 @@
 #define VT_REAL double
 #define VT_SFX(name) name
 #define VT_SQRT sqrt
+#define VT_FABS fabs
 #include "loops_t.h"
 #include "reference_t.h"
 #undef VT_REAL
@@ -18,6 +19,8 @@
 #define VT_REAL long double
 #define VT_SFX(name) name##_l
 #define VT_SQRT sqrtl
+#undef VT_FABS
+#define VT_FABS fabsl
 #include "loops_t.h"
 #include "reference_t.h"
 #undef VT_REAL
@@ -136,6 +139,27 @@ vt_status vt_reference_forward_loops(const vt_model *m, const vt_data *d, int pr
             if (!isfinite(qdd[k]))
                 return vt__fail(err, VT_E_NUMERIC, "joint '%s': the acceleration is not finite",
                                 m->joint_name[dof_body(m, k)]);
+    return VT_OK;
+}
+
+vt_status vt_reference_aba(const vt_model *m, const vt_data *d, double *qdd, double *body_acc, vt_error *err) {
+    if ((m->plan & VT_EFFECT_FLEX) || (m->plan & VT_EFFECT_LOOPS))
+        return vt__fail(err, VT_E_UNSUPPORTED, "the long-double articulated-body check handles rigid trees without loops");
+    if (m->flex_locked) vt__flex_lock(m, (vt_data *)d);
+    long double *q = malloc(sizeof(long double) * ((size_t)m->nv + 1)), *a = malloc(sizeof(long double) * 6 * (size_t)m->n);
+    if (!q || !a) { free(q); free(a); return vt__fail(err, VT_E_NOMEM, "out of memory"); }
+    int bad = ref_aba_l(m, d, q, a);
+    if (!bad) {
+        if (qdd) for (int k = 0; k < m->nv; k++) qdd[k] = (double)q[k];
+        if (body_acc)
+            for (int i = 0; i < m->n; i++)
+                for (int c = 0; c < 6; c++) body_acc[6 * i + c] = (double)a[6 * m->pass_of_scene[i] + c];
+    }
+    free(q); free(a);
+    if (bad) {
+        int i = m->scene_of_pass[bad - 1];
+        return vt__fail(err, VT_E_SINGULAR, "joint '%s': the articulated inertia is singular (long-double check)", m->joint_name[i]);
+    }
     return VT_OK;
 }
 

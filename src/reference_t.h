@@ -384,6 +384,168 @@ static void F_(ref_body_acc_modal)(const vt_model *m, F_(ref_ws) *w, const R_ *q
     }
 }
 
+/* An O(n) check in this precision, independent of passes.c: Featherstone's articulated-body
+ * algorithm with dense 6 x 6 blocks (I^A, p^A = v x* I v - f_ext, U = I^A S, D = S^T U,
+ * u = tau - S^T p^A), rigid trees without loops. For the long chains of the hard-case suite, where
+ * the dense method is out of reach. Writes qdd (nv) and the body accelerations (6 per body, pass
+ * order); 1 + the pass index of a singular D, or 0. */
+__attribute__((unused)) static int F_(ref_aba)(const vt_model *m, const vt_data *d, R_ *qdd, R_ *acc) {
+    const int n = m->n, nv = m->nv;
+    const int vel = (m->plan & VT_EFFECT_VELOCITY) != 0, grav = (m->plan & VT_EFFECT_GRAVITY) != 0;
+    const int app = (m->plan & VT_EFFECT_APPLIED) != 0;
+    R_ *E = malloc(sizeof(R_) * 9 * (size_t)n), *r = malloc(sizeof(R_) * 3 * (size_t)n), *Ew = malloc(sizeof(R_) * 9 * (size_t)n);
+    R_ *v = malloc(sizeof(R_) * 6 * (size_t)n), *c = malloc(sizeof(R_) * 6 * (size_t)n), *S = malloc(sizeof(R_) * 6 * ((size_t)nv + 1));
+    R_ *IA = malloc(sizeof(R_) * 36 * (size_t)n), *pA = malloc(sizeof(R_) * 6 * (size_t)n), *tau = malloc(sizeof(R_) * ((size_t)nv + 1));
+    R_ *U = malloc(sizeof(R_) * 6 * ((size_t)nv + 1)), *Dinv = malloc(sizeof(R_) * 36 * (size_t)n), *u = malloc(sizeof(R_) * ((size_t)nv + 1));
+    int bad = 0;
+    for (int k = 0; k < nv; k++) tau[k] = app ? (R_)d->tau[k] : 0;
+    if (m->plan & VT_EFFECT_SPRINGS)
+        for (int s2 = 0; s2 < m->nsprings; s2++) {
+            const vt_spring *sp = &m->springs[s2];
+            tau[sp->v] += -(R_)sp->k * ((R_)d->q[sp->q] - (R_)sp->qref) - (R_)sp->d * (R_)d->v[sp->v];
+        }
+    for (int k = 0; k < n; k++) { /* kinematics, velocities, bias accelerations, Ik^A = M, p^A */
+        const vt_pbody *P = &d->pb[k];
+        R_ q[7], qd[6], Ej[9], rj[3], cd[6], R0[9], t[3], sq[6] = {0, 0, 0, 0, 0, 0}, zero[6] = {0, 0, 0, 0, 0, 0};
+        for (int i = 0; i < P->nq; i++) q[i] = (R_)d->q[P->qoff + i];
+        for (int i = 0; i < P->nv; i++) qd[i] = vel ? (R_)d->v[P->voff + i] : 0;
+        R_ *Sk = S + 6 * P->dof;
+        F_(joint_kin)(&m->jg[k], q, qd, Ej, rj, Sk, cd);
+        for (int i = 0; i < 9; i++) R0[i] = (R_)P->R0[i];
+        F_(m3_mul)(R0, Ej, E + 9 * k);
+        F_(m3_mulv)(R0, rj, t);
+        for (int i = 0; i < 3; i++) r[3 * k + i] = (R_)P->p0[i] + t[i];
+        if (P->parent >= 0) F_(m3_mul)(Ew + 9 * P->parent, E + 9 * k, Ew + 9 * k);
+        else for (int i = 0; i < 9; i++) Ew[9 * k + i] = E[9 * k + i];
+        F_(sv_xform_motion)(E + 9 * k, r + 3 * k, P->parent >= 0 ? v + 6 * P->parent : zero, v + 6 * k);
+        for (int j = 0; j < P->nv; j++)
+            for (int a = 0; a < 6; a++) sq[a] += Sk[6 * j + a] * qd[j];
+        for (int a = 0; a < 6; a++) v[6 * k + a] += sq[a];
+        R_ x[6];
+        F_(sv_crm)(v + 6 * k, sq, x);
+        for (int a = 0; a < 6; a++) c[6 * k + a] = vel ? x[a] + cd[a] : 0;
+        R_ *Ik = IA + 36 * k, h[6], f[6];
+        F_(ref_body_M)(P, Ik);
+        F_(ref_mv6)(Ik, v + 6 * k, h);
+        F_(sv_crf)(v + 6 * k, h, f);
+        for (int a = 0; a < 6; a++) pA[6 * k + a] = vel ? f[a] : 0;
+        if (grav) {
+            R_ g[3] = {m->gravity[0], m->gravity[1], m->gravity[2]}, gb[3], mc[3] = {P->mc[0], P->mc[1], P->mc[2]};
+            F_(m3t_mulv)(Ew + 9 * k, g, gb);
+            F_(v3_cross)(mc, gb, t);
+            for (int i = 0; i < 3; i++) { pA[6 * k + i] -= (R_)P->mass * gb[i]; pA[6 * k + 3 + i] -= t[i]; }
+        }
+        for (int a2 = 0; a2 < m->napplied; a2++)
+            if (m->applied[a2].body == k) {
+                R_ F[3] = {m->applied[a2].force[0], m->applied[a2].force[1], m->applied[a2].force[2]};
+                R_ T[3] = {m->applied[a2].torque[0], m->applied[a2].torque[1], m->applied[a2].torque[2]};
+                R_ cm[3] = {m->com[3 * k], m->com[3 * k + 1], m->com[3 * k + 2]}, Fb[3], Tb[3];
+                F_(m3t_mulv)(Ew + 9 * k, F, Fb);
+                F_(m3t_mulv)(Ew + 9 * k, T, Tb);
+                F_(v3_cross)(cm, Fb, t);
+                for (int i = 0; i < 3; i++) { pA[6 * k + i] -= Fb[i]; pA[6 * k + 3 + i] -= t[i] + Tb[i]; }
+            }
+    }
+    for (int k = n - 1; k >= 0 && !bad; k--) { /* children first */
+        const vt_pbody *P = &m->pb[k];
+        const int K = P->nv;
+        R_ *Ik = IA + 36 * k, *p = pA + 6 * k, *Uk = U + 6 * P->dof, *Sk = S + 6 * P->dof, *Di = Dinv + 36 * k;
+        R_ D[36], Ia[36], pa[6], Dm[36];
+        for (int j = 0; j < K; j++) F_(ref_mv6)(Ik, Sk + 6 * j, Uk + 6 * j);
+        for (int i = 0; i < K; i++) {
+            for (int j = 0; j < K; j++) {
+                R_ x = 0;
+                for (int a = 0; a < 6; a++) x += Sk[6 * i + a] * Uk[6 * j + a];
+                D[i * K + j] = x;
+            }
+            R_ x = tau[P->voff + i];
+            for (int a = 0; a < 6; a++) x -= Sk[6 * i + a] * p[a];
+            u[P->voff + i] = x;
+        }
+        /* D^-1 by Gauss-Jordan with partial pivoting (K <= 6) */
+        for (int i = 0; i < K * K; i++) { Dm[i] = D[i]; Di[i] = (i % (K + 1) == 0); }
+        for (int col = 0; col < K && !bad; col++) {
+            int piv = col;
+            for (int i = col + 1; i < K; i++) if (VT_FABS(Dm[i * K + col]) > VT_FABS(Dm[piv * K + col])) piv = i;
+            if (!(VT_FABS(Dm[piv * K + col]) > 0)) { bad = k + 1; break; }
+            for (int j = 0; j < K; j++) {
+                R_ t1 = Dm[col * K + j]; Dm[col * K + j] = Dm[piv * K + j]; Dm[piv * K + j] = t1;
+                R_ t2 = Di[col * K + j]; Di[col * K + j] = Di[piv * K + j]; Di[piv * K + j] = t2;
+            }
+            R_ dd = Dm[col * K + col];
+            for (int j = 0; j < K; j++) { Dm[col * K + j] /= dd; Di[col * K + j] /= dd; }
+            for (int i = 0; i < K; i++)
+                if (i != col) {
+                    R_ f = Dm[i * K + col];
+                    for (int j = 0; j < K; j++) { Dm[i * K + j] -= f * Dm[col * K + j]; Di[i * K + j] -= f * Di[col * K + j]; }
+                }
+        }
+        if (bad || P->parent < 0) continue;
+        /* Ik^a = Ik^A - U D^-1 U^T; p^a = p^A + Ik^a c + U D^-1 u */
+        R_ W[36], y[6];
+        for (int a = 0; a < 6; a++)
+            for (int j = 0; j < K; j++) {
+                R_ x = 0;
+                for (int l = 0; l < K; l++) x += Uk[6 * l + a] * Di[l * K + j];
+                W[a * 6 + j] = x; /* U D^-1 */
+            }
+        for (int a = 0; a < 6; a++)
+            for (int b = 0; b < 6; b++) {
+                R_ x = Ik[a * 6 + b];
+                for (int j = 0; j < K; j++) x -= W[a * 6 + j] * Uk[6 * j + b];
+                Ia[a * 6 + b] = x;
+            }
+        F_(ref_mv6)(Ia, c + 6 * k, y);
+        for (int a = 0; a < 6; a++) {
+            R_ x = p[a] + y[a];
+            for (int j = 0; j < K; j++) x += W[a * 6 + j] * u[P->voff + j];
+            pa[a] = x;
+        }
+        R_ X[36], XtI[36], t6[6];
+        F_(ref_X)(E + 9 * k, r + 3 * k, X);
+        R_ *Ip = IA + 36 * P->parent;
+        for (int i = 0; i < 6; i++)
+            for (int j = 0; j < 6; j++) {
+                R_ x = 0;
+                for (int l = 0; l < 6; l++) x += X[6 * l + i] * Ia[6 * l + j];
+                XtI[6 * i + j] = x;
+            }
+        for (int i = 0; i < 6; i++)
+            for (int j = 0; j < 6; j++) {
+                R_ x = 0;
+                for (int l = 0; l < 6; l++) x += XtI[6 * i + l] * X[6 * l + j];
+                Ip[6 * i + j] += x;
+            }
+        F_(ref_mtv6)(X, pa, t6);
+        for (int a = 0; a < 6; a++) pA[6 * P->parent + a] += t6[a];
+    }
+    for (int k = 0; k < n && !bad; k++) { /* parents first */
+        const vt_pbody *P = &m->pb[k];
+        const int K = P->nv;
+        R_ ap[6], zero[6] = {0, 0, 0, 0, 0, 0}, w[6];
+        F_(sv_xform_motion)(E + 9 * k, r + 3 * k, P->parent >= 0 ? acc + 6 * P->parent : zero, ap);
+        for (int a = 0; a < 6; a++) ap[a] += c[6 * k + a];
+        const R_ *Uk = U + 6 * P->dof, *Sk = S + 6 * P->dof, *Di = Dinv + 36 * k;
+        for (int i = 0; i < K; i++) {
+            R_ x = u[P->voff + i];
+            for (int a = 0; a < 6; a++) x -= Uk[6 * i + a] * ap[a];
+            w[i] = x;
+        }
+        for (int i = 0; i < K; i++) {
+            R_ x = 0;
+            for (int j = 0; j < K; j++) x += Di[i * K + j] * w[j];
+            qdd[P->voff + i] = x;
+        }
+        for (int a = 0; a < 6; a++) {
+            R_ x = ap[a];
+            for (int j = 0; j < K; j++) x += Sk[6 * j + a] * qdd[P->voff + j];
+            acc[6 * k + a] = x;
+        }
+    }
+    free(E); free(r); free(Ew); free(v); free(c); free(S); free(IA); free(pA); free(tau); free(U); free(Dinv); free(u);
+    return bad;
+}
+
 /* after the solve: v_dot_i = X v_dot_{i-1} + T_ii v'_dot_i + b_i */
 static void F_(ref_body_acc)(const vt_model *m, F_(ref_ws) *w, const R_ *qdd) {
     for (int k = 0; k < m->n; k++) {

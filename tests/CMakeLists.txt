@@ -19,3 +19,13 @@ foreach(t ${VT_TESTS})
   add_test(NAME ${t}_threads1 COMMAND ${t})
   set_tests_properties(${t}_threads1 PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1;VTDYN_GRAIN=4;OMP_WAIT_POLICY=passive")
 endforeach()
+
+# numerical hard cases (long chains in long double): once, not in the thread matrix, which is about
+# bitwise reproducibility and is covered by the programs above
+foreach(t test_hard)
+  add_executable(${t} ${t}.c)
+  target_link_libraries(${t} PRIVATE vt_testutil)
+  target_compile_definitions(${t} PRIVATE VTDYN_SHARED_DIR="${VTDYN_SHARED_DIR}" VTDYN_CLI="$<TARGET_FILE:vtdyn_cli>")
+  add_test(NAME ${t} COMMAND ${t})
+  set_tests_properties(${t} PROPERTIES ENVIRONMENT "OMP_WAIT_POLICY=passive")
+endforeach()

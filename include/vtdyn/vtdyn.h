@@ -318,6 +318,10 @@ VT_API vt_status vt_reference_forward(const vt_model *m, const vt_data *d, int p
 /* The same with cut joints' multipliers (rows) and the rank found for K; either may be NULL. */
 VT_API vt_status vt_reference_forward_loops(const vt_model *m, const vt_data *d, int precision, double *qdd,
                                             double *body_acc, double *lambda, int *rank, vt_error *err);
+/* An O(n) check in long double for trees too large for the dense method: Featherstone's
+ * articulated-body algorithm (dense 6 x 6 blocks, its own code), rigid trees without loops.
+ * qdd (nv) and body_acc (6 per body, scene order) may be NULL. */
+VT_API vt_status vt_reference_aba(const vt_model *m, const vt_data *d, double *qdd, double *body_acc, vt_error *err);
 /* The joint-space mass matrix T^T M T (nv x nv, row-major) at the data's q, in double. */
 VT_API vt_status vt_reference_mass_matrix(const vt_model *m, const vt_data *d, double *H, vt_error *err);
 
