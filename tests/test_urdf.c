@@ -217,7 +217,8 @@ static void test_warnings(void **s) {
         "<joint name=\"a\" type=\"revolute\"><parent link=\"base\"/><child link=\"bad\"/><axis xyz=\"0 0 1\"/></joint>"
         "<joint name=\"b\" type=\"revolute\"><parent link=\"bad\"/><child link=\"ghost\"/></joint>"
         "<joint name=\"c\" type=\"revolute\"><parent link=\"ghost\"/><child link=\"tip\"/><origin xyz=\"1 0 0\"/><axis xyz=\"0 1 0\"/></joint>"
-        "<transmission name=\"t1\"/><gazebo/></robot>";
+        "<transmission name=\"t1\"/><gazebo/><sensor name=\"cam\" type=\"camera\"><parent link=\"tip\"/></sensor>"
+        "<gazebo reference=\"tip\"><sensor name=\"imu\" type=\"imu\"/></gazebo></robot>";
     vt_error err;
     assert_int_equal(vt_urdf_load(write_tmp(odd), 0, &b, &err), VT_OK);
     w = vt_builder_warnings(b);
@@ -225,6 +226,7 @@ static void test_warnings(void **s) {
     assert_non_null(strstr(w, "massless moving link (ghost)"));
     assert_non_null(strstr(w, "ignored transmissions (1: t1)"));
     assert_non_null(strstr(w, "ignored unknown extensions (1: gazebo)"));
+    assert_non_null(strstr(w, "ignored sensors (2: cam, gazebo sensor)"));
     vt_builder_free(b);
 }
 

@@ -174,6 +174,10 @@ static vt_status build(uctx *c, xmlNode *robot, int floating_base) {
             xmlFree(nm);
         } else if (is(x, "material")) {
             /* a named colour for visuals */
+        } else if (is(x, "sensor")) { /* URDF's sensor element (cameras, rays, ...) */
+            char *nm = attr(x, "name");
+            ignore(c, IGN_SENSOR, nm ? nm : "sensor");
+            xmlFree(nm);
         } else if (is(x, "gazebo") && child(x, "sensor")) {
             ignore(c, IGN_SENSOR, "gazebo sensor");
         } else {
