@@ -197,10 +197,6 @@ char *vt_generate(const vt_generate_options *o, vt_error *err) {
         return NULL;
     }
     if (o->flex > VT_MAX_MODES) { vt__fail(err, VT_E_INPUT, "--flex: at most %d modes", VT_MAX_MODES); return NULL; }
-    if (o->flex > 0 && o->loops > 0) {
-        vt__fail(err, VT_E_UNSUPPORTED, "--flex with --loops: loops through modal bodies are not implemented");
-        return NULL;
-    }
     const int nm = o->flex;
     double *fl = NULL;
     if (nm) {

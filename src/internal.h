@@ -212,6 +212,8 @@ struct vt_model {
     int *act_begin, *act_n, *act_loop, *act_off, *act_par;
     int nact, hsize;
     int *path_bodies, npath;  /* preorder */
+    int *lmoff, lmsize;       /* modal path bodies: offset of their modal part in data->wacc_m, fG_m (-1) */
+    int gstride;              /* row stride of data->Gs: the largest v'_i on a path (6 when rigid) */
     /* modal bodies and node joints; flex_locked: modal bodies present, the flex effect off (they
      * run the rigid kernels with their geometry at the current eta, data->pb) */
     vt_mbody *mb;
@@ -246,6 +248,7 @@ struct vt_data {
     int have_world_pos;
     /* cut joints (loops.c) */
     double *H, *K, *Kf, *dvec, *lambda, *phi, *CA, *CB, *cdv, *wacc, *fG, *Gs, *ev, *lwork;
+    double *wacc_m, *fG_m; /* the modal parts of w_dot_i and f^Gamma*_i on modal path bodies */
     int *iwork, nlwork, niwork;
     int *ridx;           /* rows active at a body (steps 4-5) */
     int loop_rank;
@@ -269,9 +272,15 @@ VT_HIDDEN void vt__applied_loads(const vt_model *m, vt_data *d);
 VT_HIDDEN vt_status vt__modal_compile(vt_model *m, const vt_builder *b, vt_error *err);
 VT_HIDDEN void vt__modal_kin(const vt_model *m, vt_data *d, int k, int want_vel, int want_world, int want_grav);
 VT_HIDDEN int vt__modal_back(const vt_model *m, vt_data *d, int k, int vel, int grav, int app);
-VT_HIDDEN void vt__modal_fwd(const vt_model *m, vt_data *d, int k, int vel);
+VT_HIDDEN void vt__modal_fwd(const vt_model *m, vt_data *d, int k, int vel, int loops);
 VT_HIDDEN void vt__flex_lock(const vt_model *m, vt_data *d);
 VT_HIDDEN int vt__modal_mass_ok(const vt_model *m, const vt_data *d, int k);
+/* the loop stage on a body running the modal kernels (loops.c): w_dot_i (Eq. 42); g = L^-1 T^T h
+ * (nt) for K (Eq. 52); h A_{i,i-1} (6 + the parent's modes) for Eqs. 51 and 37 */
+VT_HIDDEN void vt__modal_wdot(const vt_model *m, const vt_data *d, int k, const double *wp, const double *wpm, int vel,
+                              double *w, double *wm);
+VT_HIDDEN int vt__modal_loop_g(const vt_model *m, const vt_data *d, int k, const double *h, double *g);
+VT_HIDDEN void vt__modal_through(const vt_model *m, const vt_data *d, int k, const double *h, double *out);
 VT_HIDDEN void vt__modal_energy(const vt_model *m, vt_data *d, int k, double *T, double *V);
 VT_HIDDEN void vt__pbody_frame(vt_pbody *P, const double p0[3], const double R0[9]);
 VT_HIDDEN void vt__body_S(const vt_model *m, const vt_data *d, int k, double *S);

@@ -109,11 +109,22 @@ vt_status vt__loops_compile(vt_model *m, const vt_builder *b, vt_error *err) {
     m->nact = np;
     int off = 0;
     m->npath = 0;
+    m->lmoff = malloc(sizeof(int) * (size_t)n);
+    if (!m->lmoff) { free(pk); free(pl); free(stamp); return vt__fail(err, VT_E_NOMEM, "out of memory"); }
+    m->lmsize = 0;
+    m->gstride = 6;
     for (int k = 0; k < n; k++) {
-        if (m->act_n[k]) m->path_bodies[m->npath++] = k;
+        /* a body running the modal kernels carries rows of 6 + m over its velocity [v; w; eta_dot] */
+        const int modal = m->pb[k].kind == VT_K_MODAL, nm = modal ? m->mb[m->pb[k].mi].nm : 0, nb = 6 + nm;
+        m->lmoff[k] = -1;
+        if (m->act_n[k]) {
+            m->path_bodies[m->npath++] = k;
+            if (nm) { m->lmoff[k] = m->lmsize; m->lmsize += nm; }
+            if (modal && m->mb[m->pb[k].mi].nt > m->gstride) m->gstride = m->mb[m->pb[k].mi].nt;
+        }
         for (int s = m->act_begin[k]; s < m->act_begin[k + 1]; s++) {
             m->act_off[s] = off;
-            off += 6 * m->loops[m->act_loop[s]].rows;
+            off += nb * m->loops[m->act_loop[s]].rows;
             int p = m->pb[k].parent, ps = -1;
             if (p >= 0)
                 for (int t = m->act_begin[p]; t < m->act_begin[p + 1]; t++)
@@ -141,7 +152,9 @@ int vt__loops_alloc(const vt_model *m, vt_data *d) {
     d->cdv = calloc(r, sizeof(double));
     d->wacc = calloc(6 * n, sizeof(double));
     d->fG = calloc(6 * n, sizeof(double));
-    d->Gs = calloc(6 * r + 6, sizeof(double));
+    d->Gs = calloc((size_t)m->gstride * r + 6, sizeof(double));
+    d->wacc_m = calloc((size_t)m->lmsize + 1, sizeof(double));
+    d->fG_m = calloc((size_t)m->lmsize + 1, sizeof(double));
     d->ev = calloc(r + 1, sizeof(double));
     /* dsyevd workspace for jobz = 'V' */
     d->nlwork = 1 + 6 * (int)r + 2 * (int)(r * r);
@@ -150,16 +163,21 @@ int vt__loops_alloc(const vt_model *m, vt_data *d) {
     d->iwork = calloc((size_t)d->niwork, sizeof(int));
     d->ridx = calloc(r + 1, sizeof(int));
     return d->H && d->K && d->Kf && d->dvec && d->lambda && d->phi && d->CA && d->CB && d->cdv && d->wacc &&
-           d->fG && d->Gs && d->ev && d->lwork && d->iwork && d->ridx;
+           d->fG && d->Gs && d->ev && d->lwork && d->iwork && d->ridx && d->wacc_m && d->fG_m;
 }
 
 void vt__loops_free(vt_data *d) {
     free(d->H); free(d->K); free(d->Kf); free(d->dvec); free(d->lambda); free(d->phi); free(d->CA);
     free(d->CB); free(d->cdv); free(d->wacc); free(d->fG); free(d->Gs); free(d->ev); free(d->lwork);
-    free(d->iwork); free(d->ridx);
+    free(d->iwork); free(d->ridx); free(d->wacc_m); free(d->fG_m);
 }
 
 static const double zero6[6] = {0, 0, 0, 0, 0, 0};
+
+/* the length of body k's velocity vector in the loop stage: 6, or 6 + m on a modal body */
+static inline int body_nb(const vt_model *m, int k) {
+    return m->pb[k].kind == VT_K_MODAL ? m->mb[m->pb[k].mi].nb : 6;
+}
 
 static void end_of(const vt_model *m, const vt_data *d, int k, loop_end *X) {
     if (k < 0) {
@@ -173,10 +191,15 @@ static void end_of(const vt_model *m, const vt_data *d, int k, loop_end *X) {
     else memset(X->v, 0, sizeof X->v);
 }
 
-/* h <- h A_{k,p}: h - (h T) M'^-1 U^T, then carried to the parent; also A^T f for Eq. 37 */
-static void through_joint(const vt_model *m, const vt_data *d, int k, const double h[6], double out[6]) {
+/* h <- h A_{k,p}: h - (h T) M'^-1 U^T, then carried to the parent; also A^T f for Eq. 37. h has
+ * 6 + m entries on a modal body; out gets 6, plus the parent's modes through a node */
+static void through_joint(const vt_model *m, const vt_data *d, int k, const double *h, double *out) {
     double y[6], t[6], g[6];
     const vt_pbody *P = &m->pb[k];
+    if (P->kind == VT_K_MODAL) {
+        vt__modal_through(m, d, k, h, out);
+        return;
+    }
     if (P->kind == VT_K_FREE) { /* A_{i,i-1} = 0 exactly: nothing crosses a free joint */
         memset(out, 0, 6 * sizeof(double));
         return;
@@ -213,8 +236,14 @@ vt_status vt__loops_solve(const vt_model *m, vt_data *d, vt_error *err) {
         int k = m->path_bodies[q];
         const vt_pbody *P = &m->pb[k];
         double x[6], z[6], S[36];
-        sv_xform_motion(d->El + 9 * k, d->rl + 3 * k, P->parent >= 0 ? d->wacc + 6 * P->parent : zero6, x);
         double *w = d->wacc + 6 * k;
+        if (P->kind == VT_K_MODAL) {
+            const double *wp = P->parent >= 0 ? d->wacc + 6 * P->parent : NULL;
+            const double *wpm = P->parent >= 0 && m->lmoff[P->parent] >= 0 ? d->wacc_m + m->lmoff[P->parent] : NULL;
+            vt__modal_wdot(m, d, k, wp, wpm, vel, w, m->lmoff[k] >= 0 ? d->wacc_m + m->lmoff[k] : NULL);
+            continue;
+        }
+        sv_xform_motion(d->El + 9 * k, d->rl + 3 * k, P->parent >= 0 ? d->wacc + 6 * P->parent : zero6, x);
         for (int c = 0; c < 6; c++) w[c] = x[c] + (vel ? d->bias[6 * k + c] : 0);
         if (P->nv > 0) {
             vt__apply_DinvUt(m, d, k, x, z);
@@ -265,7 +294,9 @@ vt_status vt__loops_solve(const vt_model *m, vt_data *d, vt_error *err) {
                 if (m->act_loop[t] == l) slot = t;
             double *h = d->H + m->act_off[slot];
             const double *C = e ? CB : CA;
-            for (int c = 0; c < 6 * L->rows; c++) h[c] += C[c];
+            const int nb = body_nb(m, k);
+            for (int i = 0; i < L->rows; i++)
+                for (int c = 0; c < 6; c++) h[nb * i + c] += C[6 * i + c];
         }
     }
     /* steps 4-5: up the paths, children first; K block sums body by body */
@@ -273,31 +304,36 @@ vt_status vt__loops_solve(const vt_model *m, vt_data *d, vt_error *err) {
     for (int q = m->npath - 1; q >= 0; q--) {
         int k = m->path_bodies[q];
         const vt_pbody *P = &m->pb[k];
-        int nv = P->nv, R = 0;
+        const int modal = P->kind == VT_K_MODAL, nb = body_nb(m, k), gs = m->gstride;
+        const int pnb = P->parent >= 0 ? body_nb(m, P->parent) : 6;
+        int nv = modal ? m->mb[P->mi].nt : P->nv, R = 0;
         double S[36];
-        vt__body_S(m, d, k, S);
+        if (!modal) vt__body_S(m, d, k, S);
         int *ridx = d->ridx;
         for (int t = m->act_begin[k]; t < m->act_begin[k + 1]; t++) {
             const vt_mloop *L = &m->loops[m->act_loop[t]];
             double *h = d->H + m->act_off[t];
             for (int i = 0; i < L->rows; i++) {
-                double *hi = h + 6 * i, *g = d->Gs + 6 * R;
-                for (int j = 0; j < nv; j++) {
-                    const double *s = S + 6 * j;
-                    g[j] = hi[0] * s[0] + hi[1] * s[1] + hi[2] * s[2] + hi[3] * s[3] + hi[4] * s[4] + hi[5] * s[5];
-                }
+                double *hi = h + nb * i, *g = d->Gs + gs * R;
+                if (modal) vt__modal_loop_g(m, d, k, hi, g); /* already L^-1 T^T h */
+                else
+                    for (int j = 0; j < nv; j++) {
+                        const double *s = S + 6 * j;
+                        g[j] = hi[0] * s[0] + hi[1] * s[1] + hi[2] * s[2] + hi[3] * s[3] + hi[4] * s[4] + hi[5] * s[5];
+                    }
                 ridx[R++] = L->row + i;
                 if (m->act_par[t] >= 0) { /* H_{a,i-1} += H_ai A_{i,i-1} */
-                    double o[6];
+                    double o[6 + VT_MAX_MODES];
                     through_joint(m, d, k, hi, o);
-                    double *hp = d->H + m->act_off[m->act_par[t]] + 6 * i;
-                    for (int c = 0; c < 6; c++) hp[c] += o[c];
+                    const int no = modal ? 6 + m->mb[P->mi].mp : 6;
+                    double *hp = d->H + m->act_off[m->act_par[t]] + pnb * i;
+                    for (int c = 0; c < no; c++) hp[c] += o[c];
                 }
             }
         }
         if (nv > 0) { /* K += (G L^-T)(G L^-T)^T, G = H_i T_ii (R x nv) */
-            for (int a = 0; a < R; a++) {
-                double *g = d->Gs + 6 * a;
+            for (int a = 0; a < R && !modal; a++) {
+                double *g = d->Gs + gs * a;
                 if (P->kind == VT_K_REV || P->kind == VT_K_PRI) g[0] *= sqrt(d->L[P->d2]);
                 else { /* solve L y = g */
                     const double *Lf = d->L + P->d2;
@@ -310,7 +346,7 @@ vt_status vt__loops_solve(const vt_model *m, vt_data *d, vt_error *err) {
             }
             for (int a = 0; a < R; a++)
                 for (int c = a; c < R; c++) {
-                    const double *ga = d->Gs + 6 * a, *gc = d->Gs + 6 * c;
+                    const double *ga = d->Gs + gs * a, *gc = d->Gs + gs * c;
                     double x = 0;
                     for (int j = 0; j < nv; j++) x += ga[j] * gc[j];
                     int i1 = ridx[a], i2 = ridx[c];
@@ -400,6 +436,7 @@ vt_status vt__loops_solve(const vt_model *m, vt_data *d, vt_error *err) {
     if (d->profile) t2 = now_ns();
     /* step 7: f^Gamma at the ends, f^Gamma* up the paths */
     for (int q = 0; q < m->npath; q++) memset(d->fG + 6 * m->path_bodies[q], 0, 6 * sizeof(double));
+    if (m->lmsize) memset(d->fG_m, 0, sizeof(double) * (size_t)m->lmsize);
     for (int l = 0; l < m->nloops; l++) {
         const vt_mloop *L = &m->loops[l];
         for (int e = 0; e < 2; e++) {
@@ -414,9 +451,14 @@ vt_status vt__loops_solve(const vt_model *m, vt_data *d, vt_error *err) {
     for (int q = m->npath - 1; q >= 0; q--) {
         int k = m->path_bodies[q], p = m->pb[k].parent;
         if (p < 0) continue;
-        double o[6];
-        through_joint(m, d, k, d->fG + 6 * k, o);
+        double o[6 + VT_MAX_MODES], f[6 + VT_MAX_MODES];
+        const int modal = m->pb[k].kind == VT_K_MODAL;
+        memcpy(f, d->fG + 6 * k, 6 * sizeof(double));
+        if (m->lmoff[k] >= 0) memcpy(f + 6, d->fG_m + m->lmoff[k], sizeof(double) * (size_t)m->mb[m->pb[k].mi].nm);
+        through_joint(m, d, k, f, o);
         for (int c = 0; c < 6; c++) d->fG[6 * p + c] += o[c];
+        if (modal && m->mb[m->pb[k].mi].mp)
+            for (int i = 0; i < m->mb[m->pb[k].mi].mp; i++) d->fG_m[m->lmoff[p] + i] += o[6 + i];
     }
     if (d->profile) {
         double t3 = now_ns();

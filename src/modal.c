@@ -429,7 +429,7 @@ int vt__modal_back(const vt_model *m, vt_data *d, int k, int vel, int grav, int 
 
 /* ---- step 8 ------------------------------------------------------------------------------ */
 /* v'_dot_i = a'_i - M'^-1 U^T (R_{i,i-1} v_dot_{i-1}) (Eq. 25); v_dot_i = R v_dot_{i-1} + T_ii v'_dot_i + b_i */
-void vt__modal_fwd(const vt_model *m, vt_data *d, int k, int vel) {
+void vt__modal_fwd(const vt_model *m, vt_data *d, int k, int vel, int loops) {
     const vt_pbody *P = &m->pb[k];
     const vt_mbody *B = &m->mb[P->mi];
     mws_t w = ws_of(m, d, B);
@@ -446,6 +446,17 @@ void vt__modal_fwd(const vt_model *m, vt_data *d, int k, int vel) {
         for (int c = 0; c < 6; c++) s += w.U[a * nb + c] * x[c];
         z[a] = s;
     }
+    if (loops && m->act_n[k]) { /* - N'_ii f^Gamma*_i, Eq. 25: z -= T^T f^Gamma* before the solve */
+        const double *f = d->fG + 6 * k, *fm = m->lmoff[k] >= 0 ? d->fG_m + m->lmoff[k] : NULL;
+        for (int a = 0; a < nt; a++) {
+            double s = 0;
+            if (a < nvj)
+                for (int c = 0; c < 6; c++) s += w.S[6 * a + c] * f[c];
+            else if (fm)
+                s = fm[a - nvj];
+            z[a] -= s;
+        }
+    }
     if (nt) chol_solve_inplace(nt, w.L, z);
     double *qdd = d->qdd + P->voff, *acc = d->acc + 6 * k;
     const double *b = vel ? d->bias + 6 * k : zero6;
@@ -460,6 +471,98 @@ void vt__modal_fwd(const vt_model *m, vt_data *d, int k, int vel) {
 
 #else
 int vt__modal_mass_ok(const vt_model *m, const vt_data *d, int k) { return 1; }
+#endif
+
+#ifndef VT_NO_MODAL
+/* ---- the loop stage on modal bodies ---------------------------------------------------------- */
+/* R_{i,i-1} x for the parent's [x6; xm]: X (x6 + G xm) */
+static void through_R(const vt_model *m, const vt_data *d, int k, const double *x6, const double *xm, double out[6]) {
+    const vt_pbody *P = &m->pb[k];
+    const vt_mbody *B = &m->mb[P->mi];
+    mws_t w = ws_of(m, d, B);
+    double y[6];
+    for (int c = 0; c < 6; c++) y[c] = x6 ? x6[c] : 0;
+    if (B->mp && xm)
+        for (int i = 0; i < B->mp; i++)
+            for (int c = 0; c < 6; c++) y[c] += w.Gp[6 * i + c] * xm[i];
+    sv_xform_motion(d->El + 9 * k, d->rl + 3 * k, y, out);
+}
+
+/* w_dot_i = R w_dot_{i-1} + b_i + T_ii (a'_i - M'^-1 U^T R w_dot_{i-1}) (Eq. 42), rigid part w, modal wm */
+void vt__modal_wdot(const vt_model *m, const vt_data *d, int k, const double *wp, const double *wpm, int vel,
+                    double *w, double *wm) {
+    const vt_pbody *P = &m->pb[k];
+    const vt_mbody *B = &m->mb[P->mi];
+    mws_t ws = ws_of(m, d, B);
+    const int nb = B->nb, nt = B->nt, nvj = P->nv;
+    double x[6], z[6 + VT_MAX_MODES];
+    through_R(m, d, k, wp, wpm, x);
+    for (int a = 0; a < nt; a++) {
+        double s = 0;
+        for (int c = 0; c < 6; c++) s += ws.U[a * nb + c] * x[c];
+        z[a] = s;
+    }
+    if (nt) chol_solve_inplace(nt, ws.L, z);
+    for (int c = 0; c < 6; c++) w[c] = x[c] + (vel ? d->bias[6 * k + c] : 0);
+    for (int a = 0; a < nt; a++) {
+        double qa = ws.apr[a] - z[a];
+        if (a < nvj)
+            for (int c = 0; c < 6; c++) w[c] += ws.S[6 * a + c] * qa;
+        else if (wm)
+            wm[a - nvj] = qa;
+    }
+}
+
+/* g = L^-1 T_ii^T h for a row h over the body's velocity (6 + m): the factor of N_ii in K (Eq. 52) */
+int vt__modal_loop_g(const vt_model *m, const vt_data *d, int k, const double *h, double *g) {
+    const vt_pbody *P = &m->pb[k];
+    const vt_mbody *B = &m->mb[P->mi];
+    mws_t ws = ws_of(m, d, B);
+    const int nt = B->nt, nvj = P->nv;
+    for (int a = 0; a < nt; a++) {
+        double s = 0;
+        if (a < nvj)
+            for (int c = 0; c < 6; c++) s += h[c] * ws.S[6 * a + c];
+        else
+            s = h[6 + a - nvj];
+        g[a] = s;
+    }
+    for (int i = 0; i < nt; i++) {
+        double x = g[i];
+        for (int t = 0; t < i; t++) x -= ws.L[i * nt + t] * g[t];
+        g[i] = x / ws.L[i * nt + i];
+    }
+    return nt;
+}
+
+/* out = h A_{i,i-1} = (h - (h T) M'^-1 U^T) R_{i,i-1}: 6 entries, then the parent's modes through the node */
+void vt__modal_through(const vt_model *m, const vt_data *d, int k, const double *h, double *out) {
+    const vt_pbody *P = &m->pb[k];
+    const vt_mbody *B = &m->mb[P->mi];
+    mws_t ws = ws_of(m, d, B);
+    const int nb = B->nb, nt = B->nt, nvj = P->nv;
+    double y[6 + VT_MAX_MODES], g[6];
+    for (int a = 0; a < nt; a++) {
+        double s = 0;
+        if (a < nvj)
+            for (int c = 0; c < 6; c++) s += h[c] * ws.S[6 * a + c];
+        else
+            s = h[6 + a - nvj];
+        y[a] = s;
+    }
+    if (nt) chol_solve_inplace(nt, ws.L, y);
+    for (int c = 0; c < 6; c++) { /* the modal rows of R are zero: only g's rigid part goes on */
+        double x = h[c];
+        for (int a = 0; a < nt; a++) x -= y[a] * ws.U[a * nb + c];
+        g[c] = x;
+    }
+    sv_xform_force_T(d->El + 9 * k, d->rl + 3 * k, g, out);
+    for (int i = 0; i < B->mp; i++) {
+        double s = 0;
+        for (int c = 0; c < 6; c++) s += ws.Gp[6 * i + c] * out[c];
+        out[6 + i] = s;
+    }
+}
 #endif
 
 /* kinetic 1/2 V^T M(eta) V, gravity -g . (m r + R S), strain 1/2 eta^T Kee eta (effects that are on) */

@@ -473,7 +473,7 @@ void vt__fwd_range(const vt_model *m, vt_data *d, int b, int e) {
     for (int ru = m->run_of[b]; ru < m->nruns && m->runs[ru].begin < e; ru++) {
         const int lo = m->runs[ru].begin > b ? m->runs[ru].begin : b, hi = m->runs[ru].end < e ? m->runs[ru].end : e;
 #define LOOP(K) fwd_run_##K(m, d, lo, hi, vel, loops)
-#define MODAL_LOOP for (int k = lo; k < hi; k++) vt__modal_fwd(m, d, k, vel)
+#define MODAL_LOOP for (int k = lo; k < hi; k++) vt__modal_fwd(m, d, k, vel, loops)
         DISPATCH_KIND(m->runs[ru].kind);
 #undef LOOP
 #undef MODAL_LOOP

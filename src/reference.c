@@ -53,6 +53,30 @@ static int chol_solve_l(int n, long double *H, long double *b) {
     return 0;
 }
 
+/* the modal reference's buffers: row offsets jo of the body Jacobians J (sum of 6 + m_i rows, nv
+ * columns) and offsets go of the node matrices G, by pass index */
+static vt_status modal_buffers(const vt_model *m, size_t es, int **jo_out, int **go_out, void **J, void **G, vt_error *err) {
+    const int n = m->n, nv = m->nv;
+    int *jo = malloc(sizeof(int) * (size_t)(n + 1)), *go = malloc(sizeof(int) * (size_t)(n + 1));
+    if (!jo || !go) { free(jo); free(go); return vt__fail(err, VT_E_NOMEM, "out of memory"); }
+    jo[0] = go[0] = 0;
+    for (int k = 0; k < n; k++) {
+        const int mi = m->pb[k].mi;
+        jo[k + 1] = jo[k] + 6 + (mi >= 0 ? m->mb[mi].nm : 0);
+        go[k + 1] = go[k] + 6 * (mi >= 0 ? m->mb[mi].mp : 0);
+    }
+    if ((double)jo[n] * (double)nv > 1.5e8) {
+        free(jo); free(go);
+        return vt__fail(err, VT_E_NOMEM, "the model is too large for the dense reference with modal bodies");
+    }
+    *J = calloc((size_t)jo[n] * (size_t)nv + 1, es);
+    *G = calloc((size_t)go[n] + 1, es);
+    if (!*J || !*G) { free(jo); free(go); free(*J); free(*G); return vt__fail(err, VT_E_NOMEM, "out of memory"); }
+    *jo_out = jo;
+    *go_out = go;
+    return VT_OK;
+}
+
 static int dof_body(const vt_model *m, int dof) {
     for (int i = 0; i < m->n; i++)
         if (dof >= m->layout[i].v_offset && dof < m->layout[i].v_offset + m->layout[i].nv + m->layout[i].nm) return i;
@@ -74,29 +98,12 @@ vt_status vt_reference_forward_loops(const vt_model *m, const vt_data *d, int pr
     /* modal models: body Jacobians, sum of (6 + m_i) rows and node matrices G, by pass index */
     int *jo = NULL, *go = NULL;
     void *J = NULL, *G = NULL;
-    if (modal) {
-        jo = malloc(sizeof(int) * (size_t)(n + 1));
-        go = malloc(sizeof(int) * (size_t)(n + 1));
-        if (!jo || !go) { free(jo); free(go); return vt__fail(err, VT_E_NOMEM, "out of memory"); }
-        jo[0] = go[0] = 0;
-        for (int k = 0; k < n; k++) {
-            const int mi = m->pb[k].mi;
-            jo[k + 1] = jo[k] + 6 + (mi >= 0 ? m->mb[mi].nm : 0);
-            go[k + 1] = go[k] + 6 * (mi >= 0 ? m->mb[mi].mp : 0);
-        }
-        size_t es = precision ? sizeof(long double) : sizeof(double);
-        if ((double)jo[n] * (double)nv > 1.5e8) {
-            free(jo); free(go);
-            return vt__fail(err, VT_E_NOMEM, "the model is too large for the dense reference with modal bodies");
-        }
-        J = calloc((size_t)jo[n] * (size_t)nv + 1, es);
-        G = calloc((size_t)go[n] + 1, es);
-        if (!J || !G) { free(jo); free(go); free(J); free(G); return vt__fail(err, VT_E_NOMEM, "out of memory"); }
-    }
+    if (modal && modal_buffers(m, precision ? sizeof(long double) : sizeof(double), &jo, &go, &J, &G, err) != VT_OK)
+        return err ? err->code : VT_E_NOMEM;
     if (precision == 0) {
         ref_ws w;
         if (!ref_ws_alloc(&w, n, nv)) { ref_ws_free(&w); return vt__fail(err, VT_E_NOMEM, "out of memory"); }
-        if (modal) ref_assemble_modal(m, d, &w, J, G, jo, go);
+        if (modal) { ref_assemble_modal(m, d, &w, J, G, jo, go); w.Jm = J; w.jo = jo; }
         else ref_assemble(m, d, &w);
         if (nv > 0) info = LAPACKE_dposv(LAPACK_ROW_MAJOR, 'L', nv, 1, w.H, nv, w.rhs, 1);
         if (info == 0 && loops) bad = ref_loops(m, &w, w.rhs, lambda, rank);
@@ -111,7 +118,7 @@ vt_status vt_reference_forward_loops(const vt_model *m, const vt_data *d, int pr
     } else {
         ref_ws_l w;
         if (!ref_ws_alloc_l(&w, n, nv)) { ref_ws_free_l(&w); return vt__fail(err, VT_E_NOMEM, "out of memory"); }
-        if (modal) ref_assemble_modal_l(m, d, &w, J, G, jo, go);
+        if (modal) { ref_assemble_modal_l(m, d, &w, J, G, jo, go); w.Jm = J; w.jo = jo; }
         else ref_assemble_l(m, d, &w);
         info = nv > 0 ? chol_solve_l(nv, w.H, w.rhs) : 0;
         if (info == 0 && loops) bad = ref_loops_l(m, &w, w.rhs, lambda, rank);
@@ -165,8 +172,15 @@ vt_status vt_reference_aba(const vt_model *m, const vt_data *d, double *qdd, dou
 
 vt_status vt_reference_mass_matrix(const vt_model *m, const vt_data *d, double *H, vt_error *err) {
     ref_ws w;
-    if (!ref_ws_alloc(&w, m->n, m->nv)) { ref_ws_free(&w); return vt__fail(err, VT_E_NOMEM, "out of memory"); }
-    ref_assemble(m, d, &w);
+    int *jo = NULL, *go = NULL;
+    void *J = NULL, *G = NULL;
+    const int modal = (m->plan & VT_EFFECT_FLEX) != 0;
+    if (m->flex_locked) vt__flex_lock(m, (vt_data *)d);
+    if (modal && modal_buffers(m, sizeof(double), &jo, &go, &J, &G, err) != VT_OK) return err ? err->code : VT_E_NOMEM;
+    if (!ref_ws_alloc(&w, m->n, m->nv)) { ref_ws_free(&w); free(jo); free(go); free(J); free(G); return vt__fail(err, VT_E_NOMEM, "out of memory"); }
+    if (modal) ref_assemble_modal(m, d, &w, J, G, jo, go);
+    else ref_assemble(m, d, &w);
+    free(jo); free(go); free(J); free(G);
     memcpy(H, w.H, (size_t)m->nv * m->nv * sizeof(double));
     ref_ws_free(&w);
     return VT_OK;
@@ -176,10 +190,17 @@ vt_status vt_reference_mass_matrix(const vt_model *m, const vt_data *d, double *
  * velocities, for projection onto the constraint manifold (integrate.c) */
 vt_status vt__constraint_jacobian(const vt_model *m, const vt_data *d, double *J, vt_error *err) {
     ref_ws w;
+    int *jo = NULL, *go = NULL;
+    void *Jb = NULL, *G = NULL;
+    const int modal = (m->plan & VT_EFFECT_FLEX) != 0;
+    if (m->flex_locked) vt__flex_lock(m, (vt_data *)d);
+    if (modal && modal_buffers(m, sizeof(double), &jo, &go, &Jb, &G, err) != VT_OK) return err ? err->code : VT_E_NOMEM;
     double *cd = calloc((size_t)m->nrows + 1, sizeof(double));
-    if (!cd || !ref_ws_alloc(&w, m->n, m->nv)) { free(cd); ref_ws_free(&w); return vt__fail(err, VT_E_NOMEM, "out of memory"); }
-    ref_assemble(m, d, &w);
+    if (!cd || !ref_ws_alloc(&w, m->n, m->nv)) { free(cd); ref_ws_free(&w); free(jo); free(go); free(Jb); free(G); return vt__fail(err, VT_E_NOMEM, "out of memory"); }
+    if (modal) { ref_assemble_modal(m, d, &w, Jb, G, jo, go); w.Jm = Jb; w.jo = jo; }
+    else ref_assemble(m, d, &w);
     ref_loop_jacobian(m, &w, J, cd);
+    free(jo); free(go); free(Jb); free(G);
     ref_ws_free(&w);
     free(cd);
     return VT_OK;

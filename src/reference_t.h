@@ -7,6 +7,8 @@
 
 typedef struct {
     R_ *El, *rl, *Ew, *vel, *bias, *S, *Ic, *F, *H, *rhs, *acc, *rw, *a0;
+    const R_ *Jm;  /* modal models: the body Jacobians (rows jo[k] .. jo[k] + 5 rigid), else NULL */
+    const int *jo;
 } F_(ref_ws);
 
 static void F_(ref_ws_free)(F_(ref_ws) *w) {
@@ -16,6 +18,8 @@ static void F_(ref_ws_free)(F_(ref_ws) *w) {
 
 static int F_(ref_ws_alloc)(F_(ref_ws) *w, int n, int nv) {
     size_t N = (size_t)n, V = (size_t)nv + 1;
+    w->Jm = NULL;
+    w->jo = NULL;
     w->El = calloc(9 * N, sizeof(R_)); w->rl = calloc(3 * N, sizeof(R_)); w->Ew = calloc(9 * N, sizeof(R_));
     w->vel = calloc(6 * N, sizeof(R_)); w->bias = calloc(6 * N, sizeof(R_)); w->S = calloc(6 * V, sizeof(R_));
     w->Ic = calloc(36 * N, sizeof(R_)); w->F = calloc(6 * N, sizeof(R_)); w->H = calloc(V * V, sizeof(R_));
@@ -304,7 +308,7 @@ static void F_(ref_assemble_modal)(const vt_model *m, const vt_data *d, F_(ref_w
             for (int a = 0; a < 6; a++) ck[a] = base[a] + x[a] + cd[a] + (mp ? g2[a] - y[a] : 0);
         } else
             for (int a = 0; a < 6; a++) ck[a] = base[a];
-        for (int a = 0; a < 6; a++) w->bias[6 * k + a] = ck[a];
+        for (int a = 0; a < 6; a++) { w->bias[6 * k + a] = ck[a]; w->a0[6 * k + a] = ck[a]; w->vel[6 * k + a] = Vk[a]; }
         /* M_k(eta) and f_k */
         R_ eta[VT_MAX_MODES], M[(6 + VT_MAX_MODES) * (6 + VT_MAX_MODES)], f[6 + VT_MAX_MODES], MV[6 + VT_MAX_MODES];
         for (int i = 0; i < nm; i++) eta[i] = Q[B->eta_q + i];
@@ -626,7 +630,10 @@ static void F_(ref_loop_jacobian)(const vt_model *m, F_(ref_ws) *w, R_ *J, R_ *c
             R_ T[36], X[36], T2[36];
             for (int c = 0; c < 36; c++) T[c] = (c % 7 == 0);
             for (int c = 0; c < 6 * nv; c++) Tb[c] = 0;
-            for (int k = k0; k >= 0; k = m->pb[k].parent) {
+            if (w->Jm) /* modal models: the rigid rows of the stored body Jacobian (nodes included) */
+                for (int q = 0; q < nv; q++)
+                    for (int a = 0; a < 6; a++) Tb[(size_t)6 * q + a] = w->Jm[(size_t)(w->jo[k0] + a) * nv + q];
+            for (int k = k0; k >= 0 && !w->Jm; k = m->pb[k].parent) {
                 const vt_pbody *P = &m->pb[k];
                 const R_ *S = w->S + 6 * P->dof;
                 for (int j = 0; j < P->nv; j++)

@@ -59,7 +59,7 @@ void vt_model_free(vt_model *m) {
         for (int l = 0; l < m->nloops; l++) free(m->loop_name[l]);
     free(m->loops); free(m->loop_name); free(m->act_begin); free(m->act_n); free(m->act_loop);
     free(m->act_off); free(m->act_par); free(m->path_bodies);
-    free(m->mb); free(m->modal_data);
+    free(m->mb); free(m->modal_data); free(m->lmoff);
     free(m->name);
     free(m);
 }
@@ -360,16 +360,6 @@ vt_model *vt_compile(const vt_builder *b, vt_error *err) {
     vt__schedule_build(m);
     if (!m->tasks) goto nomem;
     if (vt__loops_compile(m, b, err) != VT_OK) goto fail;
-    if (m->plan & VT_EFFECT_LOOPS) /* steps 3-7 run on rigid paths only in this version */
-        for (int t = 0; t < m->npath; t++)
-            if (m->pb[m->path_bodies[t]].kind == VT_K_MODAL) {
-                int i = m->scene_of_pass[m->path_bodies[t]];
-                vt__fail(err, VT_E_UNSUPPORTED,
-                         "bodies[%d] ('%s'): a loop's path to the world runs through this modal body or node joint; "
-                         "loops through modal bodies are not implemented in this version (switch flex or loops off)",
-                         i, m->body_name[i]);
-                goto fail;
-            }
     free(parent); free(nch); free(cbeg); free(clist); free(stack);
     return m;
 nomem:

@@ -49,7 +49,14 @@ typedef struct {
 
 /* a random tree (testutil) with modes on about half of the bodies (1 to 6 each) and a node on half
  * of the joints whose parent is modal; Pt shrunk until every M_i(eta) is positive definite */
+static vt_model *random_modal_loops(rng *r, const rand_opts *o, int damped, coverage *cov, int nloops);
 static vt_model *random_modal(rng *r, const rand_opts *o, int damped, coverage *cov) {
+    return random_modal_loops(r, o, damped, cov, 0);
+}
+
+/* the same with nloops cut joints of random types between random bodies (or the world), at random
+ * frames (phi need not vanish: the accelerations are defined all the same) */
+static vt_model *random_modal_loops(rng *r, const rand_opts *o, int damped, coverage *cov, int nloops) {
     vt_builder *b = random_tree(r, o);
     vt_model *m0 = compile_ok(b);
     const int n = vt_model_nbodies(m0);
@@ -77,6 +84,23 @@ static vt_model *random_modal(rng *r, const rand_opts *o, int damped, coverage *
         }
         if (cov && nm[i]) cov->types_modal[type[i]]++;
     }
+    static const char *const types[4] = {"ball", "hinge", "weld", "distance"};
+    for (int l = 0; l < nloops; l++) {
+        int a = rng_int(r, n), bb = rng_int(r, n + 1) - 1;
+        if (bb == a) bb = -1;
+        char na[16], nbn[16], ln[16];
+        snprintf(na, sizeof na, "b%d", a);
+        snprintf(nbn, sizeof nbn, "b%d", bb);
+        snprintf(ln, sizeof ln, "loop%d", l);
+        double xa[3], ra[3], xb[3], rb[3];
+        for (int c = 0; c < 3; c++) {
+            xa[c] = rng_range(r, -0.3, 0.3); ra[c] = rng_range(r, -3, 3);
+            xb[c] = rng_range(r, -0.3, 0.3); rb[c] = rng_range(r, -3, 3);
+        }
+        vt_error err;
+        if (vt_builder_add_loop(b, ln, types[rng_int(r, 4)], na, xa, ra, bb < 0 ? "world" : nbn, xb, rb, 0.5, &err) < 0)
+            fail_msg("%s", err.msg);
+    }
     vt_model *m = NULL;
     for (int tries = 0; tries < 30; tries++) {
         m = compile_ok(b);
@@ -84,7 +108,7 @@ static vt_model *random_modal(rng *r, const rand_opts *o, int damped, coverage *
         vt_error err;
         vt_status st = vt_forward(m, d, &err);
         vt_data_free(d);
-        if (st == VT_OK) break;
+        if (st == VT_OK || (nloops && !strstr(err.msg, "modal mass matrix"))) break;
         assert_non_null(strstr(err.msg, "modal mass matrix")); /* the only failure expected here */
         vt_model_free(m);
         m = NULL;
@@ -140,6 +164,49 @@ static void test_random_modal_trees(void **s) {
         if (!cov.types_modal[t]) fail_msg("no modal body on a %s joint", vt_joint_type_name((vt_joint_type)t));
         if (!cov.types_parent[t]) fail_msg("no node on a modal parent of joint type %s", vt_joint_type_name((vt_joint_type)t));
     }
+}
+
+/* loops through modal bodies and nodes: the O(n) passes with steps 3-7 in (6 + m) rows against the
+ * long-double reference's full constrained system */
+static void test_random_modal_loops(void **s) {
+    (void)s;
+    rng r = {9090};
+    int compared = 0, illcond = 0, refused = 0;
+    double worst = 0;
+    for (int t = 0; t < 60; t++) {
+        rand_opts o = {.n = 2 + rng_int(&r, 25), .free_base = t % 4 == 0, .all_types = 1, .effects = VT_EFFECT_ALL,
+                       .mass_decades = 1};
+        vt_model *m = random_modal_loops(&r, &o, t % 2, NULL, 1 + rng_int(&r, 3));
+        vt_data *d = vt_data_create(m);
+        vt_error err, err2;
+        const int nv = vt_model_nv(m), rows = vt_model_loop_rows(m);
+        double *ref = malloc(sizeof(double) * (size_t)(nv + 1)), *lam = malloc(sizeof(double) * (size_t)(rows + 1));
+        int rank = 0;
+        vt_status st = vt_forward(m, d, &err);
+        vt_status sr = vt_reference_forward_loops(m, d, 1, ref, NULL, lam, &rank, &err2);
+        if (st != VT_OK || sr != VT_OK) { /* both must see an ill-posed system */
+            if ((st == VT_OK) != (sr == VT_OK) && vt_data_loop_condition(d) < 1e8)
+                fail_msg("tree %d: O(n) says '%s', the reference '%s'", t, st == VT_OK ? "ok" : err.msg, sr == VT_OK ? "ok" : err2.msg);
+            refused++;
+        } else {
+            double e = rel_err(vt_data_qdd(d), ref, nv), cond = vt_data_loop_condition(d);
+            if (cond <= 1e6) {
+                compared++;
+                if (e > worst) worst = e;
+                if (e > 1e-9) fail_msg("tree %d (n = %d): qdd error %.3g, cond(K) %.3g", t, vt_model_nbodies(m), e, cond);
+                assert_int_equal(vt_data_loop_rank(d), rank);
+            } else {
+                illcond++;
+                if (e > 1e-13 * cond) fail_msg("tree %d: ill-conditioned (%.3g) and error %.3g", t, cond, e);
+            }
+        }
+        free(ref); free(lam);
+        vt_data_free(d);
+        vt_model_free(m);
+    }
+    print_message("modal trees with loops: %d compared (worst qdd %.2e), %d with cond(K) > 1e6, %d refused by both\n",
+                  compared, worst, illcond, refused);
+    assert_true(compared >= 30);
 }
 
 /* E and the damping power at the state moved by s along the motion: q (+) s v, v + s v_dot */
@@ -623,30 +690,84 @@ static void test_roundtrip_and_errors(void **s) {
     double Pt[3] = {0, 0, 1}, Pr[3] = {0}, Mee[1] = {-1}, Kee[1] = {1};
     assert_int_equal(vt_builder_set_flex(b3, 0, 1, Pt, Pr, Mee, Kee, NULL, NULL, NULL, &err), VT_E_INPUT);
     assert_non_null(strstr(err.msg, "body 'a'.flex.Mee: modal mass not positive definite"));
-    /* a loop through a modal body: refused in this version, naming the body */
-    assert_int_equal(vt_builder_set_flex(b3, 0, 1, Pt, Pr, NULL, Kee, NULL, NULL, NULL, &err), VT_OK);
-    assert_int_equal(vt_builder_set_node(b3, 1, 1, Phi, Psi, &err), VT_OK);
     double z[3] = {0, 0, 0};
-    assert_true(vt_builder_add_loop(b3, "l", "ball", "b", z, z, "world", z, z, 0, &err) >= 0);
-    assert_null(vt_compile(b3, &err));
-    assert_int_equal(err.code, VT_E_UNSUPPORTED);
-    assert_non_null(strstr(err.msg, "modal"));
-    vt_builder_set_effect(b3, VT_EFFECT_FLEX, 0); /* flex off: the loop is fine */
-    vt_model *m3 = vt_compile(b3, &err);
-    assert_non_null(m3);
-    vt_model_free(m3);
     vt_builder_free(b3);
+    /* a loop through a modal body and its node, flex on and off: a flexible arm and a hand on its
+     * tip node, the hand's tip held by a ball where it is */
+    vt_builder *b4 = vt_builder_create();
+    vt_body_desc_init(&d);
+    d.name = "arm"; d.joint = VT_JOINT_REVOLUTE; d.mass = 1; d.com[0] = 0.25;
+    d.inertia[0] = 0.01; d.inertia[1] = d.inertia[2] = 0.02; d.v[0] = 0.5;
+    assert_int_equal(vt_builder_add_body(b4, &d, &err), 0);
+    vt_body_desc_init(&d);
+    d.name = "hand"; d.parent = "arm"; d.joint = VT_JOINT_REVOLUTE; d.origin_xyz[0] = 0.5; d.mass = 0.5;
+    d.com[0] = 0.15; d.inertia[0] = 0.002; d.inertia[1] = d.inertia[2] = 0.004; d.q[0] = 0.8;
+    assert_int_equal(vt_builder_add_body(b4, &d, &err), 1);
+    double Pt4[3] = {0, 0.3, 0}, Pr4[3] = {0, 0, 0.05}, K4[1] = {100}, Phi4[3] = {0, 1, 0}, Psi4[3] = {0, 0, 2};
+    assert_int_equal(vt_builder_set_flex(b4, 0, 1, Pt4, Pr4, NULL, K4, NULL, NULL, NULL, &err), VT_OK);
+    assert_int_equal(vt_builder_set_node(b4, 1, 1, Phi4, Psi4, &err), VT_OK);
+    const double tip[3] = {0.3, 0, 0}, at[3] = {0.5 + 0.3 * cos(0.8), 0.3 * sin(0.8), 0};
+    assert_true(vt_builder_add_loop(b4, "l", "ball", "hand", tip, z, "world", at, z, 0, &err) >= 0);
+    for (int flex = 1; flex >= 0; flex--) {
+        vt_builder_set_effect(b4, VT_EFFECT_FLEX, flex);
+        vt_model *m3 = compile_ok(b4);
+        vt_data *d3 = vt_data_create(m3);
+        double q3[4];
+        if (vt_forward(m3, d3, &err) != VT_OK) fail_msg("flex %d: %s", flex, err.msg);
+        assert_int_equal(vt_reference_forward_loops(m3, d3, 1, q3, NULL, NULL, NULL, &err), VT_OK);
+        assert_true(rel_err(vt_data_qdd(d3), q3, vt_model_nv(m3)) <= 1e-12);
+        assert_int_equal(vt_data_loop_rank(d3), 2); /* the out-of-plane row is redundant */
+        vt_data_free(d3);
+        vt_model_free(m3);
+    }
+    vt_builder_free(b4);
+}
+
+/* the example scene of scene.md (a crank, a flexible beam, a tip on the beam's node, a ball loop to
+ * the world): what a user reading the spec runs first */
+static void test_spec_example(void **s) {
+    (void)s;
+    char path[512];
+    snprintf(path, sizeof path, "%s/spec/scene.md", VTDYN_SHARED_DIR);
+    char *md = slurp(path);
+    assert_non_null(md);
+    char *a = strstr(md, "```json\n"), *e = a ? strstr(a + 8, "```") : NULL;
+    assert_non_null(a);
+    assert_non_null(e);
+    a += 8;
+    *e = 0;
+    vt_builder *b;
+    vt_error err;
+    if (vt_scene_parse(a, strlen(a), "scene.md example", &b, &err) != VT_OK) fail_msg("%s", err.msg);
+    free(md);
+    vt_model *m = compile_ok(b);
+    vt_builder_free(b);
+    vt_data *d = vt_data_create(m);
+    if (vt_forward(m, d, &err) != VT_OK) fail_msg("%s", err.msg);
+    const int nv = vt_model_nv(m);
+    double ref[16];
+    int rank = 0;
+    assert_int_equal(vt_reference_forward_loops(m, d, 1, ref, NULL, NULL, &rank, &err), VT_OK);
+    double e1 = rel_err(vt_data_qdd(d), ref, nv);
+    print_message("scene.md example: qdd error %.2e against the long-double reference, rank %d of %d\n", e1,
+                  vt_data_loop_rank(d), vt_model_loop_rows(m));
+    assert_true(e1 <= 1e-12);
+    assert_int_equal(rank, vt_data_loop_rank(d));
+    vt_data_free(d);
+    vt_model_free(m);
 }
 
 int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_random_modal_trees),
+        cmocka_unit_test(test_random_modal_loops),
         cmocka_unit_test(test_energy_rate),
         cmocka_unit_test(test_free_floating_momentum),
         cmocka_unit_test(test_welded_modal_body),
         cmocka_unit_test(test_stiff_limit),
         cmocka_unit_test(test_flex_off),
         cmocka_unit_test(test_roundtrip_and_errors),
+        cmocka_unit_test(test_spec_example),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -98,9 +98,10 @@ static void test_bitwise_with_loops(void **s) {
 /* with modal bodies (generate --flex): the dense modal kernels inside the same tasks */
 static void test_bitwise_with_modal_bodies(void **s) {
     (void)s;
-    const char *kinds[] = {"chain", "binary", "random", "comb"};
-    for (int k = 0; k < 4; k++) {
-        vt_generate_options o = {.kind = kinds[k], .n = 200, .joint = "mixed", .flex = 1 + k, .seed = 6};
+    const char *kinds[] = {"chain", "binary", "random", "comb", "binary", "random"};
+    for (int k = 0; k < 6; k++) { /* the last two with loops through the modal bodies */
+        vt_generate_options o = {.kind = kinds[k], .n = 200, .joint = "mixed", .flex = 1 + k % 4, .seed = 6,
+                                 .loops = k >= 4 ? 3 : 0};
         vt_error err;
         char *t = vt_generate(&o, &err);
         assert_non_null(t);
@@ -111,6 +112,19 @@ static void test_bitwise_with_modal_bodies(void **s) {
         vt_model *m = compile_ok(b);
         if (k == 1 || k == 2) assert_true(vt_model_tasks(m) > 1);
         same_bits(m);
+        if (k >= 4) { /* and the multipliers */
+            vt_data *d = vt_data_create(m);
+            int r = vt_model_loop_rows(m);
+            double *l1 = malloc(sizeof(double) * (size_t)r);
+            vt_data_set_threads(d, 1);
+            if (vt_forward(m, d, &err) != VT_OK) fail_msg("%s", err.msg);
+            memcpy(l1, vt_data_loop_lambda(d), sizeof(double) * (size_t)r);
+            vt_data_set_threads(d, 3);
+            assert_int_equal(vt_forward(m, d, &err), VT_OK);
+            assert_memory_equal(l1, vt_data_loop_lambda(d), sizeof(double) * (size_t)r);
+            free(l1);
+            vt_data_free(d);
+        }
         vt_model_free(m);
         vt_builder_free(b);
     }
