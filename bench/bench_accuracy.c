@@ -9,6 +9,8 @@
  *   stiffarm    two flexible links, first modes at 1e4 x the rigid frequency, 5% modal damping, 0.2 s
  *   spinner     a free body spinning about its intermediate axis (it flips), 20 s, no gravity
  *   tree1000    a 1000-body random tree (generate random), 0.2 s
+ * Integrators: euler (semi-implicit, in velocities), symplectic-euler (in momenta; rigid trees without
+ * loops), rk4, dopri5, bdf.
  * Part 2 (the dynamics itself): chains of 10 to 10^4 bodies, the O(n) passes and the dense method in
  * double and long double: error against the long-double dense method and time per call.
  *
@@ -146,7 +148,8 @@ static result run(const problem *P, vt_integrator method, double param, double *
 }
 
 static const char *method_name(vt_integrator m) {
-    return m == VT_INT_EULER ? "euler" : m == VT_INT_RK4 ? "rk4" : m == VT_INT_DOPRI5 ? "dopri5" : "bdf";
+    return m == VT_INT_EULER ? "euler" : m == VT_INT_SYMPLECTIC ? "symplectic-euler" : m == VT_INT_RK4 ? "rk4"
+         : m == VT_INT_DOPRI5 ? "dopri5" : "bdf";
 }
 
 static void part1(int quick) {
@@ -163,9 +166,11 @@ static void part1(int quick) {
         double *ref = malloc(sizeof(double) * (size_t)ny), *y = malloc(sizeof(double) * (size_t)ny);
         result rr = run(&P[p], P[p].ref_method, P[p].ref_param, ref);
         if (!rr.ok) { fprintf(stderr, "%s: the reference run failed\n", P[p].name); exit(1); }
-        const vt_integrator methods[4] = {VT_INT_EULER, VT_INT_RK4, VT_INT_DOPRI5, VT_INT_BDF};
-        for (int k = 0; k < 4; k++) {
-            const int adaptive = k >= 2, steps = quick ? 3 : (adaptive ? (k == 3 && p == 4 ? 4 : 8) : 6);
+        const vt_integrator methods[5] = {VT_INT_EULER, VT_INT_RK4, VT_INT_DOPRI5, VT_INT_BDF, VT_INT_SYMPLECTIC};
+        for (int k = 0; k < 5; k++) {
+            /* symplectic Euler: rigid trees without loops only */
+            if (k == 4 && (vt_model_nloops(P[p].m) || (vt_model_effects(P[p].m) & VT_EFFECT_FLEX))) continue;
+            const int adaptive = k == 2 || k == 3, steps = quick ? 3 : (adaptive ? (k == 3 && p == 4 ? 4 : 8) : 6);
             for (int s = 0; s < steps; s++) {
                 double param = adaptive ? pow(10, -3 - s) : P[p].h0 / pow(2, s);
                 /* explicit fixed steps on the stiff arm: only those under the stability limit */

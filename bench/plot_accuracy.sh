@@ -14,7 +14,7 @@ trap 'rm -rf "$tmp"' EXIT
 if [ -z "$csv" ]; then csv="$tmp/accuracy.csv"; "$root/build/bench/bench_accuracy" > "$csv"; fi
 mkdir -p "$out"
 for p in pendulum10 fourbar stiffarm spinner tree1000; do
-  for m in euler rk4 dopri5 bdf; do
+  for m in euler symplectic-euler rk4 dopri5 bdf; do
     # columns: param error evaluations wall (failed runs left out)
     awk -F, -v p="$p" -v m="$m" '$1 == "run" && $2 == p && $3 == m && $5 != "failed" && $5 > 0 {print $4, $5, $8, $9}' "$csv" > "$tmp/$p-$m.dat"
   done
@@ -29,9 +29,9 @@ set grid
 set key bottom left
 set ylabel "max |error| over q, v"
 set xlabel "wall time (s, this machine, 1 thread)"
-plot for [m in "euler rk4 dopri5 bdf"] "$tmp/$p-".m.".dat" using 4:2 with linespoints title m
+plot for [m in "euler symplectic-euler rk4 dopri5 bdf"] "$tmp/$p-".m.".dat" using 4:2 with linespoints title m
 set xlabel "right-hand-side evaluations"
-plot for [m in "euler rk4 dopri5 bdf"] "$tmp/$p-".m.".dat" using 3:2 with linespoints title m
+plot for [m in "euler symplectic-euler rk4 dopri5 bdf"] "$tmp/$p-".m.".dat" using 3:2 with linespoints title m
 unset multiplot
 GP
 done

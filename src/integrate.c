@@ -28,6 +28,7 @@ struct vt_sim {
     int failed;
     long steps_base;  /* steps taken before the last restart of the adaptive integrator */
     double *y_int, t_int; /* DOPRI: its last accepted (internal) state and time */
+    double *hs, *pp, *pm, *vs, *qs; /* symplectic Euler: subtree momenta, momenta, v*, a shifted q */
     SUNContext ctx;
     N_Vector nv;
     void *mem;
@@ -38,6 +39,7 @@ struct vt_sim {
 int vt_integrator_from_name(const char *n) {
     if (!n) return -1;
     if (!strcmp(n, "euler")) return VT_INT_EULER;
+    if (!strcmp(n, "symplectic-euler")) return VT_INT_SYMPLECTIC;
     if (!strcmp(n, "rk4")) return VT_INT_RK4;
     if (!strcmp(n, "dopri5")) return VT_INT_DOPRI5;
     if (!strcmp(n, "implicit") || !strcmp(n, "bdf")) return VT_INT_BDF;
@@ -193,11 +195,16 @@ void vt_sim_free(vt_sim *s) {
     if (s->nv) N_VDestroy(s->nv);
     if (s->ctx) SUNContext_Free(&s->ctx);
     free(s->y); free(s->k1); free(s->k2); free(s->k3); free(s->k4); free(s->tmp); free(s->y_int);
+    free(s->hs); free(s->pp); free(s->pm); free(s->vs); free(s->qs);
     free(s);
 }
 
 vt_sim *vt_sim_create(const vt_model *m, vt_data *d, const vt_sim_options *o, vt_error *err) {
-    if (!(o->dt > 0) && (o->method == VT_INT_EULER || o->method == VT_INT_RK4)) {
+    if (o->method == VT_INT_SYMPLECTIC && ((m->plan & VT_EFFECT_LOOPS) || (m->plan & VT_EFFECT_FLEX))) {
+        vt__fail(err, VT_E_UNSUPPORTED, "simulate: symplectic-euler handles rigid trees without loops");
+        return NULL;
+    }
+    if (!(o->dt > 0) && (o->method == VT_INT_EULER || o->method == VT_INT_RK4 || o->method == VT_INT_SYMPLECTIC)) {
         vt__fail(err, VT_E_INPUT, "simulate: dt must be > 0");
         return NULL;
     }
@@ -211,6 +218,14 @@ vt_sim *vt_sim_create(const vt_model *m, vt_data *d, const vt_sim_options *o, vt
     s->y = calloc(n, sizeof(double)); s->k1 = calloc(n, sizeof(double)); s->k2 = calloc(n, sizeof(double));
     s->k3 = calloc(n, sizeof(double)); s->k4 = calloc(n, sizeof(double)); s->tmp = calloc(n, sizeof(double));
     s->y_int = calloc(n, sizeof(double));
+    if (o->method == VT_INT_SYMPLECTIC) {
+        s->hs = calloc(6 * (size_t)m->n + 1, sizeof(double));
+        s->pp = calloc((size_t)m->nv + 1, sizeof(double));
+        s->pm = calloc((size_t)m->nv + 1, sizeof(double));
+        s->vs = calloc((size_t)m->nv + 1, sizeof(double));
+        s->qs = calloc((size_t)m->nq + 1, sizeof(double));
+        if (!s->hs || !s->pp || !s->pm || !s->vs || !s->qs) { vt_sim_free(s); vt__fail(err, VT_E_NOMEM, "out of memory"); return NULL; }
+    }
     if (!s->y || !s->k1 || !s->k2 || !s->k3 || !s->k4 || !s->tmp || !s->y_int) { vt_sim_free(s); vt__fail(err, VT_E_NOMEM, "out of memory"); return NULL; }
     vt_data_set_baumgarte(d, o->stabilization == 1 ? o->alpha : 0, o->stabilization == 1 ? o->beta : 0);
     if (o->stabilization == 2 && m->nloops) { /* the initial state onto the manifold first */
@@ -258,6 +273,88 @@ vt_sim *vt_sim_create(const vt_model *m, vt_data *d, const vt_sim_options *o, vt
     return s;
 }
 
+/* p = M(q) v at the data's (q, v): body momenta M_i v_i summed up the tree, then T_ii^T (O(n)) */
+static void momentum(const vt_model *m, vt_data *d, double *hs, double *p) {
+    vt_kinematics(m, d);
+    memset(hs, 0, sizeof(double) * 6 * (size_t)m->n);
+    for (int k = m->n - 1; k >= 0; k--) {
+        const vt_pbody *P = &d->pb[k];
+        double h[6], S[36], t[6];
+        rb_momentum(P->mass, P->mc, P->Io, d->vel + 6 * k, h);
+        double *hk = hs + 6 * k;
+        for (int c = 0; c < 6; c++) hk[c] += h[c];
+        vt__body_S(m, d, k, S);
+        for (int j = 0; j < P->nv; j++) {
+            double x = 0;
+            for (int c = 0; c < 6; c++) x += S[6 * j + c] * hk[c];
+            p[P->voff + j] = x;
+        }
+        if (P->parent < 0) continue;
+        sv_xform_force_T(d->El + 9 * k, d->rl + 3 * k, hk, t);
+        for (int c = 0; c < 6; c++) hs[6 * P->parent + c] += t[c];
+    }
+}
+
+/* One step of semi-implicit Euler in the momenta (symplectic for a q-dependent mass matrix):
+ *   p_{n+1} = p_n + h p_dot(q_n, v*),  v* = M(q_n)^-1 p_{n+1},  q_{n+1} = q_n (+) h v*,
+ * with p_dot = M v_dot + M_dot v (the equations of motion, dampers and applied forces included).
+ * Since v_n = M(q_n)^-1 p_n: v* = v_n + h a2(v*), a2 = M^-1 (M v_dot + M_dot v*) = the forward
+ * dynamics at (q_n, v*) with M_dot v* added as a generalized force; three fixed-point sweeps. M_dot v
+ * by central differences of M(q (+) e v) v (O(n) momentum passes). Then v_{n+1} = M(q_{n+1})^-1 p_{n+1}
+ * as the difference of two forward dynamics. */
+static vt_status symplectic_step(vt_sim *s, double h, vt_error *err) {
+    const vt_model *m = s->m;
+    vt_data *d = s->d;
+    const int nq = m->nq, nv = m->nv;
+    double *q = s->y, *v = s->y + nq, *vs = s->vs;
+    memcpy(vs, v, sizeof(double) * (size_t)nv);
+    vt_status st = VT_OK;
+    for (int it = 0; it < 3 && st == VT_OK; it++) {
+        double vmax = 0;
+        for (int k = 0; k < nv; k++) vmax = fmax(vmax, fabs(vs[k]));
+        const double e = vmax > 0 ? 1e-5 / vmax : 0;
+        memset(s->tmp, 0, sizeof(double) * (size_t)nv);
+        if (e > 0) { /* M_dot v* = (M(q (+) e v*) - M(q (-) e v*)) v* / 2e */
+            for (int sg = -1; sg <= 1; sg += 2) {
+                memcpy(s->qs, q, sizeof(double) * (size_t)nq);
+                vt_integrate_q(m, s->qs, vs, sg * e);
+                memcpy(d->q, s->qs, sizeof(double) * (size_t)nq);
+                memcpy(d->v, vs, sizeof(double) * (size_t)nv);
+                momentum(m, d, s->hs, sg > 0 ? s->pp : s->pm);
+            }
+            for (int k = 0; k < nv; k++) s->tmp[k] = (s->pp[k] - s->pm[k]) / (2 * e);
+        }
+        memcpy(d->q, q, sizeof(double) * (size_t)nq);
+        memcpy(d->v, vs, sizeof(double) * (size_t)nv);
+        d->tau_extra = s->tmp;
+        st = vt_forward(m, d, err);
+        d->tau_extra = NULL;
+        s->evals++;
+        for (int k = 0; k < nv && st == VT_OK; k++) vs[k] = v[k] + h * d->qdd[k];
+    }
+    if (st != VT_OK) return st;
+    /* the work of the non-conservative forces over the step, at (q_n, v*) */
+    memcpy(d->v, vs, sizeof(double) * (size_t)nv);
+    if (!(m->plan & VT_EFFECT_VELOCITY) || m->napplied) vt_kinematics(m, d);
+    s->W += h * power(m, d);
+    /* p_{n+1} = M(q_n) v*, q_{n+1} = q_n (+) h v*, v_{n+1} = M(q_{n+1})^-1 p_{n+1} */
+    momentum(m, d, s->hs, s->pp);
+    vt_integrate_q(m, q, vs, h);
+    memcpy(d->q, q, sizeof(double) * (size_t)nq);
+    memcpy(d->v, vs, sizeof(double) * (size_t)nv);
+    momentum(m, d, s->hs, s->pm);
+    for (int k = 0; k < nv; k++) s->tmp[k] = s->pp[k] - s->pm[k]; /* p_{n+1} - M(q_{n+1}) v* */
+    if ((st = vt_forward(m, d, err)) != VT_OK) return st;
+    memcpy(s->k1, d->qdd, sizeof(double) * (size_t)nv);
+    d->tau_extra = s->tmp;
+    st = vt_forward(m, d, err);
+    d->tau_extra = NULL;
+    s->evals += 2;
+    if (st != VT_OK) return st;
+    for (int k = 0; k < nv; k++) v[k] = vs[k] + (d->qdd[k] - s->k1[k]);
+    return VT_OK;
+}
+
 static vt_status diverged(vt_sim *s, vt_error *err) {
     for (int k = 0; k < s->m->nq + s->m->nv; k++)
         if (!isfinite(s->y[k]))
@@ -270,12 +367,14 @@ vt_status vt_sim_advance(vt_sim *s, double t_out, vt_error *err) {
     const int ny = s->ny, nq = m->nq, nv = m->nv;
     vt_status st = VT_OK;
     char msg[900];
-    if (s->o.method == VT_INT_EULER || s->o.method == VT_INT_RK4) {
+    if (s->o.method == VT_INT_EULER || s->o.method == VT_INT_RK4 || s->o.method == VT_INT_SYMPLECTIC) {
         /* whole steps counted as integers (summing h drifts and leaves slivers), then a partial one */
         long target = (long)floor(t_out / s->o.dt + 1e-9);
         while (s->steps < target || s->t < t_out - 1e-9 * s->o.dt) {
             double h = s->steps < target ? s->o.dt : t_out - s->t;
-            if (s->o.method == VT_INT_EULER) { /* v_{n+1} = v_n + h a(q_n, v_n); q_{n+1} = q_n (+) h v_{n+1} */
+            if (s->o.method == VT_INT_SYMPLECTIC) {
+                if ((st = symplectic_step(s, h, err)) != VT_OK) break;
+            } else if (s->o.method == VT_INT_EULER) { /* v_{n+1} = v_n + h a(q_n, v_n); q_{n+1} = q_n (+) h v_{n+1} */
                 if ((st = rhs(s, s->y, s->k1, err)) != VT_OK) break;
                 for (int k = 0; k < nv; k++) s->y[nq + k] += h * s->k1[nq + k];
                 vt_integrate_q(m, s->y, s->y + nq, h);

@@ -233,6 +233,7 @@ struct vt_data {
     double *acc_out;     /* 6 + modes: vt_data_body_acc of a modal body */
     double *q, *v, *tau, *qdd;
     double *tau_eff;     /* tau + springs (layout order) */
+    const double *tau_extra; /* an extra generalized force, whatever the effects (integrators' M^-1 y) */
     /* pass order workspace */
     double *El, *rl;     /* R_{i,i-1} as (E, r): body i's frame in its parent's */
     double *Ew, *rw;     /* world pose */

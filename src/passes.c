@@ -43,6 +43,8 @@ void vt__joint_forces(const vt_model *m, vt_data *d) {
             const vt_spring *sp = &m->springs[s];
             d->tau_eff[sp->v] += -sp->k * (d->q[sp->q] - sp->qref) - sp->d * d->v[sp->v];
         }
+    if (d->tau_extra)
+        for (int k = 0; k < m->nv; k++) d->tau_eff[k] += d->tau_extra[k];
 }
 
 /* local pose of body k's frame in its parent's: R_{i,i-1} as (E, r). Writes T_ii (MULTI) and

@@ -104,6 +104,11 @@ static void test_orders(void **s) {
     double p1 = log2(max_diff(y1, ref, ny) / max_diff(y2, ref, ny));
     print_message("semi-implicit Euler order %.3f\n", p1);
     assert_true(p1 >= 0.9 && p1 <= 1.1);
+    run(m, VT_INT_SYMPLECTIC, 2e-4, 0, T, y1, NULL);
+    run(m, VT_INT_SYMPLECTIC, 1e-4, 0, T, y2, NULL);
+    double ps = log2(max_diff(y1, ref, ny) / max_diff(y2, ref, ny));
+    print_message("symplectic (momentum) Euler order %.3f\n", ps);
+    assert_true(ps >= 0.9 && ps <= 1.1);
     free(ref); free(y1); free(y2);
     vt_model_free(m);
 }
@@ -176,6 +181,43 @@ static void test_energy(void **s) {
 }
 
 /* a four-bar under gravity, 10 s: Baumgarte keeps phi bounded, no stabilization lets it grow */
+/* Semi-implicit Euler on the conservative 20-body chain, 10^5 steps: in the velocities (euler) the
+ * drift grows secularly, because with a q-dependent mass matrix that scheme is not symplectic; in the
+ * momenta p = M(q) v (symplectic-euler) it stays bounded: the max over the last tenth is within 2x the
+ * max over the first tenth (measured 1.7e-6 and 1.6e-6; euler: 5.5e-6 and 5.7e-5) */
+static void test_symplectic_euler_bounded(void **s) {
+    (void)s;
+    vt_model *m = chain(20, "revolute", 0);
+    double fl[2][2];
+    for (int k = 0; k < 2; k++) {
+        vt_data *d = vt_data_create(m);
+        vt_data_set_threads(d, 1);
+        vt_data_q(d)[0] += M_PI / 2;
+        double e0 = energy_of(m, d), scale = fmax(1, fabs(e0));
+        vt_sim_options o = {.method = k ? VT_INT_SYMPLECTIC : VT_INT_EULER, .dt = 1e-4};
+        vt_error err;
+        vt_sim *sim = vt_sim_create(m, d, &o, &err);
+        assert_non_null(sim);
+        double first = 0, last = 0;
+        for (int i = 1; i <= 100; i++) {
+            assert_int_equal(vt_sim_advance(sim, 0.1 * i, &err), VT_OK);
+            double dr = fabs(energy_of(m, d) - e0 - vt_sim_work(sim)) / scale;
+            if (i <= 10) first = fmax(first, dr);
+            if (i > 90) last = fmax(last, dr);
+        }
+        assert_int_equal(vt_sim_steps(sim), 100000);
+        fl[k][0] = first;
+        fl[k][1] = last;
+        vt_sim_free(sim);
+        vt_data_free(d);
+    }
+    print_message("20-body chain, 1e5 steps of 1e-4: drift first / last tenth: euler %.2e / %.2e, symplectic-euler %.2e / %.2e\n",
+                  fl[0][0], fl[0][1], fl[1][0], fl[1][1]);
+    assert_true(fl[1][1] <= 2 * fl[1][0]);
+    assert_true(fl[0][1] > 2 * fl[0][0]); /* the velocity form does drift: the test can tell them apart */
+    vt_model_free(m);
+}
+
 static void test_loop_stabilization(void **s) {
     (void)s;
     double err_none = 0, err_baum = 0, err_proj = 0;
@@ -279,6 +321,7 @@ int main(void) {
         cmocka_unit_test(test_orders),
         cmocka_unit_test(test_dopri_meets_tolerance),
         cmocka_unit_test(test_stiff_modal_arm),
+        cmocka_unit_test(test_symplectic_euler_bounded),
         cmocka_unit_test(test_energy),
         cmocka_unit_test(test_loop_stabilization),
         cmocka_unit_test(test_intermediate_axis),

@@ -236,9 +236,13 @@ VT_API void vt_data_add_joint_force(vt_data *d, int k, double tau);
 VT_API void vt_data_set_baumgarte(vt_data *d, double alpha, double beta);
 
 /* ---- simulation (integrate.c) --------------------------------------------------------------- */
-typedef enum { VT_INT_EULER = 0, VT_INT_RK4, VT_INT_DOPRI5, VT_INT_BDF } vt_integrator;
-/* "euler" (semi-implicit), "rk4" (fixed step), "dopri5" (adaptive Dormand-Prince 5(4), ARKODE),
- * "implicit" or "bdf" (variable-order BDF with a dense Newton solver, CVODE); -1 if unknown */
+typedef enum { VT_INT_EULER = 0, VT_INT_RK4, VT_INT_DOPRI5, VT_INT_BDF, VT_INT_SYMPLECTIC } vt_integrator;
+/* "euler" (semi-implicit, in velocities: v_{n+1} = v_n + h a(q_n, v_n), q_{n+1} = q_n (+) h v_{n+1}),
+ * "symplectic-euler" (semi-implicit Euler in the momenta p = M(q) v, which stays symplectic when the
+ * mass matrix depends on q: p_{n+1} = p_n + h p_dot(q_n, v*), v* = M(q_n)^-1 p_{n+1} by fixed-point
+ * iteration, q_{n+1} = q_n (+) h v*; rigid trees without loops; about 10 passes per step),
+ * "rk4" (fixed step), "dopri5" (adaptive Dormand-Prince 5(4), ARKODE), "implicit" or "bdf"
+ * (variable-order BDF with a dense Newton solver, CVODE); -1 if unknown */
 VT_API int vt_integrator_from_name(const char *name);
 typedef struct {
     vt_integrator method;

@@ -37,7 +37,7 @@ int cmd_simulate(int argc, char **argv) {
         else if (!strcmp(a, "--progress")) progress = 1;
         else if (!strcmp(a, "--quiet")) progress = 0;
         else if (!strcmp(a, "--help")) {
-            printf("usage: vtdyn simulate SCENE [-o FILE] [--t-end T] [--dt H] [--integrator euler|rk4|dopri5|implicit] "
+            printf("usage: vtdyn simulate SCENE [-o FILE] [--t-end T] [--dt H] [--integrator euler|symplectic-euler|rk4|dopri5|implicit] "
                    "[--rtol R] [--atol A] [--stabilization none|baumgarte|projection] [--progress|--quiet]\n");
             return 0;
         } else if (a[0] != '-' && !c.scene) c.scene = a;
@@ -54,7 +54,7 @@ int cmd_simulate(int argc, char **argv) {
     if (integ) {
         int k = vt_integrator_from_name(integ);
         if (k < 0) {
-            fprintf(stderr, "vtdyn simulate: --integrator: unknown '%s' (euler, rk4, dopri5, implicit)\n", integ);
+            fprintf(stderr, "vtdyn simulate: --integrator: unknown '%s' (euler, symplectic-euler, rk4, dopri5, implicit)\n", integ);
             vt_model_free(m);
             return EXIT_USAGE;
         }
