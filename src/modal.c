@@ -563,6 +563,12 @@ void vt__modal_through(const vt_model *m, const vt_data *d, int k, const double 
         out[6 + i] = s;
     }
 }
+#else
+/* built without modal bodies: no body runs these (modal models do not compile) */
+void vt__modal_wdot(const vt_model *m, const vt_data *d, int k, const double *wp, const double *wpm, int vel,
+                    double *w, double *wm) {}
+int vt__modal_loop_g(const vt_model *m, const vt_data *d, int k, const double *h, double *g) { return 0; }
+void vt__modal_through(const vt_model *m, const vt_data *d, int k, const double *h, double *out) {}
 #endif
 
 /* kinetic 1/2 V^T M(eta) V, gravity -g . (m r + R S), strain 1/2 eta^T Kee eta (effects that are on) */
