@@ -272,7 +272,9 @@ VT_API int vt_builder_sim_options(const vt_builder *b, vt_sim_options *o, double
 
 /* after vt_forward: relative accelerations v'_dot (nv, layout order) */
 VT_API const double *vt_data_qdd(const vt_data *d);
-/* after vt_forward: d/dt v_i of body `body` (scene index): 6 numbers (6 + modes for modal bodies) */
+/* after vt_forward: d/dt v_i of body `body` (scene index): 6 numbers, [v_dot; w_dot] in body axes;
+ * 6 + m for a modal body ([v_dot; w_dot; eta_ddot], assembled in the data: valid until the next call
+ * of this function on the same data) */
 VT_API const double *vt_data_body_acc(const vt_data *d, int body);
 /* Cut joints: count, constraint rows; after vt_forward: the multipliers (rows, loop by loop, in
  * model.md's row order), the rank found for K, phi at the state, and loop l's reaction: the wrench
