@@ -161,15 +161,6 @@ static void beam_invariants(int nm, double mass, double L, double w1, double zet
     free(B); free(scale); free(I1); free(Ix); free(I2);
 }
 
-static void put_matrix(vt_strbuf *b, const double *A, int rows, int cols) {
-    vt__sput(b, "[");
-    for (int r = 0; r < rows; r++) {
-        if (r) vt__sput(b, ", ");
-        vt__sputv(b, A + r * cols, cols);
-    }
-    vt__sput(b, "]");
-}
-
 static const vt_joint_type mixed_cycle[] = {VT_JOINT_REVOLUTE, VT_JOINT_REVOLUTE, VT_JOINT_SPHERICAL,
                                             VT_JOINT_PRISMATIC, VT_JOINT_UNIVERSAL, VT_JOINT_REVOLUTE,
                                             VT_JOINT_CYLINDRICAL, VT_JOINT_PLANAR};
@@ -268,9 +259,9 @@ char *vt_generate(const vt_generate_options *o, vt_error *err) {
         vt__sputv(&b, v, nv);
         if (nm && parent >= 0) { /* the parent's tip node */
             vt__sput(&b, ",\n      \"node\": {\"Phi\": ");
-            put_matrix(&b, Phi, 3, nm);
+            vt__sputm(&b, Phi, 3, nm);
             vt__sput(&b, ", \"Psi\": ");
-            put_matrix(&b, Psi, 3, nm);
+            vt__sputm(&b, Psi, 3, nm);
             vt__sput(&b, "}");
         }
         vt__sput(&b, "}");
@@ -284,15 +275,15 @@ char *vt_generate(const vt_generate_options *o, vt_error *err) {
                 etad[k] = deformed ? 1e-2 * cos(i + k + 1) : 0;
             }
             vt__sput(&b, ",\n     \"flex\": {\"Pt\": ");
-            put_matrix(&b, Pt, 3, nm);
+            vt__sputm(&b, Pt, 3, nm);
             vt__sput(&b, ", \"Pr\": ");
-            put_matrix(&b, Pr, 3, nm);
+            vt__sputm(&b, Pr, 3, nm);
             vt__sput(&b, ", \"Mee\": ");
-            put_matrix(&b, Mee, nm, nm);
+            vt__sputm(&b, Mee, nm, nm);
             vt__sput(&b, ", \"Kee\": ");
-            put_matrix(&b, Kee, nm, nm);
+            vt__sputm(&b, Kee, nm, nm);
             vt__sput(&b, ", \"Dee\": ");
-            put_matrix(&b, Dee, nm, nm);
+            vt__sputm(&b, Dee, nm, nm);
             vt__sput(&b, ", \"eta\": ");
             vt__sputv(&b, eta, nm);
             vt__sput(&b, ", \"etad\": ");

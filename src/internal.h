@@ -20,6 +20,7 @@ typedef struct {
 } vt_strbuf;
 VT_HIDDEN void vt__sput(vt_strbuf *b, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
 VT_HIDDEN void vt__sputv(vt_strbuf *b, const double *x, int n);
+VT_HIDDEN void vt__sputm(vt_strbuf *b, const double *A, int rows, int cols);
 
 /* ---- builder ---------------------------------------------------------------------------- */
 typedef struct {

@@ -41,6 +41,19 @@ static inline mws_t ws_of(const vt_model *m, const vt_data *d, const vt_mbody *B
     return w;
 }
 
+/* out = T_ii^T [h6; hm] (nt): the joint's columns of T on the rigid part, the identity on the modal
+ * one (hm NULL: zero) */
+static inline void apply_Tt(const mws_t *ws, int nvj, int nt, const double *h6, const double *hm, double *out) {
+    for (int a = 0; a < nt; a++) {
+        double s = 0;
+        if (a < nvj)
+            for (int c = 0; c < 6; c++) s += h6[c] * ws->S[6 * a + c];
+        else if (hm)
+            s = hm[a - nvj];
+        out[a] = s;
+    }
+}
+
 /* in-place Cholesky of a symmetric n x n (row-major, both triangles set): lower factor; 0 if not PD */
 __attribute__((unused)) static int chol_inplace(int n, double *A) {
     for (int j = 0; j < n; j++) {
@@ -56,18 +69,6 @@ __attribute__((unused)) static int chol_inplace(int n, double *A) {
         }
     }
     return 1;
-}
-__attribute__((unused)) static void chol_solve_inplace(int n, const double *L, double *x) {
-    for (int i = 0; i < n; i++) {
-        double s = x[i];
-        for (int t = 0; t < i; t++) s -= L[i * n + t] * x[t];
-        x[i] = s / L[i * n + i];
-    }
-    for (int i = n - 1; i >= 0; i--) {
-        double s = x[i];
-        for (int t = i + 1; t < n; t++) s -= L[t * n + i] * x[t];
-        x[i] = s / L[i * n + i];
-    }
 }
 
 __attribute__((unused)) static void sym6_to_dense(const sym6 *M, double *D, int ld) {
@@ -372,7 +373,7 @@ int vt__modal_back(const vt_model *m, vt_data *d, int k, int vel, int grav, int 
             for (int t = 0; t < 6; t++) x -= U[a * nb + t] * b[t];
         apr[a] = x;
     }
-    if (nt) chol_solve_inplace(nt, L, apr);
+    if (nt) chol_solve_lower(nt, L, apr);
     if (P->parent < 0) return 1;
     /* p_i - M*_i a_i and M*_i - U M'^-1 U^T, rigid rows and columns only */
     double pa[6], Ia[36], Y[6 * (6 + VT_MAX_MODES)];
@@ -447,17 +448,12 @@ void vt__modal_fwd(const vt_model *m, vt_data *d, int k, int vel, int loops) {
         z[a] = s;
     }
     if (loops && m->act_n[k]) { /* - N'_ii f^Gamma*_i, Eq. 25: z -= T^T f^Gamma* before the solve */
-        const double *f = d->fG + 6 * k, *fm = m->lmoff[k] >= 0 ? d->fG_m + m->lmoff[k] : NULL;
-        for (int a = 0; a < nt; a++) {
-            double s = 0;
-            if (a < nvj)
-                for (int c = 0; c < 6; c++) s += w.S[6 * a + c] * f[c];
-            else if (fm)
-                s = fm[a - nvj];
-            z[a] -= s;
-        }
+        const double *fm = m->lmoff[k] >= 0 ? d->fG_m + m->lmoff[k] : NULL;
+        double tf[6 + VT_MAX_MODES];
+        apply_Tt(&w, nvj, nt, d->fG + 6 * k, fm, tf);
+        for (int a = 0; a < nt; a++) z[a] -= tf[a];
     }
-    if (nt) chol_solve_inplace(nt, w.L, z);
+    if (nt) chol_solve_lower(nt, w.L, z);
     double *qdd = d->qdd + P->voff, *acc = d->acc + 6 * k;
     const double *b = vel ? d->bias + 6 * k : zero6;
     for (int c = 0; c < 6; c++) acc[c] = x[c] + b[c];
@@ -502,7 +498,7 @@ void vt__modal_wdot(const vt_model *m, const vt_data *d, int k, const double *wp
         for (int c = 0; c < 6; c++) s += ws.U[a * nb + c] * x[c];
         z[a] = s;
     }
-    if (nt) chol_solve_inplace(nt, ws.L, z);
+    if (nt) chol_solve_lower(nt, ws.L, z);
     for (int c = 0; c < 6; c++) w[c] = x[c] + (vel ? d->bias[6 * k + c] : 0);
     for (int a = 0; a < nt; a++) {
         double qa = ws.apr[a] - z[a];
@@ -519,14 +515,7 @@ int vt__modal_loop_g(const vt_model *m, const vt_data *d, int k, const double *h
     const vt_mbody *B = &m->mb[P->mi];
     mws_t ws = ws_of(m, d, B);
     const int nt = B->nt, nvj = P->nv;
-    for (int a = 0; a < nt; a++) {
-        double s = 0;
-        if (a < nvj)
-            for (int c = 0; c < 6; c++) s += h[c] * ws.S[6 * a + c];
-        else
-            s = h[6 + a - nvj];
-        g[a] = s;
-    }
+    apply_Tt(&ws, nvj, nt, h, h + 6, g);
     for (int i = 0; i < nt; i++) {
         double x = g[i];
         for (int t = 0; t < i; t++) x -= ws.L[i * nt + t] * g[t];
@@ -542,15 +531,8 @@ void vt__modal_through(const vt_model *m, const vt_data *d, int k, const double 
     mws_t ws = ws_of(m, d, B);
     const int nb = B->nb, nt = B->nt, nvj = P->nv;
     double y[6 + VT_MAX_MODES], g[6];
-    for (int a = 0; a < nt; a++) {
-        double s = 0;
-        if (a < nvj)
-            for (int c = 0; c < 6; c++) s += h[c] * ws.S[6 * a + c];
-        else
-            s = h[6 + a - nvj];
-        y[a] = s;
-    }
-    if (nt) chol_solve_inplace(nt, ws.L, y);
+    apply_Tt(&ws, nvj, nt, h, h + 6, y);
+    if (nt) chol_solve_lower(nt, ws.L, y);
     for (int c = 0; c < 6; c++) { /* the modal rows of R are zero: only g's rigid part goes on */
         double x = h[c];
         for (int a = 0; a < nt; a++) x -= y[a] * ws.U[a * nb + c];

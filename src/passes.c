@@ -176,19 +176,7 @@ static inline int chol(int K, const double *A, double *L) {
     }
     return 1;
 }
-/* x <- (L L^T)^-1 x */
-static inline void chol_solve(int K, const double *L, double *x) {
-    for (int i = 0; i < K; i++) {
-        double s = x[i];
-        for (int t = 0; t < i; t++) s -= L[i * K + t] * x[t];
-        x[i] = s / L[i * K + i];
-    }
-    for (int i = K - 1; i >= 0; i--) {
-        double s = x[i];
-        for (int t = i + 1; t < K; t++) s -= L[t * K + i] * x[t];
-        x[i] = s / L[i * K + i];
-    }
-}
+#define chol_solve chol_solve_lower
 
 static vt_status singular(const vt_model *m, const vt_data *d, int k, vt_error *err) {
     int i = m->scene_of_pass[k];

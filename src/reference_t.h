@@ -72,6 +72,21 @@ static void F_(ref_mtv6)(const R_ M[36], const R_ x[6], R_ y[6]) {
     }
 }
 
+/* the applied loads on body k (force at the undeformed centre of mass, torque; world axes) as a body
+ * wrench [F; c x F + T] at the origin, added times sign into f */
+static void F_(ref_applied)(const vt_model *m, int k, const R_ Ew[9], R_ sign, R_ f[6]) {
+    for (int a = 0; a < m->napplied; a++)
+        if (m->applied[a].body == k) {
+            R_ F[3] = {m->applied[a].force[0], m->applied[a].force[1], m->applied[a].force[2]};
+            R_ T[3] = {m->applied[a].torque[0], m->applied[a].torque[1], m->applied[a].torque[2]};
+            R_ cm[3] = {m->com[3 * k], m->com[3 * k + 1], m->com[3 * k + 2]}, Fb[3], Tb[3], t[3];
+            F_(m3t_mulv)(Ew, F, Fb);
+            F_(m3t_mulv)(Ew, T, Tb);
+            F_(v3_cross)(cm, Fb, t);
+            for (int c = 0; c < 3; c++) { f[c] += sign * Fb[c]; f[3 + c] += sign * (t[c] + Tb[c]); }
+        }
+}
+
 static void F_(ref_assemble)(const vt_model *m, const vt_data *d, F_(ref_ws) *w) {
     const int n = m->n, nv = m->nv;
     const int vel = (m->plan & VT_EFFECT_VELOCITY) != 0, grav = (m->plan & VT_EFFECT_GRAVITY) != 0;
@@ -130,16 +145,7 @@ static void F_(ref_assemble)(const vt_model *m, const vt_data *d, F_(ref_ws) *w)
             F_(v3_cross)(mc, gb, t);
             for (int c = 0; c < 3; c++) { f[c] -= mass * gb[c]; f[3 + c] -= t[c]; }
         }
-        for (int a = 0; a < m->napplied; a++)
-            if (m->applied[a].body == k) {
-                R_ F[3] = {m->applied[a].force[0], m->applied[a].force[1], m->applied[a].force[2]};
-                R_ T[3] = {m->applied[a].torque[0], m->applied[a].torque[1], m->applied[a].torque[2]};
-                R_ cm[3] = {m->com[3 * k], m->com[3 * k + 1], m->com[3 * k + 2]}, Fb[3], Tb[3];
-                F_(m3t_mulv)(w->Ew + 9 * k, F, Fb);
-                F_(m3t_mulv)(w->Ew + 9 * k, T, Tb);
-                F_(v3_cross)(cm, Fb, t);
-                for (int c = 0; c < 3; c++) { f[c] -= Fb[c]; f[3 + c] -= t[c] + Tb[c]; }
-            }
+        F_(ref_applied)(m, k, w->Ew + 9 * k, -1, f);
         for (int c = 0; c < 6; c++) w->F[6 * k + c] = f[c];
         for (int c = 0; c < 36; c++) w->Ic[36 * k + c] = M[c];
     }
@@ -332,16 +338,7 @@ static void F_(ref_assemble_modal)(const vt_model *m, const vt_data *d, F_(ref_w
             for (int i = 0; i < nm; i++) ed[i] = (R_)d->v[B->eta_v + i];
             F_(modal_strain)(nm, B->Kee, B->Dee, eta, ed, f + 6);
         }
-        for (int a2 = 0; a2 < m->napplied; a2++)
-            if (m->applied[a2].body == k) {
-                R_ F[3] = {m->applied[a2].force[0], m->applied[a2].force[1], m->applied[a2].force[2]};
-                R_ T[3] = {m->applied[a2].torque[0], m->applied[a2].torque[1], m->applied[a2].torque[2]};
-                R_ cm[3] = {m->com[3 * k], m->com[3 * k + 1], m->com[3 * k + 2]}, Fb[3], Tb[3];
-                F_(m3t_mulv)(w->Ew + 9 * k, F, Fb);
-                F_(m3t_mulv)(w->Ew + 9 * k, T, Tb);
-                F_(v3_cross)(cm, Fb, t);
-                for (int i = 0; i < 3; i++) { f[i] += Fb[i]; f[3 + i] += t[i] + Tb[i]; }
-            }
+        F_(ref_applied)(m, k, w->Ew + 9 * k, 1, f);
         for (int a = 0; a < nb; a++) { /* f - M c */
             R_ s = 0;
             for (int b2 = 0; b2 < nb; b2++) s += M[a * nb + b2] * ck[b2];
@@ -439,16 +436,7 @@ __attribute__((unused)) static int F_(ref_aba)(const vt_model *m, const vt_data 
             F_(v3_cross)(mc, gb, t);
             for (int i = 0; i < 3; i++) { pA[6 * k + i] -= (R_)P->mass * gb[i]; pA[6 * k + 3 + i] -= t[i]; }
         }
-        for (int a2 = 0; a2 < m->napplied; a2++)
-            if (m->applied[a2].body == k) {
-                R_ F[3] = {m->applied[a2].force[0], m->applied[a2].force[1], m->applied[a2].force[2]};
-                R_ T[3] = {m->applied[a2].torque[0], m->applied[a2].torque[1], m->applied[a2].torque[2]};
-                R_ cm[3] = {m->com[3 * k], m->com[3 * k + 1], m->com[3 * k + 2]}, Fb[3], Tb[3];
-                F_(m3t_mulv)(Ew + 9 * k, F, Fb);
-                F_(m3t_mulv)(Ew + 9 * k, T, Tb);
-                F_(v3_cross)(cm, Fb, t);
-                for (int i = 0; i < 3; i++) { pA[6 * k + i] -= Fb[i]; pA[6 * k + 3 + i] -= t[i] + Tb[i]; }
-            }
+        F_(ref_applied)(m, k, Ew + 9 * k, -1, pA + 6 * k);
     }
     for (int k = n - 1; k >= 0 && !bad; k--) { /* children first */
         const vt_pbody *P = &m->pb[k];

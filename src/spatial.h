@@ -155,4 +155,18 @@ VT_INLINE void sym6_to_parent(const double E[9], const double r[3], const sym6 *
     out->C[5] = C[5] + V[5] + W[7];
 }
 
+/* x <- (L L^T)^-1 x, L lower triangular K x K row-major (the small factors of M'_i) */
+VT_INLINE void chol_solve_lower(int K, const double *L, double *x) {
+    for (int i = 0; i < K; i++) {
+        double s = x[i];
+        for (int t = 0; t < i; t++) s -= L[i * K + t] * x[t];
+        x[i] = s / L[i * K + i];
+    }
+    for (int i = K - 1; i >= 0; i--) {
+        double s = x[i];
+        for (int t = i + 1; t < K; t++) s -= L[t * K + i] * x[t];
+        x[i] = s / L[i * K + i];
+    }
+}
+
 #endif

@@ -26,3 +26,13 @@ void vt__sputv(vt_strbuf *b, const double *x, int n) {
     for (int k = 0; k < n; k++) vt__sput(b, "%s%.17g", k ? ", " : "", x[k]);
     vt__sput(b, "]");
 }
+
+/* a row-major matrix as a JSON array of rows */
+void vt__sputm(vt_strbuf *b, const double *A, int rows, int cols) {
+    vt__sput(b, "[");
+    for (int r = 0; r < rows; r++) {
+        if (r) vt__sput(b, ", ");
+        vt__sputv(b, A + r * cols, cols);
+    }
+    vt__sput(b, "]");
+}

@@ -9,15 +9,7 @@
 
 static vt_model *gen(const char *kind, int n, const char *joint, int free_base) {
     vt_generate_options o = {.kind = kind, .n = n, .joint = joint, .free_base = free_base, .seed = 11};
-    vt_error err;
-    char *t = vt_generate(&o, &err);
-    assert_non_null(t);
-    vt_builder *b;
-    assert_int_equal(vt_scene_parse(t, strlen(t), kind, &b, &err), VT_OK);
-    free(t);
-    vt_model *m = compile_ok(b);
-    vt_builder_free(b);
-    return m;
+    return generated_model(&o, 0);
 }
 
 /* qdd of the passes against the long-double dense method (dense = 1) or the long-double
@@ -356,13 +348,7 @@ static void test_loops_near_singular(void **s) {
     /* a 1000-body revolute chain whose tip is held at its place by a ball (generate --loops 1 puts
      * one loop from a body to the world) */
     vt_generate_options o = {.kind = "chain", .n = 1000, .joint = "revolute", .loops = 1, .seed = 2};
-    vt_error err;
-    char *t = vt_generate(&o, &err);
-    vt_builder *b;
-    assert_int_equal(vt_scene_parse(t, strlen(t), "chain", &b, &err), VT_OK);
-    free(t);
-    vt_model *m = compile_ok(b);
-    vt_builder_free(b);
+    vt_model *m = generated_model(&o, 0);
     loop_case("1000-body chain held by a ball:", m, 1e-9);
     vt_model_free(m);
 }
@@ -415,12 +401,7 @@ static void test_stiff_modal_implicit(void **s) {
     vt_generate_options g = {.kind = "chain", .n = 3, .joint = "revolute", .flex = 2, .flex_stiffness = 1e4,
                              .flex_damping = 0.05};
     vt_error err;
-    char *t = vt_generate(&g, &err);
-    vt_builder *b;
-    assert_int_equal(vt_scene_parse(t, strlen(t), "arm", &b, &err), VT_OK);
-    free(t);
-    vt_model *m = compile_ok(b);
-    vt_builder_free(b);
+    vt_model *m = generated_model(&g, 0);
     vt_data *d = vt_data_create(m);
     vt_data_q(d)[0] = 1.2;
     vt_sim_options o = {.method = VT_INT_BDF, .rtol = 1e-8, .atol = 1e-11};

@@ -103,13 +103,7 @@ static void test_bitwise_with_modal_bodies(void **s) {
         vt_generate_options o = {.kind = kinds[k], .n = 200, .joint = "mixed", .flex = 1 + k % 4, .seed = 6,
                                  .loops = k >= 4 ? 3 : 0};
         vt_error err;
-        char *t = vt_generate(&o, &err);
-        assert_non_null(t);
-        vt_builder *b;
-        assert_int_equal(vt_scene_parse(t, strlen(t), "flex", &b, &err), VT_OK);
-        free(t);
-        vt_builder_set_grain(b, 8);
-        vt_model *m = compile_ok(b);
+        vt_model *m = generated_model(&o, 8);
         if (k == 1 || k == 2) assert_true(vt_model_tasks(m) > 1);
         same_bits(m);
         if (k >= 4) { /* and the multipliers */
@@ -126,7 +120,6 @@ static void test_bitwise_with_modal_bodies(void **s) {
             vt_data_free(d);
         }
         vt_model_free(m);
-        vt_builder_free(b);
     }
 }
 

@@ -9,14 +9,7 @@
 
 static vt_model *chain(int n, const char *joint, int free_base) {
     vt_generate_options o = {.kind = "chain", .n = n, .joint = joint, .free_base = free_base};
-    vt_error err;
-    char *t = vt_generate(&o, &err);
-    vt_builder *b;
-    assert_int_equal(vt_scene_parse(t, strlen(t), "chain", &b, &err), VT_OK);
-    free(t);
-    vt_model *m = compile_ok(b);
-    vt_builder_free(b);
-    return m;
+    return generated_model(&o, 0);
 }
 
 /* the state at t_end from the initial state: q and v concatenated into out */
@@ -52,14 +45,7 @@ static void test_stiff_modal_arm(void **s) {
     (void)s;
     vt_generate_options g = {.kind = "chain", .n = 2, .joint = "revolute", .flex = 2, .flex_stiffness = 1e4,
                              .flex_damping = 0.05};
-    vt_error err;
-    char *t = vt_generate(&g, &err);
-    assert_non_null(t);
-    vt_builder *b;
-    assert_int_equal(vt_scene_parse(t, strlen(t), "arm", &b, &err), VT_OK);
-    free(t);
-    vt_model *m = compile_ok(b);
-    vt_builder_free(b);
+    vt_model *m = generated_model(&g, 0);
     const int ny = vt_model_nq(m) + vt_model_nv(m);
     const double T = 0.2, target = 1e-7;
     double *ref = malloc(sizeof(double) * (size_t)ny), *y = malloc(sizeof(double) * (size_t)ny);

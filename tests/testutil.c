@@ -111,6 +111,19 @@ vt_model *compile_ok(vt_builder *b) {
     return m;
 }
 
+vt_model *generated_model(const vt_generate_options *o, int grain) {
+    vt_error err;
+    char *t = vt_generate(o, &err);
+    if (!t) fail_msg("generate: %s", err.msg);
+    vt_builder *b;
+    if (vt_scene_parse(t, strlen(t), o->kind, &b, &err) != VT_OK) fail_msg("generated scene: %s", err.msg);
+    free(t);
+    if (grain > 0) vt_builder_set_grain(b, grain);
+    vt_model *m = compile_ok(b);
+    vt_builder_free(b);
+    return m;
+}
+
 double rel_err(const double *a, const double *b, int n) {
     double e = 0, s = 1;
     for (int k = 0; k < n; k++) {

@@ -25,6 +25,8 @@ typedef struct {
  * springs, applied forces; built through vt_builder_add_body */
 vt_builder *random_tree(rng *r, const rand_opts *o);
 vt_model *compile_ok(vt_builder *b);
+/* vt_generate, parsed and compiled (grain > 0: the parallel schedule's grain) */
+vt_model *generated_model(const vt_generate_options *o, int grain);
 
 /* link i (0 crank, 1 coupler, 2 rocker) of a planar four-bar: a rod of length len along x with
  * mass 1 + i, on a revolute joint about z at x = origin_x of its parent (the world, the crank, the

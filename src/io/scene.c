@@ -587,16 +587,6 @@ static void wstr(vt_strbuf *b, const char *s) {
     vt__sput(b, "\"");
 }
 
-/* an array of rows */
-static void wmatrix(vt_strbuf *b, const double *A, int rows, int cols) {
-    vt__sput(b, "[");
-    for (int r = 0; r < rows; r++) {
-        if (r) vt__sput(b, ", ");
-        vt__sputv(b, A + r * cols, cols);
-    }
-    vt__sput(b, "]");
-}
-
 char *vt_builder_to_json(const vt_builder *bl) {
     vt_strbuf b = {0};
     static const char *const loop_types[] = {"ball", "hinge", "weld", "distance"};
@@ -664,9 +654,9 @@ char *vt_builder_to_json(const vt_builder *bl) {
         const vt_body_rec *R = &bl->bodies[i];
         if (R->node_m) {
             vt__sput(&b, ", \"node\": {\"Phi\": ");
-            wmatrix(&b, R->node, 3, R->node_m);
+            vt__sputm(&b, R->node, 3, R->node_m);
             vt__sput(&b, ", \"Psi\": ");
-            wmatrix(&b, R->node + 3 * R->node_m, 3, R->node_m);
+            vt__sputm(&b, R->node + 3 * R->node_m, 3, R->node_m);
             vt__sput(&b, "}");
         }
         vt__sput(&b, "}");
@@ -674,15 +664,15 @@ char *vt_builder_to_json(const vt_builder *bl) {
             const int m = R->nm;
             const double *f = R->flex;
             vt__sput(&b, ",\n   \"flex\": {\"Pt\": ");
-            wmatrix(&b, f + VT_FLEX_PT(m), 3, m);
+            vt__sputm(&b, f + VT_FLEX_PT(m), 3, m);
             vt__sput(&b, ", \"Pr\": ");
-            wmatrix(&b, f + VT_FLEX_PR(m), 3, m);
+            vt__sputm(&b, f + VT_FLEX_PR(m), 3, m);
             vt__sput(&b, ", \"Mee\": ");
-            wmatrix(&b, f + VT_FLEX_MEE(m), m, m);
+            vt__sputm(&b, f + VT_FLEX_MEE(m), m, m);
             vt__sput(&b, ", \"Kee\": ");
-            wmatrix(&b, f + VT_FLEX_KEE(m), m, m);
+            vt__sputm(&b, f + VT_FLEX_KEE(m), m, m);
             vt__sput(&b, ", \"Dee\": ");
-            wmatrix(&b, f + VT_FLEX_DEE(m), m, m);
+            vt__sputm(&b, f + VT_FLEX_DEE(m), m, m);
             vt__sput(&b, ", \"eta\": ");
             vt__sputv(&b, f + VT_FLEX_ETA(m), m);
             vt__sput(&b, ", \"etad\": ");
