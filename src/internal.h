@@ -157,6 +157,7 @@ typedef struct {
     const double *Pt, *Pr, *Mee, *Kee, *Dee; /* own invariants (nm > 0) */
     const double *Phi, *Psi;                 /* the node (mp > 0) */
     double mc0[3], p00[3], R00[9];           /* undeformed first moment and joint frame (flex off) */
+    double schur0[36];   /* M_rr - P Mee^-1 P^T at eta = 0 (P = [Pt; Pr]): only S moves it with eta */
     int ws;              /* its workspace in data->mws (flex on) */
 } vt_mbody;
 

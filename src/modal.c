@@ -16,7 +16,7 @@ static const double zero6[6] __attribute__((unused)) = {0, 0, 0, 0, 0, 0};
 
 /* a kernel's workspace in data->mws */
 typedef struct {
-    double *Gp, *Gx, *S, *Ms, *U, *L, *apr, *hx, *hm, *hp, *Q;
+    double *Gp, *Gx, *S, *Ms, *U, *L, *apr, *hx, *hm, *hp;
 } mws_t;
 
 static int ws_size(int mp, int nvj, int nb, int nt) {
@@ -37,7 +37,6 @@ static inline mws_t ws_of(const vt_model *m, const vt_data *d, const vt_mbody *B
     w.hx = p; p += 6 * mp;
     w.hm = p; p += mp * mp;
     w.hp = p;
-    w.Q = NULL;
     return w;
 }
 
@@ -92,6 +91,29 @@ __attribute__((unused)) static void dense_to_sym6(const double *D, int ld, sym6 
     M->C[3] = C[1]; M->C[4] = C[2]; M->C[5] = C[ld + 2];
 }
 
+/* schur0 = M_rr(0) - P Mee^-1 P^T (Mee positive definite: checked when the flex data was set) */
+static void schur_at_rest(const vt_pbody *P, vt_mbody *B) {
+    const int nm = B->nm, nb = B->nb;
+    double M[(6 + VT_MAX_MODES) * (6 + VT_MAX_MODES)], L[VT_MAX_MODES * VT_MAX_MODES], X[6 * VT_MAX_MODES];
+    const double zero[VT_MAX_MODES] = {0};
+    modal_mass(nm, P->mass, P->mc, P->Io, B->Pt, B->Pr, B->Mee, zero, M);
+    for (int i = 0; i < nm; i++)
+        for (int j = 0; j < nm; j++) L[i * nm + j] = M[(6 + i) * nb + 6 + j];
+    chol_inplace(nm, L);
+    for (int r = 0; r < 6; r++) /* X row r = L^-1 P^T column r */
+        for (int i = 0; i < nm; i++) {
+            double s = M[r * nb + 6 + i];
+            for (int t = 0; t < i; t++) s -= L[i * nm + t] * X[r * nm + t];
+            X[r * nm + i] = s / L[i * nm + i];
+        }
+    for (int r = 0; r < 6; r++)
+        for (int c = 0; c < 6; c++) {
+            double s = M[r * nb + c];
+            for (int i = 0; i < nm; i++) s -= X[r * nm + i] * X[c * nm + i];
+            B->schur0[r * 6 + c] = s;
+        }
+}
+
 /* ---- compile --------------------------------------------------------------------------- */
 vt_status vt__modal_compile(vt_model *m, const vt_builder *b, vt_error *err) {
     int nmb = 0, nmodal = 0;
@@ -111,7 +133,7 @@ vt_status vt__modal_compile(vt_model *m, const vt_builder *b, vt_error *err) {
         }
         if (R->nm || R->node_m) {
             nmb++;
-            ndata += (size_t)(6 * R->nm + 3 * R->nm * R->nm + 6 * R->node_m + 36);
+            ndata += (size_t)(6 * R->nm + 3 * R->nm * R->nm + 6 * R->node_m);
         }
     }
     m->nmodal = nmodal;
@@ -163,6 +185,7 @@ vt_status vt__modal_compile(vt_model *m, const vt_builder *b, vt_error *err) {
             dp += 6 * nm + 3 * nm * nm;
             for (int t = 0; t < 2 * nm * nm; t++) any_strain |= B->Kee[t] != 0;
         }
+        if (B->nm) schur_at_rest(P, B);
         memcpy(B->mc0, P->mc, sizeof B->mc0);
         memcpy(B->p00, P->p0, sizeof B->p00);
         memcpy(B->R00, P->R0, sizeof B->R00);
@@ -253,26 +276,20 @@ void vt__modal_kin(const vt_model *m, vt_data *d, int k, int want_vel, int want_
     }
 }
 
-/* M_i(eta) positive definite: with P = [Pt; Pr], M > 0 iff Mee > 0 (checked on load) and
- * M_rr(eta) - P Mee^-1 P^T > 0 */
-static int modal_mass_pd(const vt_mbody *B, const double *Ms) {
-    const int nm = B->nm, nb = B->nb;
-    double Mee[VT_MAX_MODES * VT_MAX_MODES], X[6 * VT_MAX_MODES], Sc[36];
-    for (int i = 0; i < nm; i++)
-        for (int j = 0; j < nm; j++) Mee[i * nm + j] = Ms[(6 + i) * nb + 6 + j];
-    if (!chol_inplace(nm, Mee)) return 0;
-    for (int r = 0; r < 6; r++) { /* X row r = L^-1 P^T column r */
-        for (int i = 0; i < nm; i++) {
-            double s = Ms[r * nb + 6 + i];
-            for (int t = 0; t < i; t++) s -= Mee[i * nm + t] * X[r * nm + t];
-            X[r * nm + i] = s / Mee[i * nm + i];
-        }
-    }
-    for (int r = 0; r < 6; r++)
-        for (int c = 0; c < 6; c++) {
-            double s = Ms[r * nb + c];
-            for (int i = 0; i < nm; i++) s -= X[r * nm + i] * X[c * nm + i];
-            Sc[r * 6 + c] = s;
+/* M_i(eta) positive definite: with P = [Pt; Pr], M > 0 iff Mee > 0 (checked on load) and the Schur
+ * complement M_rr(eta) - P Mee^-1 P^T > 0. Only the first moment S = m c + Pt eta moves with eta, by
+ * -[dS]x and [dS]x in the off-diagonal blocks of M_rr, so the complement at eta = 0 (schur0, from the
+ * model) is updated, not recomputed. */
+static int modal_mass_pd(const vt_mbody *B, const double *eta) {
+    double Sc[36], dS[3] = {0, 0, 0};
+    memcpy(Sc, B->schur0, sizeof Sc);
+    for (int r = 0; r < 3; r++)
+        for (int i = 0; i < B->nm; i++) dS[r] += B->Pt[r * B->nm + i] * eta[i];
+    const double X[9] = {0, -dS[2], dS[1], dS[2], 0, -dS[0], -dS[1], dS[0], 0}; /* [dS]x */
+    for (int r = 0; r < 3; r++)
+        for (int c = 0; c < 3; c++) {
+            Sc[r * 6 + 3 + c] -= X[3 * r + c];
+            Sc[(3 + r) * 6 + c] += X[3 * r + c];
         }
     return chol_inplace(6, Sc);
 }
@@ -280,10 +297,7 @@ static int modal_mass_pd(const vt_mbody *B, const double *Ms) {
 int vt__modal_mass_ok(const vt_model *m, const vt_data *d, int k) {
     const vt_pbody *P = &m->pb[k];
     if (P->mi < 0 || !m->mb[P->mi].nm || !(m->plan & VT_EFFECT_FLEX)) return 1;
-    const vt_mbody *B = &m->mb[P->mi];
-    double M[(6 + VT_MAX_MODES) * (6 + VT_MAX_MODES)];
-    modal_mass(B->nm, P->mass, P->mc, P->Io, B->Pt, B->Pr, B->Mee, d->q + B->eta_q, M);
-    return modal_mass_pd(B, M);
+    return modal_mass_pd(&m->mb[P->mi], d->q + m->mb[P->mi].eta_q);
 }
 
 /* ---- step 2 ------------------------------------------------------------------------------ */
@@ -298,7 +312,7 @@ int vt__modal_back(const vt_model *m, vt_data *d, int k, int vel, int grav, int 
     double *Ms = w.Ms;
     double p[6 + VT_MAX_MODES];
     modal_mass(nm, P->mass, P->mc, P->Io, B->Pt, B->Pr, B->Mee, eta, Ms);
-    if (nm && !modal_mass_pd(B, Ms)) return -1;
+    if (nm && !modal_mass_pd(B, eta)) return -1;
     for (int c = 0; c < nb; c++) p[c] = 0;
     if (vel) {
         double V[6 + VT_MAX_MODES], MV[6 + VT_MAX_MODES];
