@@ -245,7 +245,9 @@ void vt_data_set_baumgarte(vt_data *d, double alpha, double beta) {
 
 double vt_data_body_pivot(const vt_data *d, int body) {
     const vt_model *m = d->m;
-    const vt_pbody *P = &m->pb[m->pass_of_scene[body]];
+    const int k = m->pass_of_scene[body];
+    const vt_pbody *P = &m->pb[k];
+    if (P->kind == VT_K_MODAL) return vt__modal_pivot(m, d, k); /* its factor is in the modal workspace */
     if (P->nv == 0) return NAN;
     if (P->kind == VT_K_REV || P->kind == VT_K_PRI) return 1.0 / d->L[P->d2];
     double p = INFINITY;
@@ -280,6 +282,15 @@ void vt_model_mass_ratios(const vt_model *m, double *mn, double *mx) {
     }
     *mn = lo;
     *mx = hi;
+}
+
+int vt__body_of_coord(const vt_model *m, int k, int in_q) {
+    for (int i = 0; i < m->n; i++) {
+        const vt_layout *L = &m->layout[i];
+        const int off = in_q ? L->q_offset : L->v_offset, len = (in_q ? L->nq : L->nv) + L->nm;
+        if (k >= off && k < off + len) return i;
+    }
+    return 0;
 }
 
 /* every spherical and free joint's quaternion in q to unit length */

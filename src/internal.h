@@ -278,6 +278,7 @@ VT_HIDDEN int vt__modal_back(const vt_model *m, vt_data *d, int k, int vel, int 
 VT_HIDDEN void vt__modal_fwd(const vt_model *m, vt_data *d, int k, int vel, int loops);
 VT_HIDDEN void vt__flex_lock(const vt_model *m, vt_data *d);
 VT_HIDDEN int vt__modal_mass_ok(const vt_model *m, const vt_data *d, int k);
+VT_HIDDEN double vt__modal_pivot(const vt_model *m, const vt_data *d, int k);
 /* the loop stage on a body running the modal kernels (loops.c): w_dot_i (Eq. 42); g = L^-1 T^T h
  * (nt) for K (Eq. 52); h A_{i,i-1} (6 + the parent's modes) for Eqs. 51 and 37 */
 VT_HIDDEN void vt__modal_wdot(const vt_model *m, const vt_data *d, int k, const double *wp, const double *wpm, int vel,
@@ -303,6 +304,8 @@ VT_HIDDEN int vt__forward_parallel(const vt_model *m, vt_data *d, vt_status *st,
 VT_HIDDEN vt_status vt__forward_impl(const vt_model *m, vt_data *d, int allow_parallel, vt_error *err);
 VT_HIDDEN void vt__joint_forces(const vt_model *m, vt_data *d);
 VT_HIDDEN void vt__normalise_quaternions(const vt_model *m, double *q);
+/* the body (scene index) whose coordinates hold q[k] (in_q) or v[k] / qdd[k] / tau[k] */
+VT_HIDDEN int vt__body_of_coord(const vt_model *m, int k, int in_q);
 VT_HIDDEN void vt__kinematics_pass(const vt_model *m, vt_data *d, int want_vel, int want_world, int want_grav);
 
 #endif

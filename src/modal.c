@@ -559,8 +559,17 @@ void vt__modal_through(const vt_model *m, const vt_data *d, int k, const double 
         out[6 + i] = s;
     }
 }
+/* the smallest pivot of M'_i's factor (diagnostics), nan when v'_i is empty */
+double vt__modal_pivot(const vt_model *m, const vt_data *d, int k) {
+    const vt_mbody *B = &m->mb[m->pb[k].mi];
+    const mws_t w = ws_of(m, d, B);
+    double p = B->nt ? INFINITY : NAN;
+    for (int i = 0; i < B->nt; i++) p = fmin(p, w.L[i * B->nt + i] * w.L[i * B->nt + i]);
+    return p;
+}
 #else
 /* built without modal bodies: no body runs these (modal models do not compile) */
+double vt__modal_pivot(const vt_model *m, const vt_data *d, int k) { return NAN; }
 void vt__modal_wdot(const vt_model *m, const vt_data *d, int k, const double *wp, const double *wpm, int vel,
                     double *w, double *wm) {}
 int vt__modal_loop_g(const vt_model *m, const vt_data *d, int k, const double *h, double *g) { return 0; }

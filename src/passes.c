@@ -176,7 +176,6 @@ static inline int chol(int K, const double *A, double *L) {
     }
     return 1;
 }
-#define chol_solve chol_solve_lower
 
 static vt_status singular(const vt_model *m, const vt_data *d, int k, vt_error *err) {
     int i = m->scene_of_pass[k];
@@ -285,7 +284,7 @@ VT_INLINE int back_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const
                         for (int c = 0; c < 6; c++) x -= u[c] * b[c];
                     rhs[i] = x;
                 }
-                chol_solve(K, L, rhs);
+                chol_solve_lower(K, L, rhs);
                 for (int i = 0; i < K; i++) d->apr[P->dof + i] = rhs[i];
                 if (P->parent < 0) break;
                 _Pragma("GCC unroll 36")
@@ -318,7 +317,7 @@ VT_INLINE int back_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const
                 if (!chol(6, Dm, L)) return 0;
                 _Pragma("GCC unroll 36")
                 for (int c = 0; c < 6; c++) rhs[c] = tq[c] + p[c] - Mb[c];
-                chol_solve(6, L, rhs);
+                chol_solve_lower(6, L, rhs);
                 _Pragma("GCC unroll 36")
                 for (int c = 0; c < 6; c++) d->apr[P->dof + c] = rhs[c];
                 /* con[k] stays zero; p - M* a = -tau exactly: the joint force's reaction on the parent */
@@ -408,7 +407,7 @@ VT_INLINE void fwd_body(const vt_model *m, vt_data *d, const int kind, const int
                     const double *u = U + 6 * i;
                     z[i] = u[0] * x[0] + u[1] * x[1] + u[2] * x[2] + u[3] * x[3] + u[4] * x[4] + u[5] * x[5];
                 }
-                chol_solve(K, L, z);
+                chol_solve_lower(K, L, z);
                 double zf[6] = {0, 0, 0, 0, 0, 0};
                 if (loops) { /* N'_ii f^Gamma*_i */
                     const double *f = d->fG + 6 * k;
@@ -416,7 +415,7 @@ VT_INLINE void fwd_body(const vt_model *m, vt_data *d, const int kind, const int
                         const double *sc = S + 6 * i;
                         zf[i] = sc[0] * f[0] + sc[1] * f[1] + sc[2] * f[2] + sc[3] * f[3] + sc[4] * f[4] + sc[5] * f[5];
                     }
-                    chol_solve(K, L, zf);
+                    chol_solve_lower(K, L, zf);
                 }
                 _Pragma("GCC unroll 36")
                 for (int c = 0; c < 6; c++) acc[c] = x[c] + b[c];
@@ -432,7 +431,7 @@ VT_INLINE void fwd_body(const vt_model *m, vt_data *d, const int kind, const int
                 double zf[6] = {0, 0, 0, 0, 0, 0};
                 if (loops) {
                     for (int c = 0; c < 6; c++) zf[c] = d->fG[6 * k + c];
-                    chol_solve(6, d->L + P->d2, zf);
+                    chol_solve_lower(6, d->L + P->d2, zf);
                 }
                 _Pragma("GCC unroll 36")
                 for (int c = 0; c < 6; c++) {
@@ -494,30 +493,19 @@ static vt_status bad_state(const vt_model *m, const vt_data *d, vt_error *err) {
     const struct { const double *x; int n; const char *name; } arr[3] = {{d->q, m->nq, "q"}, {d->v, m->nv, "v"}, {d->tau, m->nv, "tau"}};
     for (int a = 0; a < 3; a++)
         for (int k = 0; k < arr[a].n; k++)
-            if (!isfinite(arr[a].x[k])) {
-                int body = 0;
-                for (int i = 0; i < m->n; i++) {
-                    const vt_layout *L = &m->layout[i];
-                    int off = a == 0 ? L->q_offset : L->v_offset, len = a == 0 ? L->nq + L->nm : L->nv + L->nm;
-                    if (k >= off && k < off + len) body = i;
-                }
+            if (!isfinite(arr[a].x[k]))
                 return vt__fail(err, VT_E_NUMERIC, "the state is not finite: %s[%d] = %g (joint '%s')", arr[a].name, k,
-                                arr[a].x[k], m->joint_name[body]);
-            }
+                                arr[a].x[k], m->joint_name[vt__body_of_coord(m, k, a == 0)]);
     return VT_OK;
 }
 
 /* the output guard: never hand out a non-finite number as a result */
 static vt_status check_finite(const vt_model *m, const vt_data *d, vt_error *err) {
     for (int k = 0; k < m->nv; k++)
-        if (!isfinite(d->qdd[k])) {
-            int body = 0;
-            for (int i = 0; i < m->n; i++)
-                if (k >= m->layout[i].v_offset && k < m->layout[i].v_offset + m->layout[i].nv + m->layout[i].nm) body = i;
+        if (!isfinite(d->qdd[k]))
             return vt__fail(err, VT_E_NUMERIC,
                             "joint '%s': the acceleration is not finite (ill-posed or overflowing state)",
-                            m->joint_name[body]);
-        }
+                            m->joint_name[vt__body_of_coord(m, k, 0)]);
     return VT_OK;
 }
 
@@ -593,7 +581,7 @@ void vt__apply_DinvUt(const vt_model *m, const vt_data *d, int k, const double x
             const double *u = U + 6 * i;
             z[i] = u[0] * x[0] + u[1] * x[1] + u[2] * x[2] + u[3] * x[3] + u[4] * x[4] + u[5] * x[5];
         }
-        chol_solve(P->nv, d->L + P->d2, z);
+        chol_solve_lower(P->nv, d->L + P->d2, z);
         break;
     case VT_K_FREE: for (int c = 0; c < 6; c++) z[c] = x[c]; break;
     default: break;
@@ -611,7 +599,7 @@ void vt__apply_DinvSt(const vt_model *m, const vt_data *d, int k, const double f
         z[i] = s[0] * f[0] + s[1] * f[1] + s[2] * f[2] + s[3] * f[3] + s[4] * f[4] + s[5] * f[5];
     }
     if (P->kind == VT_K_REV || P->kind == VT_K_PRI) z[0] *= d->L[P->d2];
-    else chol_solve(P->nv, d->L + P->d2, z);
+    else chol_solve_lower(P->nv, d->L + P->d2, z);
 }
 
 /* out = U y (U = M*_i T_ii; for a free joint U = M*_i, recovered from its factor) */

@@ -77,12 +77,6 @@ static vt_status modal_buffers(const vt_model *m, size_t es, int **jo_out, int *
     return VT_OK;
 }
 
-static int dof_body(const vt_model *m, int dof) {
-    for (int i = 0; i < m->n; i++)
-        if (dof >= m->layout[i].v_offset && dof < m->layout[i].v_offset + m->layout[i].nv + m->layout[i].nm) return i;
-    return 0;
-}
-
 vt_status vt_reference_forward(const vt_model *m, const vt_data *d, int precision, double *qdd,
                                double *body_acc, vt_error *err) {
     return vt_reference_forward_loops(m, d, precision, qdd, body_acc, NULL, NULL, err);
@@ -134,7 +128,7 @@ vt_status vt_reference_forward_loops(const vt_model *m, const vt_data *d, int pr
     }
     free(jo); free(go); free(J); free(G);
     if (info != 0) {
-        int i = dof_body(m, info > 0 ? info - 1 : 0);
+        int i = vt__body_of_coord(m, info > 0 ? info - 1 : 0, 0);
         return vt__fail(err, VT_E_SINGULAR,
                         "joint '%s' (body '%s'): the joint-space mass matrix is singular (reference solver)",
                         m->joint_name[i], m->body_name[i]);
@@ -145,7 +139,7 @@ vt_status vt_reference_forward_loops(const vt_model *m, const vt_data *d, int pr
         for (int k = 0; k < nv; k++)
             if (!isfinite(qdd[k]))
                 return vt__fail(err, VT_E_NUMERIC, "joint '%s': the acceleration is not finite",
-                                m->joint_name[dof_body(m, k)]);
+                                m->joint_name[vt__body_of_coord(m, k, 0)]);
     return VT_OK;
 }
 

@@ -149,6 +149,9 @@ static void test_random_modal_trees(void **s) {
             nmodal += L.nm > 0;
             for (int k = 0; k < L.nm; k++)
                 assert_true(vt_data_body_acc(d, i)[6 + k] == vt_data_qdd(d)[L.v_offset + L.nv + k]);
+            /* the diagnostics' pivots read modal bodies' factors too: positive wherever v'_i is not empty */
+            const double piv = vt_data_body_pivot(d, i);
+            if (L.nv + L.nm > 0) assert_true(piv > 0 && isfinite(piv));
         }
         if (e > worst) worst = e;
         if (ea > worst_acc) worst_acc = ea;
