@@ -8,27 +8,26 @@
 
 static vt_model *generated(const char *kind, int n, const char *joint, int free_base, int grain) {
     vt_generate_options o = {.kind = kind, .n = n, .joint = joint, .free_base = free_base, .seed = 3};
-    vt_error err;
-    char *t = vt_generate(&o, &err);
-    vt_builder *b;
-    assert_int_equal(vt_scene_parse(t, strlen(t), kind, &b, &err), VT_OK);
-    free(t);
-    vt_builder_set_grain(b, grain);
-    vt_model *m = compile_ok(b);
-    vt_builder_free(b);
-    return m;
+    return generated_model(&o, grain);
 }
 
+/* every output of accel: qdd, body_acc, and with loops loop_lambda and loop_wrench */
+static int outputs_len(vt_model *m) {
+    return vt_model_nv(m) + 6 * vt_model_nbodies(m) + vt_model_loop_rows(m) + 6 * vt_model_nloops(m);
+}
 static void outputs(vt_model *m, vt_data *d, double *out) {
     vt_error err;
     if (vt_forward(m, d, &err) != VT_OK) fail_msg("%s", err.msg);
-    int n = vt_model_nbodies(m), nv = vt_model_nv(m);
+    int n = vt_model_nbodies(m), nv = vt_model_nv(m), r = vt_model_loop_rows(m), nl = vt_model_nloops(m);
     memcpy(out, vt_data_qdd(d), sizeof(double) * (size_t)nv);
     for (int i = 0; i < n; i++) memcpy(out + nv + 6 * i, vt_data_body_acc(d, i), 6 * sizeof(double));
+    out += nv + 6 * n;
+    if (r) memcpy(out, vt_data_loop_lambda(d), sizeof(double) * (size_t)r);
+    for (int l = 0; l < nl; l++) vt_data_loop_wrench(d, l, out + r + 6 * l);
 }
 
 static void same_bits(vt_model *m) {
-    int n = vt_model_nbodies(m), nv = vt_model_nv(m), len = nv + 6 * n;
+    int n = vt_model_nbodies(m), len = outputs_len(m);
     double *a = malloc(sizeof(double) * (size_t)len), *b = malloc(sizeof(double) * (size_t)len);
     vt_data *d = vt_data_create(m);
     vt_data_set_threads(d, 1);
@@ -67,31 +66,12 @@ static void test_bitwise_with_loops(void **s) {
     (void)s;
     const char *kinds[] = {"binary", "random"};
     for (int k = 0; k < 2; k++)
-        for (int nl = 1; nl <= 8; nl *= 2) {
+        for (int nl = 1; nl <= 8; nl *= 2) { /* same_bits compares the multipliers and wrenches too */
             vt_generate_options o = {.kind = kinds[k], .n = 300, .joint = "revolute", .loops = nl, .seed = 4};
-            vt_error err;
-            char *t = vt_generate(&o, &err);
-            vt_builder *b;
-            assert_int_equal(vt_scene_parse(t, strlen(t), "loops", &b, &err), VT_OK);
-            free(t);
-            vt_builder_set_grain(b, 8);
-            vt_model *m = compile_ok(b);
+            vt_model *m = generated_model(&o, 8);
             assert_true(vt_model_tasks(m) > 1);
             same_bits(m);
-            /* and the multipliers */
-            vt_data *d = vt_data_create(m);
-            int r = vt_model_loop_rows(m);
-            double *l1 = malloc(sizeof(double) * (size_t)r);
-            vt_data_set_threads(d, 1);
-            assert_int_equal(vt_forward(m, d, &err), VT_OK);
-            memcpy(l1, vt_data_loop_lambda(d), sizeof(double) * (size_t)r);
-            vt_data_set_threads(d, 3);
-            assert_int_equal(vt_forward(m, d, &err), VT_OK);
-            assert_memory_equal(l1, vt_data_loop_lambda(d), sizeof(double) * (size_t)r);
-            free(l1);
-            vt_data_free(d);
             vt_model_free(m);
-            vt_builder_free(b);
         }
 }
 
@@ -102,23 +82,10 @@ static void test_bitwise_with_modal_bodies(void **s) {
     for (int k = 0; k < 6; k++) { /* the last two with loops through the modal bodies */
         vt_generate_options o = {.kind = kinds[k], .n = 200, .joint = "mixed", .flex = 1 + k % 4, .seed = 6,
                                  .loops = k >= 4 ? 3 : 0};
-        vt_error err;
         vt_model *m = generated_model(&o, 8);
         if (k == 1 || k == 2) assert_true(vt_model_tasks(m) > 1);
-        same_bits(m);
-        if (k >= 4) { /* and the multipliers */
-            vt_data *d = vt_data_create(m);
-            int r = vt_model_loop_rows(m);
-            double *l1 = malloc(sizeof(double) * (size_t)r);
-            vt_data_set_threads(d, 1);
-            if (vt_forward(m, d, &err) != VT_OK) fail_msg("%s", err.msg);
-            memcpy(l1, vt_data_loop_lambda(d), sizeof(double) * (size_t)r);
-            vt_data_set_threads(d, 3);
-            assert_int_equal(vt_forward(m, d, &err), VT_OK);
-            assert_memory_equal(l1, vt_data_loop_lambda(d), sizeof(double) * (size_t)r);
-            free(l1);
-            vt_data_free(d);
-        }
+        if (k >= 4) assert_true(vt_model_loop_rows(m) > 0);
+        same_bits(m); /* with loops: the multipliers and wrenches as well */
         vt_model_free(m);
     }
 }
