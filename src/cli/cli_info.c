@@ -3,6 +3,20 @@
 #include <math.h>
 #include <string.h>
 
+/* loop l: name, type, end bodies by name ("world"); returns its rows */
+static int loop_of(const vt_model *m, int l, const char **name, const char **type, const char **body_a,
+                   const char **body_b) {
+    int rows, e[2];
+    vt_model_loop(m, l, name, type, &rows, &e[0], &e[1]);
+    const char **out[2] = {body_a, body_b};
+    for (int k = 0; k < 2; k++) {
+        vt_layout L;
+        if (e[k] >= 0) vt_model_layout(m, e[k], &L);
+        *out[k] = e[k] >= 0 ? L.body : "world";
+    }
+    return rows;
+}
+
 int cmd_info(int argc, char **argv) {
     cli_common c = {0};
     int json = 0, diag = 0;
@@ -53,18 +67,14 @@ int cmd_info(int argc, char **argv) {
         }
         printf("]},\n \"threads\": %d, \"tasks\": %d,\n \"loops\": [", threads, vt_model_tasks(m));
         for (int l = 0; l < vt_model_nloops(m); l++) {
-            const char *ln, *lt;
-            int rows, a, b;
-            vt_model_loop(m, l, &ln, &lt, &rows, &a, &b);
-            vt_layout La, Lb;
-            if (a >= 0) vt_model_layout(m, a, &La);
-            if (b >= 0) vt_model_layout(m, b, &Lb);
+            const char *ln, *lt, *ba, *bb;
+            int rows = loop_of(m, l, &ln, &lt, &ba, &bb);
             printf("%s{\"name\": ", l ? ", " : "");
             cli_json_string(stdout, ln);
             printf(", \"type\": \"%s\", \"rows\": %d, \"a\": ", lt, rows);
-            cli_json_string(stdout, a >= 0 ? La.body : "world");
+            cli_json_string(stdout, ba);
             printf(", \"b\": ");
-            cli_json_string(stdout, b >= 0 ? Lb.body : "world");
+            cli_json_string(stdout, bb);
             printf("}");
         }
         printf("], \"constraint_rows\": %d,\n \"effects\": {", vt_model_loop_rows(m));
@@ -95,14 +105,9 @@ int cmd_info(int argc, char **argv) {
         else {
             printf("cut joints:   %d, %d constraint rows\n", vt_model_nloops(m), vt_model_loop_rows(m));
             for (int l = 0; l < vt_model_nloops(m) && l < 20; l++) {
-                const char *ln, *lt;
-                int rows, a, b;
-                vt_model_loop(m, l, &ln, &lt, &rows, &a, &b);
-                vt_layout La, Lb;
-                if (a >= 0) vt_model_layout(m, a, &La);
-                if (b >= 0) vt_model_layout(m, b, &Lb);
-                printf("  %-16s %-8s %d rows  %s -> %s\n", ln[0] ? ln : "(unnamed)", lt, rows, a >= 0 ? La.body : "world",
-                       b >= 0 ? Lb.body : "world");
+                const char *ln, *lt, *ba, *bb;
+                int rows = loop_of(m, l, &ln, &lt, &ba, &bb);
+                printf("  %-16s %-8s %d rows  %s -> %s\n", ln[0] ? ln : "(unnamed)", lt, rows, ba, bb);
             }
         }
         printf("effects on:  ");
