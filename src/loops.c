@@ -192,17 +192,17 @@ static void end_of(const vt_model *m, const vt_data *d, int k, loop_end *X) {
 }
 
 /* h <- h A_{k,p}: h - (h T) M'^-1 U^T, then carried to the parent; also A^T f for Eq. 37. h has
- * 6 + m entries on a modal body; out gets 6, plus the parent's modes through a node */
-static void through_joint(const vt_model *m, const vt_data *d, int k, const double *h, double *out) {
+ * 6 + m entries on a modal body; out gets 6, plus the parent's modes through a node: returns how many */
+static int through_joint(const vt_model *m, const vt_data *d, int k, const double *h, double *out) {
     double y[6], t[6], g[6];
     const vt_pbody *P = &m->pb[k];
     if (P->kind == VT_K_MODAL) {
         vt__modal_through(m, d, k, h, out);
-        return;
+        return 6 + m->mb[P->mi].mp;
     }
     if (P->kind == VT_K_FREE) { /* A_{i,i-1} = 0 exactly: nothing crosses a free joint */
         memset(out, 0, 6 * sizeof(double));
-        return;
+        return 6;
     }
     if (P->nv > 0) {
         vt__apply_DinvSt(m, d, k, h, y);
@@ -212,6 +212,7 @@ static void through_joint(const vt_model *m, const vt_data *d, int k, const doub
         memcpy(g, h, sizeof g);
     }
     sv_xform_force_T(d->El + 9 * k, d->rl + 3 * k, g, out);
+    return 6;
 }
 
 /* the loop a row belongs to */
@@ -324,8 +325,7 @@ vt_status vt__loops_solve(const vt_model *m, vt_data *d, vt_error *err) {
                 ridx[R++] = L->row + i;
                 if (m->act_par[t] >= 0) { /* H_{a,i-1} += H_ai A_{i,i-1} */
                     double o[6 + VT_MAX_MODES];
-                    through_joint(m, d, k, hi, o);
-                    const int no = modal ? 6 + m->mb[P->mi].mp : 6;
+                    const int no = through_joint(m, d, k, hi, o);
                     double *hp = d->H + m->act_off[m->act_par[t]] + pnb * i;
                     for (int c = 0; c < no; c++) hp[c] += o[c];
                 }
@@ -452,13 +452,11 @@ vt_status vt__loops_solve(const vt_model *m, vt_data *d, vt_error *err) {
         int k = m->path_bodies[q], p = m->pb[k].parent;
         if (p < 0) continue;
         double o[6 + VT_MAX_MODES], f[6 + VT_MAX_MODES];
-        const int modal = m->pb[k].kind == VT_K_MODAL;
         memcpy(f, d->fG + 6 * k, 6 * sizeof(double));
         if (m->lmoff[k] >= 0) memcpy(f + 6, d->fG_m + m->lmoff[k], sizeof(double) * (size_t)m->mb[m->pb[k].mi].nm);
-        through_joint(m, d, k, f, o);
+        const int no = through_joint(m, d, k, f, o); /* beyond 6: the parent's modes, through a node */
         for (int c = 0; c < 6; c++) d->fG[6 * p + c] += o[c];
-        if (modal && m->mb[m->pb[k].mi].mp)
-            for (int i = 0; i < m->mb[m->pb[k].mi].mp; i++) d->fG_m[m->lmoff[p] + i] += o[6 + i];
+        for (int c = 6; c < no; c++) d->fG_m[m->lmoff[p] + c - 6] += o[c];
     }
     if (d->profile) {
         double t3 = now_ns();
