@@ -72,6 +72,27 @@ static void F_(ref_mtv6)(const R_ M[36], const R_ x[6], R_ y[6]) {
     }
 }
 
+/* body k placed from its joint frame (Rn, pn) and the joint's pose (Ej, rj): E = Rn Ej, r = pn + Rn rj
+ * in its parent, then the world pose Ew (and rw, when given) from the parent's */
+static void F_(ref_place)(int k, int parent, const R_ Rn[9], const R_ pn[3], const R_ Ej[9], const R_ rj[3], R_ E[9],
+                          R_ r[3], R_ *Ew, R_ *rw) {
+    R_ t[3];
+    F_(m3_mul)(Rn, Ej, E);
+    F_(m3_mulv)(Rn, rj, t);
+    for (int c = 0; c < 3; c++) r[c] = pn[c] + t[c];
+    if (parent >= 0) {
+        F_(m3_mul)(Ew + 9 * parent, E, Ew + 9 * k);
+        if (rw) {
+            F_(m3_mulv)(Ew + 9 * parent, r, t);
+            for (int c = 0; c < 3; c++) rw[3 * k + c] = rw[3 * parent + c] + t[c];
+        }
+    } else {
+        for (int c = 0; c < 9; c++) Ew[9 * k + c] = E[c];
+        if (rw)
+            for (int c = 0; c < 3; c++) rw[3 * k + c] = r[c];
+    }
+}
+
 /* the applied loads on body k (force at the undeformed centre of mass, torque; world axes) as a body
  * wrench [F; c x F + T] at the origin, added times sign into f */
 static void F_(ref_applied)(const vt_model *m, int k, const R_ Ew[9], R_ sign, R_ f[6]) {
@@ -109,17 +130,7 @@ static void F_(ref_assemble)(const vt_model *m, const vt_data *d, F_(ref_ws) *w)
         for (int c = 0; c < 9; c++) R0[c] = P->R0[c];
         for (int c = 0; c < 3; c++) p0[c] = P->p0[c];
         R_ *E = w->El + 9 * k, *r = w->rl + 3 * k;
-        F_(m3_mul)(R0, Ej, E);
-        F_(m3_mulv)(R0, rj, t);
-        for (int c = 0; c < 3; c++) r[c] = p0[c] + t[c];
-        if (P->parent >= 0) {
-            F_(m3_mul)(w->Ew + 9 * P->parent, E, w->Ew + 9 * k);
-            F_(m3_mulv)(w->Ew + 9 * P->parent, r, t);
-            for (int c = 0; c < 3; c++) w->rw[3 * k + c] = w->rw[3 * P->parent + c] + t[c];
-        } else {
-            for (int c = 0; c < 9; c++) w->Ew[9 * k + c] = E[c];
-            for (int c = 0; c < 3; c++) w->rw[3 * k + c] = r[c];
-        }
+        F_(ref_place)(k, P->parent, R0, p0, Ej, rj, E, r, w->Ew, w->rw);
         R_ zero[6] = {0, 0, 0, 0, 0, 0}, sq[6] = {0, 0, 0, 0, 0, 0}, x[6];
         R_ *v = w->vel + 6 * k, *b = w->bias + 6 * k, *a0 = w->acc + 6 * k;
         F_(sv_xform_motion)(E, r, P->parent >= 0 ? w->vel + 6 * P->parent : zero, v);
@@ -238,7 +249,7 @@ static void F_(ref_assemble_modal)(const vt_model *m, const vt_data *d, F_(ref_w
         const vt_pbody *P = &m->pb[k];
         const vt_mbody *B = P->mi >= 0 ? &m->mb[P->mi] : NULL;
         const int nm = B ? B->nm : 0, mp = B ? B->mp : 0, nb = 6 + nm;
-        R_ q[7], qd[6], Ej[9], rj[3], cd[6], pn[3], Rn[9], th[3], t[3], gd[6] = {0, 0, 0, 0, 0, 0};
+        R_ q[7], qd[6], Ej[9], rj[3], cd[6], pn[3], Rn[9], th[3], gd[6] = {0, 0, 0, 0, 0, 0};
         for (int i = 0; i < P->nq; i++) q[i] = (R_)d->q[P->qoff + i];
         for (int i = 0; i < P->nv; i++) qd[i] = vel ? (R_)d->v[P->voff + i] : 0;
         R_ *S = w->S + 6 * P->dof, *Gk = G + go[k];
@@ -253,17 +264,7 @@ static void F_(ref_assemble_modal)(const vt_model *m, const vt_data *d, F_(ref_w
             for (int i = 0; i < 9; i++) Rn[i] = (R_)P->R0[i];
         }
         R_ *E = w->El + 9 * k, *r = w->rl + 3 * k;
-        F_(m3_mul)(Rn, Ej, E);
-        F_(m3_mulv)(Rn, rj, t);
-        for (int i = 0; i < 3; i++) r[i] = pn[i] + t[i];
-        if (P->parent >= 0) {
-            F_(m3_mul)(w->Ew + 9 * P->parent, E, w->Ew + 9 * k);
-            F_(m3_mulv)(w->Ew + 9 * P->parent, r, t);
-            for (int i = 0; i < 3; i++) w->rw[3 * k + i] = w->rw[3 * P->parent + i] + t[i];
-        } else {
-            for (int i = 0; i < 9; i++) w->Ew[9 * k + i] = E[i];
-            for (int i = 0; i < 3; i++) w->rw[3 * k + i] = r[i];
-        }
+        F_(ref_place)(k, P->parent, Rn, pn, Ej, rj, E, r, w->Ew, w->rw);
         /* J_k = [X (J_p,rigid + G J_p,modal); 0] + T_kk at its own columns */
         R_ *Jk = J + (size_t)jo[k] * nv, *ck = c + jo[k];
         for (int i = 0; i < nb * nv; i++) Jk[i] = 0;
@@ -412,12 +413,9 @@ __attribute__((unused)) static int F_(ref_aba)(const vt_model *m, const vt_data 
         for (int i = 0; i < P->nv; i++) qd[i] = vel ? (R_)d->v[P->voff + i] : 0;
         R_ *Sk = S + 6 * P->dof;
         F_(joint_kin)(&m->jg[k], q, qd, Ej, rj, Sk, cd);
+        R_ p0[3] = {P->p0[0], P->p0[1], P->p0[2]};
         for (int i = 0; i < 9; i++) R0[i] = (R_)P->R0[i];
-        F_(m3_mul)(R0, Ej, E + 9 * k);
-        F_(m3_mulv)(R0, rj, t);
-        for (int i = 0; i < 3; i++) r[3 * k + i] = (R_)P->p0[i] + t[i];
-        if (P->parent >= 0) F_(m3_mul)(Ew + 9 * P->parent, E + 9 * k, Ew + 9 * k);
-        else for (int i = 0; i < 9; i++) Ew[9 * k + i] = E[9 * k + i];
+        F_(ref_place)(k, P->parent, R0, p0, Ej, rj, E + 9 * k, r + 3 * k, Ew, NULL);
         F_(sv_xform_motion)(E + 9 * k, r + 3 * k, P->parent >= 0 ? v + 6 * P->parent : zero, v + 6 * k);
         for (int j = 0; j < P->nv; j++)
             for (int a = 0; a < 6; a++) sq[a] += Sk[6 * j + a] * qd[j];
