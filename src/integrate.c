@@ -56,7 +56,7 @@ static vt_status manifold_step(const vt_model *m, vt_data *d, const double *e, d
     double *ev = malloc(sizeof(double) * (size_t)r), *mu = malloc(sizeof(double) * (size_t)r);
     vt_status st = VT_OK;
     if (!H || !J || !X || !K || !ev || !mu) { st = vt__fail(err, VT_E_NOMEM, "out of memory"); goto out; }
-    if ((st = vt_reference_mass_matrix(m, d, H, err)) != VT_OK || (st = vt__constraint_jacobian(m, d, J, err)) != VT_OK) goto out;
+    if ((st = vt__mass_and_constraint_jacobian(m, d, H, J, err)) != VT_OK) goto out;
     for (int i = 0; i < nv; i++) /* X = J^T, then H^-1 J^T */
         for (int a = 0; a < r; a++) X[(size_t)i * r + a] = J[(size_t)a * nv + i];
     if (LAPACKE_dposv(LAPACK_ROW_MAJOR, 'L', nv, r, H, nv, X, r) != 0) {

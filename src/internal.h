@@ -296,7 +296,8 @@ VT_HIDDEN vt_status vt__loops_compile(vt_model *m, const vt_builder *b, vt_error
 VT_HIDDEN int vt__loops_alloc(const vt_model *m, vt_data *d);
 VT_HIDDEN void vt__loops_free(vt_data *d);
 VT_HIDDEN vt_status vt__loops_solve(const vt_model *m, vt_data *d, vt_error *err);
-VT_HIDDEN vt_status vt__constraint_jacobian(const vt_model *m, const vt_data *d, double *J, vt_error *err);
+VT_HIDDEN vt_status vt__mass_and_constraint_jacobian(const vt_model *m, const vt_data *d, double *H, double *J,
+                                                     vt_error *err);
 /* parallel.c */
 VT_HIDDEN void vt__schedule_build(vt_model *m);
 VT_HIDDEN int vt__use_parallel(const vt_model *m, const vt_data *d);

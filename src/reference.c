@@ -164,25 +164,10 @@ vt_status vt_reference_aba(const vt_model *m, const vt_data *d, double *qdd, dou
     return VT_OK;
 }
 
-vt_status vt_reference_mass_matrix(const vt_model *m, const vt_data *d, double *H, vt_error *err) {
-    ref_ws w;
-    int *jo = NULL, *go = NULL;
-    void *J = NULL, *G = NULL;
-    const int modal = (m->plan & VT_EFFECT_FLEX) != 0;
-    if (m->flex_locked) vt__flex_lock(m, (vt_data *)d);
-    if (modal && modal_buffers(m, sizeof(double), &jo, &go, &J, &G, err) != VT_OK) return err ? err->code : VT_E_NOMEM;
-    if (!ref_ws_alloc(&w, m->n, m->nv)) { ref_ws_free(&w); free(jo); free(go); free(J); free(G); return vt__fail(err, VT_E_NOMEM, "out of memory"); }
-    if (modal) ref_assemble_modal(m, d, &w, J, G, jo, go);
-    else ref_assemble(m, d, &w);
-    free(jo); free(go); free(J); free(G);
-    memcpy(H, w.H, (size_t)m->nv * m->nv * sizeof(double));
-    ref_ws_free(&w);
-    return VT_OK;
-}
-
-/* J = C^Gamma T (rows x nv, row-major) at the data's q: the constraint Jacobian in the generalized
- * velocities, for projection onto the constraint manifold (integrate.c) */
-vt_status vt__constraint_jacobian(const vt_model *m, const vt_data *d, double *J, vt_error *err) {
+/* From one assembly of the dense reference at the data's (q, v): the joint-space mass matrix H
+ * (nv x nv) and the constraint Jacobian J = C^Gamma T (rows x nv, in the generalized velocities), both
+ * row-major; either may be NULL. Projection onto the constraint manifold (integrate.c) takes both. */
+vt_status vt__mass_and_constraint_jacobian(const vt_model *m, const vt_data *d, double *H, double *J, vt_error *err) {
     ref_ws w;
     int *jo = NULL, *go = NULL;
     void *Jb = NULL, *G = NULL;
@@ -193,9 +178,14 @@ vt_status vt__constraint_jacobian(const vt_model *m, const vt_data *d, double *J
     if (!cd || !ref_ws_alloc(&w, m->n, m->nv)) { free(cd); ref_ws_free(&w); free(jo); free(go); free(Jb); free(G); return vt__fail(err, VT_E_NOMEM, "out of memory"); }
     if (modal) { ref_assemble_modal(m, d, &w, Jb, G, jo, go); w.Jm = Jb; w.jo = jo; }
     else ref_assemble(m, d, &w);
-    ref_loop_jacobian(m, &w, J, cd);
+    if (H) memcpy(H, w.H, (size_t)m->nv * m->nv * sizeof(double));
+    if (J) ref_loop_jacobian(m, &w, J, cd);
     free(jo); free(go); free(Jb); free(G);
     ref_ws_free(&w);
     free(cd);
     return VT_OK;
+}
+
+vt_status vt_reference_mass_matrix(const vt_model *m, const vt_data *d, double *H, vt_error *err) {
+    return vt__mass_and_constraint_jacobian(m, d, H, NULL, err);
 }
