@@ -406,6 +406,20 @@ static void test_free_floating_momentum(void **s) {
     print_message("free-floating modal body: worst momentum rate %.2e\n", worst);
 }
 
+/* x <- A^-1 x by Gaussian elimination (A, n x n row-major, destroyed): the tests' own small solve */
+static void gauss_solve(int n, double *A, double *x) {
+    for (int c = 0; c < n; c++)
+        for (int i = c + 1; i < n; i++) {
+            double f = A[i * n + c] / A[c * n + c];
+            for (int j = c; j < n; j++) A[i * n + j] -= f * A[c * n + j];
+            x[i] -= f * x[c];
+        }
+    for (int i = n - 1; i >= 0; i--) {
+        for (int j = i + 1; j < n; j++) x[i] -= A[i * n + j] * x[j];
+        x[i] /= A[i * n + i];
+    }
+}
+
 static void test_welded_modal_body(void **s) {
     (void)s;
     rng r = {5};
@@ -435,16 +449,7 @@ static void test_welded_modal_body(void **s) {
             x[i] = 0;
             for (int j = 0; j < m; j++) x[i] -= M.Kee[i * m + j] * M.eta[j] + M.Dee[i * m + j] * M.etad[j];
         }
-        for (int c = 0; c < m; c++)
-            for (int i = c + 1; i < m; i++) {
-                double f = A[i * m + c] / A[c * m + c];
-                for (int j = c; j < m; j++) A[i * m + j] -= f * A[c * m + j];
-                x[i] -= f * x[c];
-            }
-        for (int i = m - 1; i >= 0; i--) {
-            for (int j = i + 1; j < m; j++) x[i] -= A[i * m + j] * x[j];
-            x[i] /= A[i * m + i];
-        }
+        gauss_solve(m, A, x);
         double e = rel_err(vt_data_qdd(dd), x, m);
         if (e > 1e-13) fail_msg("welded, %d modes: %.3g", m, e);
         const double *acc = vt_data_body_acc(dd, 0);
@@ -500,16 +505,7 @@ static double stiff_gap(const modes *M, double kscale, double rigid_qdd) {
         }
         if (amax < 1e-12) break;
         for (int k = 0; k < nm * nm; k++) A[k] = kscale * M->Kee[k];
-        for (int c = 0; c < nm; c++)
-            for (int i = c + 1; i < nm; i++) {
-                double f = A[i * nm + c] / A[c * nm + c];
-                for (int j = c; j < nm; j++) A[i * nm + j] -= f * A[c * nm + j];
-                y[i] -= f * y[c];
-            }
-        for (int i = nm - 1; i >= 0; i--) {
-            for (int j = i + 1; j < nm; j++) y[i] -= A[i * nm + j] * y[j];
-            y[i] /= A[i * nm + i];
-        }
+        gauss_solve(nm, A, y);
         for (int i = 0; i < nm; i++) q[1 + i] += y[i];
     }
     assert_int_equal(vt_forward(m, d, &err), VT_OK);
