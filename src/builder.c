@@ -116,7 +116,8 @@ int vt_builder_add_body(vt_builder *b, const vt_body_desc *d, vt_error *err) {
     return vt__builder_add_body_at(b, d, where, err);
 }
 
-int vt__sym_eig_min(int n, const double *A, double *lmin, double *asym) {
+/* smallest eigenvalue of a symmetric n x n matrix and its relative asymmetry; 0 on success */
+static int sym_eig_min(int n, const double *A, double *lmin, double *asym) {
     double *W = malloc((size_t)n * n * sizeof(double)), *ev = malloc((size_t)n * sizeof(double));
     if (!W || !ev) { free(W); free(ev); return -1; }
     *asym = 0;
@@ -171,7 +172,7 @@ vt_status vt__builder_set_flex_at(vt_builder *b, int body, int m, const double *
     for (int t = 0; t < 3; t++) {
         double lmin, asym;
         const char *nm = names[2 + t];
-        if (vt__sym_eig_min(m, f + off[2 + t], &lmin, &asym)) {
+        if (sym_eig_min(m, f + off[2 + t], &lmin, &asym)) {
             free(f);
             return vt__fail(err, VT_E_INPUT, "%s.%s: cannot be analysed", where, nm);
         }

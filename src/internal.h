@@ -85,8 +85,7 @@ VT_HIDDEN vt_status vt__builder_set_flex_at(vt_builder *b, int body, int m, cons
                                             const double *eta, const double *etad, const char *where, vt_error *err);
 VT_HIDDEN vt_status vt__builder_set_node_at(vt_builder *b, int body, int m, const double *Phi, const double *Psi,
                                             const char *where, vt_error *err);
-/* smallest eigenvalue of a symmetric n x n matrix and its relative asymmetry; 0 on success */
-VT_HIDDEN int vt__sym_eig_min(int n, const double *A, double *lmin, double *asym);
+
 
 /* ---- model ------------------------------------------------------------------------------- */
 /* Kernel kinds: one per joint class that pays for its own code (passes.c). */

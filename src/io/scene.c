@@ -4,7 +4,6 @@
 #include "../internal.h"
 #include <cjson/cJSON.h>
 #include <errno.h>
-#include <lapacke.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -170,7 +169,7 @@ static int parse_origin(ctx *c, const cJSON *o, const char *path, double xyz[3],
     return opt_vec(c, o, path, "xyz", 3, xyz) || opt_vec(c, o, path, "rpy", 3, rpy);
 }
 
-static int parse_joint(ctx *c, const cJSON *j, const char *path, vt_body_desc *d, int *has_node, double *node) {
+static int parse_joint(ctx *c, const cJSON *j, const char *path, vt_body_desc *d, int *node_modes, double *node) {
     static const char *const keys[] = {"type", "parent", "origin", "axis", "axis1", "axis2", "primitives",
                                        "q", "v", "spring", "tau", "node", NULL};
     if (check_keys(c, j, path, keys)) return -1;
@@ -265,12 +264,12 @@ static int parse_joint(ctx *c, const cJSON *j, const char *path, vt_body_desc *d
             if (matrix(c, X, s2, 3, &m, t ? tmp : node, 3 * VT_MAX_MODES)) return -1;
         }
         memcpy(node + 3 * m, tmp, sizeof(double) * 3 * (size_t)m);
-        *has_node = m;
+        *node_modes = m;
     }
     return 0;
 }
 
-static int parse_body(ctx *c, vt_builder *b, const cJSON *o, int i, int *has_node) {
+static int parse_body(ctx *c, vt_builder *b, const cJSON *o, int i, int *node_modes) {
     char path[PATH_MAX_], sub[PATH_MAX_];
     snprintf(path, sizeof path, "bodies[%d]", i);
     static const char *const keys[] = {"name", "mass", "com", "inertia", "joint", "flex", "force", "torque", NULL};
@@ -294,7 +293,7 @@ static int parse_body(ctx *c, vt_builder *b, const cJSON *o, int i, int *has_nod
     subpath(sub, path, "joint");
     if (!x) return failf(c, sub, "missing");
     double node[6 * VT_MAX_MODES];
-    if (parse_joint(c, x, sub, &d, has_node, node)) return -1;
+    if (parse_joint(c, x, sub, &d, node_modes, node)) return -1;
     int nm = 0;
     double *flex = NULL;
     if ((x = cJSON_GetObjectItemCaseSensitive(o, "flex"))) {
@@ -311,10 +310,10 @@ static int parse_body(ctx *c, vt_builder *b, const cJSON *o, int i, int *has_nod
             k = -1;
     }
     free(flex);
-    if (k >= 0 && *has_node) {
+    if (k >= 0 && *node_modes) {
         char np[PATH_MAX_];
         snprintf(np, sizeof np, "%s.joint.node", path);
-        if (vt__builder_set_node_at(b, k, *has_node, node, node + 3 * *has_node, np, &e2) != VT_OK) k = -1;
+        if (vt__builder_set_node_at(b, k, *node_modes, node, node + 3 * *node_modes, np, &e2) != VT_OK) k = -1;
     }
     if (k < 0) {
         c->st = vt__fail(c->err, e2.code, "%s: %s", c->src, e2.msg);
@@ -492,18 +491,18 @@ vt_status vt_scene_parse(const char *text, size_t len, const char *source, vt_bu
     if (!bad && !cJSON_IsArray(bodies)) bad = failf(&c, "bodies", "expected an array, got %s", type_name(bodies));
     if (!bad && cJSON_GetArraySize(bodies) < 1) bad = failf(&c, "bodies", "at least one body is required");
     int nb = bad ? 0 : cJSON_GetArraySize(bodies);
-    int *has_node = nb ? calloc((size_t)nb, sizeof(int)) : NULL;
-    if (nb && !has_node) bad = -1, c.st = vt__fail(err, VT_E_NOMEM, "out of memory");
+    int *node_modes = nb ? calloc((size_t)nb, sizeof(int)) : NULL;
+    if (nb && !node_modes) bad = -1, c.st = vt__fail(err, VT_E_NOMEM, "out of memory");
     int i = 0;
     for (const cJSON *o = bad ? NULL : bodies->child; o && !bad; o = o->next, i++) {
         char path[PATH_MAX_];
         snprintf(path, sizeof path, "bodies[%d]", i);
         if (!cJSON_IsObject(o)) bad = failf(&c, path, "expected an object, got %s", type_name(o));
-        else bad = parse_body(&c, b, o, i, &has_node[i]);
+        else bad = parse_body(&c, b, o, i, &node_modes[i]);
     }
     /* a node needs a modal parent */
     for (i = 0; !bad && i < nb; i++) {
-        if (!has_node[i]) continue;
+        if (!node_modes[i]) continue;
         const char *p = b->bodies[i].d.parent;
         int pi = -1;
         for (int k = 0; k < b->nbodies; k++)
@@ -512,11 +511,11 @@ vt_status vt_scene_parse(const char *text, size_t len, const char *source, vt_bu
         snprintf(path, sizeof path, "bodies[%d].joint.node", i);
         if (pi < 0 || b->bodies[pi].nm == 0)
             bad = failf(&c, path, "the parent '%s' has no flex (an attachment node needs a modal parent)", p);
-        else if (b->bodies[pi].nm != has_node[i])
-            bad = failf(&c, path, "Phi and Psi have %d columns, the parent '%s' has %d modes", has_node[i], p,
+        else if (b->bodies[pi].nm != node_modes[i])
+            bad = failf(&c, path, "Phi and Psi have %d columns, the parent '%s' has %d modes", node_modes[i], p,
                         b->bodies[pi].nm);
     }
-    free(has_node);
+    free(node_modes);
     if (!bad && (x = cJSON_GetObjectItemCaseSensitive(root, "loops"))) {
         if (!cJSON_IsArray(x)) bad = failf(&c, "loops", "expected an array, got %s", type_name(x));
         i = 0;
