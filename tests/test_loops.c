@@ -8,29 +8,11 @@
 #include <stdlib.h>
 #include <string.h>
 
-static const char *const loop_types[] = {"ball", "hinge", "weld", "distance"};
-
 /* ---- random looped systems -------------------------------------------------------------- */
 static vt_builder *random_looped(rng *r, int n, int nloops, int free_base) {
     rand_opts o = {.n = n, .free_base = free_base, .all_types = 1, .effects = VT_EFFECT_ALL, .mass_decades = 2};
     vt_builder *b = random_tree(r, &o);
-    char na[32], nb[32], name[32];
-    for (int l = 0; l < nloops; l++) {
-        int a = rng_int(r, n), c = rng_int(r, n + 1) - 1; /* -1: the world */
-        if (c == a) c = -1;
-        snprintf(na, sizeof na, "b%d", a);
-        snprintf(nb, sizeof nb, "b%d", c);
-        snprintf(name, sizeof name, "L%d", l);
-        double xa[3], ra[3], xb[3], rb[3];
-        for (int k = 0; k < 3; k++) {
-            xa[k] = rng_range(r, -0.3, 0.3); ra[k] = rng_range(r, -1, 1);
-            xb[k] = rng_range(r, -0.3, 0.3); rb[k] = rng_range(r, -1, 1);
-        }
-        vt_error err;
-        if (vt_builder_add_loop(b, name, loop_types[rng_int(r, 4)], na, xa, ra, c < 0 ? "world" : nb, xb, rb,
-                                rng_range(r, 0.2, 1.0), &err) < 0)
-            fail_msg("%s", err.msg);
-    }
+    add_random_loops(r, b, n, nloops, 1, -1, "L");
     return b;
 }
 

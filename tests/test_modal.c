@@ -84,23 +84,7 @@ static vt_model *random_modal_loops(rng *r, const rand_opts *o, int damped, cove
         }
         if (cov && nm[i]) cov->types_modal[type[i]]++;
     }
-    static const char *const types[4] = {"ball", "hinge", "weld", "distance"};
-    for (int l = 0; l < nloops; l++) {
-        int a = rng_int(r, n), bb = rng_int(r, n + 1) - 1;
-        if (bb == a) bb = -1;
-        char na[16], nbn[16], ln[16];
-        snprintf(na, sizeof na, "b%d", a);
-        snprintf(nbn, sizeof nbn, "b%d", bb);
-        snprintf(ln, sizeof ln, "loop%d", l);
-        double xa[3], ra[3], xb[3], rb[3];
-        for (int c = 0; c < 3; c++) {
-            xa[c] = rng_range(r, -0.3, 0.3); ra[c] = rng_range(r, -3, 3);
-            xb[c] = rng_range(r, -0.3, 0.3); rb[c] = rng_range(r, -3, 3);
-        }
-        vt_error err;
-        if (vt_builder_add_loop(b, ln, types[rng_int(r, 4)], na, xa, ra, bb < 0 ? "world" : nbn, xb, rb, 0.5, &err) < 0)
-            fail_msg("%s", err.msg);
-    }
+    add_random_loops(r, b, n, nloops, 3, 0.5, "loop");
     vt_model *m = NULL;
     for (int tries = 0; tries < 30; tries++) {
         m = compile_ok(b);

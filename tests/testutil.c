@@ -104,6 +104,28 @@ vt_builder *random_tree(rng *r, const rand_opts *o) {
     return b;
 }
 
+void add_random_loops(rng *r, vt_builder *b, int n, int nloops, double rpy, double length, const char *prefix) {
+    static const char *const types[4] = {"ball", "hinge", "weld", "distance"};
+    char na[32], nb[32], name[48];
+    for (int l = 0; l < nloops; l++) {
+        int a = rng_int(r, n), c = rng_int(r, n + 1) - 1; /* -1: the world */
+        if (c == a) c = -1;
+        snprintf(na, sizeof na, "b%d", a);
+        snprintf(nb, sizeof nb, "b%d", c);
+        snprintf(name, sizeof name, "%s%d", prefix, l);
+        double xa[3], ra[3], xb[3], rb[3];
+        for (int k = 0; k < 3; k++) {
+            xa[k] = rng_range(r, -0.3, 0.3); ra[k] = rng_range(r, -rpy, rpy);
+            xb[k] = rng_range(r, -0.3, 0.3); rb[k] = rng_range(r, -rpy, rpy);
+        }
+        const double len = length < 0 ? rng_range(r, 0.2, 1.0) : length; /* drawn before the type, as */
+        const char *type = types[rng_int(r, 4)];                        /* test_loops always drew them */
+        vt_error err;
+        if (vt_builder_add_loop(b, name, type, na, xa, ra, c < 0 ? "world" : nb, xb, rb, len, &err) < 0)
+            fail_msg("%s", err.msg);
+    }
+}
+
 vt_model *compile_ok(vt_builder *b) {
     vt_error err;
     vt_model *m = vt_compile(b, &err);

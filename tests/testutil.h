@@ -25,6 +25,10 @@ typedef struct {
  * springs, applied forces; built through vt_builder_add_body */
 vt_builder *random_tree(rng *r, const rand_opts *o);
 vt_model *compile_ok(vt_builder *b);
+/* nloops cut joints of random types between random bodies "b0".."b{n-1}" (or the world), at random
+ * frames: offsets within 0.3, rpy angles within +-rpy; a distance loop's length, or (length < 0)
+ * one drawn in [0.2, 1) before the type. Names: prefix and the index. */
+void add_random_loops(rng *r, vt_builder *b, int n, int nloops, double rpy, double length, const char *prefix);
 /* vt_generate, parsed and compiled (grain > 0: the parallel schedule's grain) */
 vt_model *generated_model(const vt_generate_options *o, int grain);
 
