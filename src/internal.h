@@ -231,18 +231,19 @@ struct vt_model {
     int *act_begin, *act_n, *act_loop, *act_off, *act_par;
     int nact, hsize;
     int *path_bodies, npath;  /* preorder */
+    int *fpath_bodies, nfpath; /* the path bodies whose step 8 reads f^Gamma* (not fixed, not 1-DOF) */
     int *lmoff, lmsize;       /* modal path bodies: offset of their modal part in data->wacc_m, fG_m (-1) */
     int gstride;              /* row stride of data->Gs: the largest v'_i on a path (6 when rigid) */
     /* the loop stage's traversal (loops.c, parallel.c): every body pulls its children's shares in a
      * fixed order (descending pass index), so that steps 4-5 and 7 can run as tasks */
     int *act_body;            /* slot -> body */
     int *act_grow;            /* slot -> its first row in data->Gall (rows of G_i = H_i T_ii L^-T) */
-    int *act_hout, houtsize;  /* slot -> offset of H_ai A_{i,i-1} in data->Hout (rows of the parent's width) */
+    int *grow_lambda;         /* a row of Gall (and Zall) -> its constraint row (of lambda) */
+    int *act_hout, houtsize;  /* slot -> offset of H_ai A_{i,i-1} in data->Hout (rows of the parent's width),
+                                 -1 where it goes straight into the parent's H (its only child) */
+    int *act_end;             /* slot -> which end of its loop the body is (0, 1), -1 */
     int *act_cbegin, *act_child; /* slot -> the children's slots of the same loop, descending body */
     int *lslot_begin, *lslot; /* loop -> its slots, descending body (K's row blocks, Eq. 52) */
-    int *path_pos;            /* body -> its index in path_bodies, -1 */
-    int *pch_begin, *pch;     /* path index -> the path children, descending */
-    int fstride;              /* row stride of data->fout: 6 + the largest node-mode count on a path */
     int *range_path;          /* schedule range -> [begin, end) of the path bodies inside it */
     /* modal bodies and node joints; flex_locked: modal bodies present, the flex effect off (they
      * run the rigid kernels with their geometry at the current eta, data->pb) */
@@ -280,7 +281,10 @@ struct vt_data {
     /* cut joints (loops.c) */
     double *H, *K, *Kf, *dvec, *lambda, *phi, *CA, *CB, *cdv, *wacc, *fG, *Gs, *ev, *lwork;
     double *wacc_m, *fG_m; /* the modal parts of w_dot_i and f^Gamma*_i on modal path bodies */
-    double *Gall, *Hout, *fout; /* per slot: G rows, H A to the parent; per path body: f^Gamma* A to the parent */
+    /* fG: f^Gamma*_i (6 per body; not formed on 1-DOF joints, whose step 8 needs only the sum of
+     * Zall's z = M'^-1 a^T h times lambda over the rows of H_i) */
+    double *Zall;
+    double *Gall, *Hout; /* per slot: G rows; H A to a parent slot with more than one child */
     int *iwork, nlwork, niwork;
     int loop_rank;
     int profile;         /* time the stages (vt_data_set_profile) */
@@ -326,15 +330,13 @@ VT_HIDDEN void vt__apply_U(const vt_model *m, const vt_data *d, int k, const dou
 VT_HIDDEN vt_status vt__loops_compile(vt_model *m, const vt_builder *b, vt_error *err);
 VT_HIDDEN int vt__loops_alloc(const vt_model *m, vt_data *d);
 VT_HIDDEN void vt__loops_free(vt_data *d);
-/* tasks: called inside the parallel region's single thread, steps 3-5 and 7 run as tasks */
+/* tasks: called inside the parallel region's single thread, steps 4-5 and 7 run as tasks */
 VT_HIDDEN vt_status vt__loops_solve(const vt_model *m, vt_data *d, int tasks, vt_error *err);
-/* one body of step 3, of steps 4-5 (H, G and H A to the parent), of step 7 (f^Gamma*) */
-VT_HIDDEN void vt__loop_wdot_body(const vt_model *m, vt_data *d, int k);
-VT_HIDDEN void vt__loop_h_body(const vt_model *m, vt_data *d, int k);
+/* one body of steps 4-5 (a_i, H, G, H A to the parent, with sum_k K and d too), of step 7 (f^Gamma* = H^T lambda) */
+VT_HIDDEN void vt__loop_h_body(const vt_model *m, vt_data *d, int k, int sum_k);
 VT_HIDDEN void vt__loop_f_body(const vt_model *m, vt_data *d, int k);
-/* the loop stage's sweeps as tasks over the schedule, path bodies only (parallel.c) */
-enum { VT_LOOP_WDOT, VT_LOOP_H, VT_LOOP_F };
-VT_HIDDEN void vt__loop_sweep_tasks(const vt_model *m, vt_data *d, int which);
+/* steps 4-5 as tasks over the schedule, path bodies only (parallel.c) */
+VT_HIDDEN void vt__loop_h_tasks(const vt_model *m, vt_data *d);
 VT_HIDDEN vt_status vt__mass_and_constraint_jacobian(const vt_model *m, const vt_data *d, double *H, double *J,
                                                      vt_error *err);
 /* parallel.c */

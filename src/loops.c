@@ -15,6 +15,7 @@
 #include "joints.h"
 #include <lapacke.h>
 #include <float.h>
+#include <assert.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -55,47 +56,47 @@ static int lower_bound(const int *a, int lo, int hi, int x) {
  * pass order, and by which K's row blocks are summed, in descending pass order too: the same
  * grouping as one serial sweep up the paths, whoever runs which body. */
 static vt_status traversal_compile(vt_model *m) {
-    const int n = m->n, S = m->nact, L = m->nloops, P = m->npath;
+    const int S = m->nact, L = m->nloops, P = m->npath;
     int nranges = 0;
     for (int t = 0; t < m->ntasks; t++)
         if (m->tasks[t].range_begin + m->tasks[t].nrange > nranges) nranges = m->tasks[t].range_begin + m->tasks[t].nrange;
     m->act_body = malloc(sizeof(int) * (size_t)(S + 1));
     m->act_grow = malloc(sizeof(int) * (size_t)(S + 1));
     m->act_hout = malloc(sizeof(int) * (size_t)(S + 1));
+    m->act_end = malloc(sizeof(int) * (size_t)(S + 1));
     m->act_cbegin = calloc((size_t)S + 2, sizeof(int));
     m->act_child = malloc(sizeof(int) * (size_t)(S + 1));
     m->lslot_begin = calloc((size_t)L + 2, sizeof(int));
     m->lslot = malloc(sizeof(int) * (size_t)(S + 1));
-    m->path_pos = malloc(sizeof(int) * (size_t)n);
-    m->pch_begin = calloc((size_t)P + 2, sizeof(int));
-    m->pch = malloc(sizeof(int) * (size_t)(P + 1));
     m->range_path = malloc(sizeof(int) * (size_t)(2 * nranges + 2));
-    const int nfill = (S > L ? (S > P ? S : P) : (L > P ? L : P)) + 2; /* per slot, loop or path body */
+    const int nfill = (S > L ? S : L) + 2; /* per slot or loop */
     int *fill = calloc((size_t)nfill, sizeof(int));
-    if (!m->act_body || !m->act_grow || !m->act_hout || !m->act_cbegin || !m->act_child || !m->lslot_begin ||
-        !m->lslot || !m->path_pos || !m->pch_begin || !m->pch || !m->range_path || !fill) {
+    if (!m->act_body || !m->act_grow || !m->act_hout || !m->act_end || !m->act_cbegin || !m->act_child ||
+        !m->lslot_begin || !m->lslot || !m->range_path || !fill) {
         free(fill);
         return VT_E_NOMEM;
     }
-    int rows = 0, hout = 0;
-    m->fstride = 6;
-    for (int k = 0; k < n; k++) {
-        m->path_pos[k] = -1;
-        const int p = m->pb[k].parent, pnb = p >= 0 ? body_nb(m, p) : 6;
+    int rows = 0;
+    for (int s = 0; s < S; s++) rows += m->loops[m->act_loop[s]].rows;
+    m->grow_lambda = malloc(sizeof(int) * (size_t)(rows + 1));
+    if (!m->grow_lambda) { free(fill); return VT_E_NOMEM; }
+    rows = 0;
+    for (int k = 0; k < m->n; k++)
         for (int s = m->act_begin[k]; s < m->act_begin[k + 1]; s++) {
-            const int r = m->loops[m->act_loop[s]].rows;
             m->act_body[s] = k;
             m->act_grow[s] = rows;
-            rows += r;
-            m->act_hout[s] = m->act_par[s] >= 0 ? hout : -1;
-            if (m->act_par[s] >= 0) hout += pnb * r;
+            for (int i = 0; i < m->loops[m->act_loop[s]].rows; i++) m->grow_lambda[rows + i] = m->loops[m->act_loop[s]].row + i;
+            rows += m->loops[m->act_loop[s]].rows;
+            m->act_end[s] = -1;
         }
-        if (m->act_n[k] && m->pb[k].kind == VT_K_MODAL && 6 + m->mb[m->pb[k].mi].mp > m->fstride)
-            m->fstride = 6 + m->mb[m->pb[k].mi].mp;
-    }
     m->act_grow[S] = rows;
-    m->houtsize = hout;
-    for (int q = 0; q < P; q++) m->path_pos[m->path_bodies[q]] = q;
+    for (int l = 0; l < L; l++)
+        for (int e = 0; e < 2; e++) {
+            const int k = m->loops[l].body[e];
+            if (k < 0) continue;
+            for (int s = m->act_begin[k]; s < m->act_begin[k + 1]; s++)
+                if (m->act_loop[s] == l) m->act_end[s] = e;
+        }
     /* CSR lists filled in descending order of slots (and so of bodies): counts, offsets, then fill */
     for (int s = 0; s < S; s++) {
         if (m->act_par[s] >= 0) m->act_cbegin[m->act_par[s] + 1]++;
@@ -111,17 +112,21 @@ static vt_status traversal_compile(vt_model *m) {
         const int l = m->act_loop[s];
         m->lslot[m->lslot_begin[l] + fill[l]++] = s;
     }
-    for (int q = 0; q < P; q++) {
-        const int p = m->pb[m->path_bodies[q]].parent;
-        if (p >= 0) m->pch_begin[m->path_pos[p] + 1]++;
-    }
-    for (int q = 0; q < P; q++) m->pch_begin[q + 1] += m->pch_begin[q];
-    memset(fill, 0, sizeof(int) * (size_t)nfill);
-    for (int q = P - 1; q >= 0; q--) {
-        const int k = m->path_bodies[q], p = m->pb[k].parent;
-        if (p >= 0) m->pch[m->pch_begin[m->path_pos[p]] + fill[m->path_pos[p]]++] = k;
-    }
     free(fill);
+    /* H A goes straight into the parent's H where the parent's slot has no other child: a chain
+     * moves no copies. Only where children meet does each get a place of its own in Hout, so that
+     * they can run as parallel tasks and be summed in a fixed order. */
+    int hout = 0;
+    for (int s = 0; s < S; s++) {
+        const int ps = m->act_par[s];
+        m->act_hout[s] = -1;
+        if (ps >= 0 && m->act_cbegin[ps + 1] - m->act_cbegin[ps] > 1) {
+            m->act_hout[s] = hout;
+            const int p = m->pb[m->act_body[s]].parent;
+            hout += body_nb(m, p) * m->loops[m->act_loop[s]].rows;
+        }
+    }
+    m->houtsize = hout;
     for (int r = 0; r < nranges; r++) {
         const int b = m->sched_ranges[2 * r], e = m->sched_ranges[2 * r + 1];
         m->range_path[2 * r] = lower_bound(m->path_bodies, 0, P, b);
@@ -186,7 +191,9 @@ vt_status vt__loops_compile(vt_model *m, const vt_builder *b, vt_error *err) {
     m->act_off = malloc(sizeof(int) * (size_t)(np + 1));
     m->act_par = malloc(sizeof(int) * (size_t)(np + 1));
     m->path_bodies = malloc(sizeof(int) * (size_t)n);
-    if (!m->act_begin || !m->act_n || !m->act_loop || !m->act_off || !m->act_par || !m->path_bodies) {
+    m->fpath_bodies = malloc(sizeof(int) * (size_t)n);
+    if (!m->act_begin || !m->act_n || !m->act_loop || !m->act_off || !m->act_par || !m->path_bodies ||
+        !m->fpath_bodies) {
         free(pk); free(pl); free(stamp);
         return vt__fail(err, VT_E_NOMEM, "out of memory");
     }
@@ -200,7 +207,7 @@ vt_status vt__loops_compile(vt_model *m, const vt_builder *b, vt_error *err) {
     }
     m->nact = np;
     int off = 0;
-    m->npath = 0;
+    m->npath = m->nfpath = 0;
     m->lmoff = malloc(sizeof(int) * (size_t)n);
     if (!m->lmoff) { free(pk); free(pl); free(stamp); return vt__fail(err, VT_E_NOMEM, "out of memory"); }
     m->lmsize = 0;
@@ -211,6 +218,9 @@ vt_status vt__loops_compile(vt_model *m, const vt_builder *b, vt_error *err) {
         m->lmoff[k] = -1;
         if (m->act_n[k]) {
             m->path_bodies[m->npath++] = k;
+            /* step 8 reads f^Gamma* on multi-DOF, free and modal joints only (a 1-DOF one sums Zall) */
+            const int kk = m->pb[k].kind;
+            if (kk != VT_K_REV && kk != VT_K_PRI && kk != VT_K_FIXED) m->fpath_bodies[m->nfpath++] = k;
             if (nm) { m->lmoff[k] = m->lmsize; m->lmsize += nm; }
             if (modal && m->mb[m->pb[k].mi].nt > m->gstride) m->gstride = m->mb[m->pb[k].mi].nt;
         }
@@ -255,20 +265,18 @@ int vt__loops_alloc(const vt_model *m, vt_data *d) {
     d->lwork = calloc((size_t)d->nlwork, sizeof(double));
     d->iwork = calloc((size_t)d->niwork, sizeof(int));
     d->Gall = calloc((size_t)m->act_grow[m->nact] * (size_t)m->gstride + 1, sizeof(double));
+    d->Zall = calloc((size_t)m->act_grow[m->nact] + 1, sizeof(double));
     d->Hout = calloc((size_t)m->houtsize + 1, sizeof(double));
-    d->fout = calloc((size_t)m->npath * (size_t)m->fstride + 1, sizeof(double));
     return d->H && d->K && d->Kf && d->dvec && d->lambda && d->phi && d->CA && d->CB && d->cdv && d->wacc &&
-           d->fG && d->Gs && d->ev && d->lwork && d->iwork && d->wacc_m && d->fG_m && d->Gall && d->Hout &&
-           d->fout;
+           d->fG && d->Gs && d->ev && d->lwork && d->iwork && d->wacc_m && d->fG_m && d->Gall && d->Zall && d->Hout;
 }
 
 void vt__loops_free(vt_data *d) {
     free(d->H); free(d->K); free(d->Kf); free(d->dvec); free(d->lambda); free(d->phi); free(d->CA);
     free(d->CB); free(d->cdv); free(d->wacc); free(d->fG); free(d->Gs); free(d->ev); free(d->lwork);
-    free(d->iwork); free(d->wacc_m); free(d->fG_m); free(d->Gall); free(d->Hout); free(d->fout);
+    free(d->iwork); free(d->wacc_m); free(d->fG_m); free(d->Gall); free(d->Zall); free(d->Hout);
 }
 
-static const double zero6[6] = {0, 0, 0, 0, 0, 0};
 
 /* the length of body k's velocity vector in the loop stage: 6, or 6 + m on a modal body */
 static inline int body_nb(const vt_model *m, int k) {
@@ -340,12 +348,17 @@ static int through_joint(const vt_model *m, const vt_data *d, int k, const doubl
     return 6;
 }
 
-static void through_rows(const vt_model *m, const vt_data *d, int k, const double *h, int nb, int rows, double *out,
-                         int no) {
+/* through_joint for rows of h (stride nb) into out (stride no): returns the entries per row */
+static int through_rows(const vt_model *m, const vt_data *d, int k, const double *h, int nb, int rows, double *out,
+                        int no) {
     const vt_pbody *P = &m->pb[k];
-    if (P->kind == VT_K_REV || P->kind == VT_K_PRI) through_onedof_any(d, P, k, h, nb, rows, out, no);
-    else
-        for (int i = 0; i < rows; i++) through_joint(m, d, k, h + nb * i, out + no * i);
+    if (P->kind == VT_K_REV || P->kind == VT_K_PRI) {
+        through_onedof_any(d, P, k, h, nb, rows, out, no);
+        return 6;
+    }
+    int w = 6;
+    for (int i = 0; i < rows; i++) w = through_joint(m, d, k, h + nb * i, out + no * i);
+    return w;
 }
 
 /* the loop a row belongs to */
@@ -418,51 +431,107 @@ static void residual_upper(const double *K, int r, const double *x, const double
     }
 }
 
-/* step 3, one body: w_dot_i = A_{i,i-1} w_dot_{i-1} + a_i (Eq. 42); parents first */
-void vt__loop_wdot_body(const vt_model *m, vt_data *d, int k) {
+/* a_i of Eq. 42, the part of body i's w_dot that does not come from its parent:
+ * w_dot_i = A_{i,i-1} w_dot_{i-1} + a_i. The recursion unrolls to w_dot_e = sum_i A_{e,i} a_i over
+ * the path of an end e, and H_i sums C_e A_{e,i} over the ends (Eq. 50), so the C w_dot that d needs
+ * (Eq. 49) is sum_i H_i a_i: one dot product per row at each body, beside the G rows, instead of a
+ * third sweep whose every body waits on its parent. acc: 6, plus the body's modes on a modal one. */
+static void own_acc(const vt_model *m, vt_data *d, int k) {
     const int vel = (m->plan & VT_EFFECT_VELOCITY) != 0;
     const vt_pbody *P = &m->pb[k];
-    double x[6], z[6], S[36];
     double *w = d->wacc + 6 * k;
     if (P->kind == VT_K_MODAL) {
-        const double *wp = P->parent >= 0 ? d->wacc + 6 * P->parent : NULL;
-        const double *wpm = P->parent >= 0 && m->lmoff[P->parent] >= 0 ? d->wacc_m + m->lmoff[P->parent] : NULL;
-        vt__modal_wdot(m, d, k, wp, wpm, vel, w, m->lmoff[k] >= 0 ? d->wacc_m + m->lmoff[k] : NULL);
+        double *wm = m->lmoff[k] >= 0 ? d->wacc_m + m->lmoff[k] : NULL;
+        if (wm) memset(wm, 0, sizeof(double) * (size_t)m->mb[P->mi].nm);
+        vt__modal_wdot(m, d, k, NULL, NULL, vel, w, wm);
         return;
     }
-    sv_xform_motion(d->El + 9 * k, d->rl + 3 * k, P->parent >= 0 ? d->wacc + 6 * P->parent : zero6, x);
-    for (int c = 0; c < 6; c++) w[c] = x[c] + (vel ? d->bias[6 * k + c] : 0);
+    for (int c = 0; c < 6; c++) w[c] = vel ? d->bias[6 * k + c] : 0;
     if (P->kind == VT_K_REV || P->kind == VT_K_PRI) { /* T_ii = the axis: no 6 x nv operators */
-        const double *u = d->U + 6 * P->dof, *a = P->axis;
-        const double qa = d->apr[P->dof] - d->L[P->d2] * (u[0] * x[0] + u[1] * x[1] + u[2] * x[2] + u[3] * x[3] + u[4] * x[4] + u[5] * x[5]);
+        const double qa = d->apr[P->dof];
         double *wa = w + (P->kind == VT_K_REV ? 3 : 0);
         if (P->ax >= 0) wa[P->ax] += qa;
-        else for (int c = 0; c < 3; c++) wa[c] += a[c] * qa;
+        else for (int c = 0; c < 3; c++) wa[c] += P->axis[c] * qa;
     } else if (P->nv > 0) {
-        vt__apply_DinvUt(m, d, k, x, z);
+        double S[36];
         vt__body_S(m, d, k, S);
-        for (int j = 0; j < P->nv; j++) {
-            double qa = d->apr[P->dof + j] - z[j];
-            for (int c = 0; c < 6; c++) w[c] += S[6 * j + c] * qa;
+        for (int j = 0; j < P->nv; j++)
+            for (int c = 0; c < 6; c++) w[c] += S[6 * j + c] * d->apr[P->dof + j];
+    }
+}
+
+/* the summand h a of d's row (rigid part), one expression wherever it is added (bitwise the same sums) */
+VT_INLINE double h_dot_acc(const double *h, const double *w) {
+    return h[0] * w[0] + h[1] * w[1] + h[2] * w[2] + h[3] * w[3] + h[4] * w[4] + h[5] * w[5];
+}
+
+/* Slot t1's share of K and d (body k on loop l1's path): the summands G_k(l1) G_k(l2)^T of K's row
+ * block of l1 for the loops l2 >= l1 through k (Eq. 52), and -H_k(l1) a_k in l1's rows of d (see
+ * own_acc). Every block's sum runs over its bodies in descending pass order, whoever adds it up:
+ * k_row_block for one loop, or the serial sweep of steps 4-5 body by body. */
+static void k_slot(const vt_model *m, vt_data *d, int t1) {
+    const int r = m->nrows, gs = m->gstride, k = m->act_body[t1];
+    const vt_mloop *L1 = &m->loops[m->act_loop[t1]];
+    const int r1 = L1->rows, row1 = L1->row;
+    const vt_pbody *P = &m->pb[k];
+    const int nv = P->kind == VT_K_MODAL ? m->mb[P->mi].nt : P->nv, nb = body_nb(m, k);
+    {
+        double *dv = d->dvec + row1;
+        const double *h = d->H + m->act_off[t1], *w = d->wacc + 6 * k;
+        const double *wm = nb > 6 ? d->wacc_m + m->lmoff[k] : NULL;
+        for (int a = 0; a < r1; a++) {
+            const double *ha = h + nb * a;
+            double x = h_dot_acc(ha, w);
+            for (int c = 6; c < nb; c++) x += ha[c] * wm[c - 6];
+            dv[a] -= x;
+        }
+    }
+    if (nv == 0) return;
+    if (nv == 1) { /* a 1-DOF joint: each G row is one number, K's summand an outer product */
+        double g1[6];
+        for (int a = 0; a < r1; a++) g1[a] = d->Gall[(size_t)gs * (size_t)(m->act_grow[t1] + a)];
+        for (int t2 = t1; t2 < m->act_begin[k + 1]; t2++) {
+            const vt_mloop *L2 = &m->loops[m->act_loop[t2]];
+            const double *g2 = d->Gall + (size_t)gs * (size_t)m->act_grow[t2];
+            for (int a = 0; a < r1; a++) {
+                double *Krow = d->K + (size_t)(row1 + a) * (size_t)r + L2->row;
+                for (int c = t2 == t1 ? a : 0; c < L2->rows; c++) Krow[c] += g1[a] * g2[(size_t)gs * (size_t)c];
+            }
+        }
+        return;
+    }
+    for (int t2 = t1; t2 < m->act_begin[k + 1]; t2++) { /* act_loop ascends: loops l2 >= l1 */
+        const vt_mloop *L2 = &m->loops[m->act_loop[t2]];
+        for (int a = 0; a < r1; a++) {
+            const double *ga = d->Gall + (size_t)gs * (size_t)(m->act_grow[t1] + a);
+            double *Krow = d->K + (size_t)(row1 + a) * (size_t)r + L2->row;
+            for (int c = t2 == t1 ? a : 0; c < L2->rows; c++) {
+                const double *gc = d->Gall + (size_t)gs * (size_t)(m->act_grow[t2] + c);
+                double x = 0;
+                for (int j = 0; j < nv; j++) x += ga[j] * gc[j];
+                Krow[c] += x;
+            }
         }
     }
 }
 
-/* steps 4-5, one body, children first: H_i = the seed at a loop end plus the children's H A (Eq. 51,
- * pulled in descending pass order); G_i = H_i T_ii L_i^-T, whose outer products are K's summands
- * (Eq. 52, summed by k_row_block); and H_i A_{i,i-1} for the parent */
-void vt__loop_h_body(const vt_model *m, vt_data *d, int k) {
-    const vt_pbody *P = &m->pb[k];
-    const int modal = P->kind == VT_K_MODAL, nb = body_nb(m, k), gs = m->gstride;
-    const int pnb = P->parent >= 0 ? body_nb(m, P->parent) : 6;
-    const int nv = modal ? m->mb[P->mi].nt : P->nv;
-    const int onedof = P->kind == VT_K_REV || P->kind == VT_K_PRI;
-    double S[36];
-    if (!modal && !onedof) vt__body_S(m, d, k, S);
-    const double sqrt_dinv = onedof ? sqrt(d->L[P->d2]) : 0; /* L^-T of the 1 x 1 M'_i */
-    for (int t = m->act_begin[k]; t < m->act_begin[k + 1]; t++) {
-        const int rows = m->loops[m->act_loop[t]].rows;
-        double *h = d->H + m->act_off[t];
+/* K's row block of loop l1 with d's rows of l1: one owner per block, so the parallel stage has no
+ * partial sums to reduce, and the grouping of every sum is the topology's alone */
+static void k_row_block(const vt_model *m, vt_data *d, int l1) {
+    for (int u = m->lslot_begin[l1]; u < m->lslot_begin[l1 + 1]; u++) k_slot(m, d, m->lslot[u]);
+}
+
+/* H_i of slot t before its rows are used: an only child wrote its H A straight here; else the sum of
+ * the seed at a loop end (C) and the children's H A, pulled in descending pass order (Eq. 51) */
+static void h_gather(const vt_model *m, vt_data *d, int t, double *h, int nb, int rows) {
+    const int nc = m->act_cbegin[t + 1] - m->act_cbegin[t];
+    if (nc != 1) memset(h, 0, sizeof(double) * (size_t)(nb * rows));
+    if (m->act_end[t] >= 0) {
+        const double *C = (m->act_end[t] ? d->CB : d->CA) + 6 * m->loops[m->act_loop[t]].row;
+        for (int i = 0; i < rows; i++)
+            for (int c = 0; c < 6; c++) h[nb * i + c] += C[6 * i + c];
+    }
+    if (nc > 1)
         for (int u = m->act_cbegin[t]; u < m->act_cbegin[t + 1]; u++) {
             const int sc = m->act_child[u], j = m->act_body[sc];
             const int no = m->pb[j].kind == VT_K_MODAL ? 6 + m->mb[m->pb[j].mi].mp : 6;
@@ -470,104 +539,191 @@ void vt__loop_h_body(const vt_model *m, vt_data *d, int k) {
             for (int i = 0; i < rows; i++)
                 for (int c = 0; c < no; c++) h[nb * i + c] += o[nb * i + c];
         }
+}
+
+/* where slot t's H A_{i,i-1} goes (the parent slot's H itself for an only child), or NULL at a root */
+static inline double *h_out(const vt_model *m, vt_data *d, int t, int *direct) {
+    if (m->act_par[t] < 0) return NULL;
+    *direct = m->act_hout[t] < 0;
+    return *direct ? d->H + m->act_off[m->act_par[t]] : d->Hout + m->act_hout[t];
+}
+
+/* the operands of one body of h_body_onedof, as locals: the stores into H, G and d cannot alias them */
+typedef struct {
+    double a[3], u[6], E[9], r[3], w[6], dinv, sqrt_dinv;
+    int off, pnb;
+} onedof_ops;
+
+/* one slot of h_body_onedof; rows a compile-time constant where it is known (3, a ball) */
+VT_INLINE void onedof_slot(const vt_model *m, vt_data *d, const onedof_ops *o, int t, const int ax, const int rows,
+                           const int fuse) {
+    const vt_mloop *L = &m->loops[m->act_loop[t]];
+    const int gs = m->gstride;
+    double *h = d->H + m->act_off[t], *g = d->Gall + (size_t)gs * (size_t)m->act_grow[t];
+    double *zr = d->Zall + m->act_grow[t], *dv = d->dvec + L->row;
+    if (m->act_cbegin[t + 1] - m->act_cbegin[t] != 1 || m->act_end[t] >= 0) h_gather(m, d, t, h, 6, rows);
+    int direct = 0;
+    double *out = h_out(m, d, t, &direct);
+    const int pad = direct && o->pnb > 6; /* an only child of a modal parent: zero its modal columns */
+    double gl[6] = {0, 0, 0, 0, 0, 0};
+    _Pragma("GCC unroll 6")
+    for (int i = 0; i < rows; i++) {
+        double hi[6];
+        memcpy(hi, h + 6 * i, sizeof hi);
+        const double dot = ax_dot(o->a, hi + o->off, ax);
+        const double z = dot * o->dinv;
+        gl[i] = dot * o->sqrt_dinv;
+        g[(size_t)gs * (size_t)i] = gl[i];
+        zr[i] = z; /* step 8's N'_ii f^Gamma*_i = sum of z lambda over the rows (Eq. 25 with 37) */
+        if (fuse) dv[i] -= h_dot_acc(hi, o->w); /* k_slot's d summand, from what is at hand */
+        if (!out) continue;
+        double y[6];
+        _Pragma("GCC unroll 6")
+        for (int c = 0; c < 6; c++) y[c] = hi[c] - o->u[c] * z;
+        double *oi = out + o->pnb * i;
+        sv_xform_force_T_ax(o->E, o->r, y, oi, ax);
+        if (pad)
+            for (int c = 6; c < o->pnb; c++) oi[c] = 0;
+    }
+    if (fuse) /* and k_slot's K summands of the body's one slot */
+        _Pragma("GCC unroll 6")
         for (int i = 0; i < rows; i++) {
-            double *hi = h + nb * i, *g = d->Gall + (size_t)gs * (size_t)(m->act_grow[t] + i);
-            if (modal) vt__modal_loop_g(m, d, k, hi, g); /* already L^-1 T^T h */
-            else if (onedof) { /* T_ii = the axis in the angular or linear rows */
-                const double *a = P->axis, *hs = hi + (P->kind == VT_K_REV ? 3 : 0);
-                g[0] = ax_dot(a, hs, P->ax) * sqrt_dinv;
-            } else {
-                for (int j = 0; j < nv; j++) {
-                    const double *sj = S + 6 * j;
-                    g[j] = hi[0] * sj[0] + hi[1] * sj[1] + hi[2] * sj[2] + hi[3] * sj[3] + hi[4] * sj[4] + hi[5] * sj[5];
-                }
-                if (nv) { /* solve L y = g */
-                    const double *Lf = d->L + P->d2;
-                    for (int a = 0; a < nv; a++) {
-                        double x = g[a];
-                        for (int b = 0; b < a; b++) x -= Lf[a * nv + b] * g[b];
-                        g[a] = x / Lf[a * nv + a];
+            double *Krow = d->K + (size_t)(L->row + i) * (size_t)m->nrows + L->row;
+            _Pragma("GCC unroll 6")
+            for (int c = i; c < rows; c++) Krow[c] += gl[i] * gl[c];
+        }
+}
+
+/* steps 4-5 on a rigid body with a 1-DOF joint (most bodies of a robot), ax a compile-time constant:
+ * T_ii is the axis a, so one dot a^T h per row gives both its G row, a^T h M'^-1/2, and the z of
+ * h A_{i,i-1} = (h - U M'^-1 a^T h) carried to the parent (through_onedof's arithmetic, in one pass).
+ * fuse: the body's one slot also adds its K and d summands (k_slot's, the same expressions) */
+VT_INLINE void h_body_onedof(const vt_model *m, vt_data *d, int k, const int ax, const int fuse) {
+    const vt_pbody *P = &m->pb[k];
+    onedof_ops o;
+    o.pnb = P->parent >= 0 ? body_nb(m, P->parent) : 6;
+    o.dinv = d->L[P->d2];            /* M'^-1 */
+    o.sqrt_dinv = sqrt(o.dinv);      /* L^-T of the 1 x 1 M'_i */
+    o.off = P->kind == VT_K_REV ? 3 : 0;
+    memcpy(o.a, P->axis, sizeof o.a);
+    memcpy(o.u, d->U + 6 * P->dof, sizeof o.u);
+    memcpy(o.E, d->El + 9 * k, sizeof o.E);
+    memcpy(o.r, d->rl + 3 * k, sizeof o.r);
+    { /* a_i (own_acc) for T_ii = the axis: b_i + a qa'_i */
+        const double qa = d->apr[P->dof];
+        const double *b = d->bias + 6 * k;
+        if (m->plan & VT_EFFECT_VELOCITY) memcpy(o.w, b, sizeof o.w);
+        else memset(o.w, 0, sizeof o.w);
+        if (ax >= 0) o.w[o.off + ax] += qa;
+        else for (int c = 0; c < 3; c++) o.w[o.off + c] += o.a[c] * qa;
+        memcpy(d->wacc + 6 * k, o.w, sizeof o.w); /* for k_slot where the K sums are not fused */
+    }
+    for (int t = m->act_begin[k]; t < m->act_begin[k + 1]; t++) {
+        const int rows = m->loops[m->act_loop[t]].rows;
+        if (rows == 3) onedof_slot(m, d, &o, t, ax, 3, fuse);
+        else onedof_slot(m, d, &o, t, ax, rows < 6 ? rows : 6, fuse); /* (a weld's 6 at most: bounds gl) */
+    }
+}
+
+/* steps 4-5, one body, children first: H_i (h_gather); G_i = H_i T_ii L_i^-T, whose outer products
+ * are K's summands (Eq. 52); and H_i A_{i,i-1} for the parent. sum_k: add the body's shares of K and
+ * d here (the serial sweep, which visits the bodies in k_row_block's order) */
+void vt__loop_h_body(const vt_model *m, vt_data *d, int k, int sum_k) {
+    const vt_pbody *P = &m->pb[k];
+    if (P->kind == VT_K_REV || P->kind == VT_K_PRI) {
+        const int fuse = sum_k && m->act_begin[k + 1] - m->act_begin[k] == 1;
+        switch (P->ax * 2 + fuse) {
+        case 0: h_body_onedof(m, d, k, 0, 0); break;
+        case 1: h_body_onedof(m, d, k, 0, 1); break;
+        case 2: h_body_onedof(m, d, k, 1, 0); break;
+        case 3: h_body_onedof(m, d, k, 1, 1); break;
+        case 4: h_body_onedof(m, d, k, 2, 0); break;
+        case 5: h_body_onedof(m, d, k, 2, 1); break;
+        default: h_body_onedof(m, d, k, -1, fuse); break;
+        }
+        if (fuse) return;
+    } else {
+        own_acc(m, d, k);
+        const int modal = P->kind == VT_K_MODAL, nb = body_nb(m, k), gs = m->gstride;
+        const int pnb = P->parent >= 0 ? body_nb(m, P->parent) : 6;
+        const int nv = modal ? m->mb[P->mi].nt : P->nv;
+        double S[36];
+        if (!modal) vt__body_S(m, d, k, S);
+        for (int t = m->act_begin[k]; t < m->act_begin[k + 1]; t++) {
+            const int rows = m->loops[m->act_loop[t]].rows;
+            double *h = d->H + m->act_off[t];
+            h_gather(m, d, t, h, nb, rows);
+            for (int i = 0; i < rows; i++) {
+                double *hi = h + nb * i, *g = d->Gall + (size_t)gs * (size_t)(m->act_grow[t] + i);
+                if (modal) vt__modal_loop_g(m, d, k, hi, g); /* already L^-1 T^T h */
+                else {
+                    for (int j = 0; j < nv; j++) {
+                        const double *sj = S + 6 * j;
+                        g[j] = hi[0] * sj[0] + hi[1] * sj[1] + hi[2] * sj[2] + hi[3] * sj[3] + hi[4] * sj[4] + hi[5] * sj[5];
+                    }
+                    if (nv) { /* solve L y = g */
+                        const double *Lf = d->L + P->d2;
+                        for (int a = 0; a < nv; a++) {
+                            double x = g[a];
+                            for (int b = 0; b < a; b++) x -= Lf[a * nv + b] * g[b];
+                            g[a] = x / Lf[a * nv + a];
+                        }
                     }
                 }
             }
-        }
-        if (m->act_par[t] >= 0) /* H_{a,i-1} gets H_ai A_{i,i-1}: 6, or 6 + the node's modes <= pnb */
-            through_rows(m, d, k, h, nb, rows, d->Hout + m->act_hout[t], pnb);
-    }
-}
-
-/* K's row block of loop l1, all columns of loops l2 >= l1: sum over the bodies on l1's path, in
- * descending pass order, of G_i(l1) G_i(l2)^T (Eq. 52). One owner per block: no partial sums to
- * reduce, and the grouping of every sum is the topology's alone. */
-static void k_row_block(const vt_model *m, vt_data *d, int l1) {
-    const int r = m->nrows, gs = m->gstride, r1 = m->loops[l1].rows, row1 = m->loops[l1].row;
-    for (int u = m->lslot_begin[l1]; u < m->lslot_begin[l1 + 1]; u++) {
-        const int t1 = m->lslot[u], k = m->act_body[t1];
-        const vt_pbody *P = &m->pb[k];
-        const int nv = P->kind == VT_K_MODAL ? m->mb[P->mi].nt : P->nv;
-        if (nv == 0) continue;
-        if (nv == 1) { /* a 1-DOF joint: each G row is one number, K's summand an outer product */
-            double g1[6];
-            for (int a = 0; a < r1; a++) g1[a] = d->Gall[(size_t)gs * (size_t)(m->act_grow[t1] + a)];
-            for (int t2 = t1; t2 < m->act_begin[k + 1]; t2++) {
-                const vt_mloop *L2 = &m->loops[m->act_loop[t2]];
-                const double *g2 = d->Gall + (size_t)gs * (size_t)m->act_grow[t2];
-                for (int a = 0; a < r1; a++) {
-                    double *Krow = d->K + (size_t)(row1 + a) * (size_t)r + L2->row;
-                    for (int c = t2 == t1 ? a : 0; c < L2->rows; c++) Krow[c] += g1[a] * g2[(size_t)gs * (size_t)c];
-                }
-            }
-            continue;
-        }
-        for (int t2 = t1; t2 < m->act_begin[k + 1]; t2++) { /* act_loop ascends: loops l2 >= l1 */
-            const vt_mloop *L2 = &m->loops[m->act_loop[t2]];
-            for (int a = 0; a < r1; a++) {
-                const double *ga = d->Gall + (size_t)gs * (size_t)(m->act_grow[t1] + a);
-                double *Krow = d->K + (size_t)(row1 + a) * (size_t)r + L2->row;
-                for (int c = t2 == t1 ? a : 0; c < L2->rows; c++) {
-                    const double *gc = d->Gall + (size_t)gs * (size_t)(m->act_grow[t2] + c);
-                    double x = 0;
-                    for (int j = 0; j < nv; j++) x += ga[j] * gc[j];
-                    Krow[c] += x;
-                }
+            int direct = 0;
+            double *out = h_out(m, d, t, &direct);
+            if (out) { /* H_{a,i-1} gets H_ai A_{i,i-1}: 6, or 6 + the node's modes <= pnb */
+                const int no = through_rows(m, d, k, h, nb, rows, out, pnb);
+                if (direct)
+                    for (int i = 0; i < rows; i++)
+                        for (int c = no; c < pnb; c++) out[pnb * i + c] = 0;
             }
         }
     }
+    if (sum_k)
+        for (int t = m->act_begin[k]; t < m->act_begin[k + 1]; t++) k_slot(m, d, t);
 }
 
-/* step 7, one body, children first: f^Gamma*_i = C^T lambda at a loop end plus the children's A^T f
- * (Eq. 37, pulled in descending pass order); then A_{i,i-1}^T f^Gamma*_i for the parent */
+/* step 7, one body: f^Gamma*_i = sum over the loops through i of H_i^T lambda. Eq. 37 sums the
+ * children's A^T f^Gamma* and C^T lambda at the ends, the transpose of H's recursion (Eq. 51), so
+ * H_i^T lambda is the same sum in closed form: no body waits on its children. */
 void vt__loop_f_body(const vt_model *m, vt_data *d, int k) {
-    const int q = m->path_pos[k], fs = m->fstride;
-    double *f = d->fG + 6 * k, *fm = m->lmoff[k] >= 0 ? d->fG_m + m->lmoff[k] : NULL;
-    for (int u = m->pch_begin[q]; u < m->pch_begin[q + 1]; u++) {
-        const int j = m->pch[u];
-        const int no = m->pb[j].kind == VT_K_MODAL ? 6 + m->mb[m->pb[j].mi].mp : 6;
-        const double *o = d->fout + (size_t)fs * (size_t)m->path_pos[j];
-        for (int c = 0; c < 6; c++) f[c] += o[c];
-        for (int c = 6; c < no; c++) fm[c - 6] += o[c];
+    assert(m->pb[k].kind != VT_K_REV && m->pb[k].kind != VT_K_PRI && m->pb[k].kind != VT_K_FIXED);
+    const int nb = body_nb(m, k);
+    if (nb == 6) { /* a rigid body: the sum in registers */
+        double f0 = 0, f1 = 0, f2 = 0, f3 = 0, f4 = 0, f5 = 0;
+        for (int t = m->act_begin[k]; t < m->act_begin[k + 1]; t++) {
+            const vt_mloop *L = &m->loops[m->act_loop[t]];
+            const double *h = d->H + m->act_off[t], *lam = d->lambda + L->row;
+            for (int i = 0; i < L->rows; i++, h += 6) {
+                const double l = lam[i];
+                f0 += h[0] * l; f1 += h[1] * l; f2 += h[2] * l;
+                f3 += h[3] * l; f4 += h[4] * l; f5 += h[5] * l;
+            }
+        }
+        double *f = d->fG + 6 * k;
+        f[0] = f0; f[1] = f1; f[2] = f2; f[3] = f3; f[4] = f4; f[5] = f5;
+        return;
     }
-    if (m->pb[k].parent < 0) return;
-    double fin[6 + VT_MAX_MODES];
-    const double *h = f;
-    if (fm) { /* a modal body: [f; f_m] in one row */
-        memcpy(fin, f, 6 * sizeof(double));
-        memcpy(fin + 6, fm, sizeof(double) * (size_t)m->mb[m->pb[k].mi].nm);
-        h = fin;
+    double f[6 + VT_MAX_MODES];
+    for (int c = 0; c < nb; c++) f[c] = 0;
+    for (int t = m->act_begin[k]; t < m->act_begin[k + 1]; t++) {
+        const vt_mloop *L = &m->loops[m->act_loop[t]];
+        const double *h = d->H + m->act_off[t], *lam = d->lambda + L->row;
+        for (int i = 0; i < L->rows; i++)
+            for (int c = 0; c < nb; c++) f[c] += h[nb * i + c] * lam[i];
     }
-    through_joint(m, d, k, h, d->fout + (size_t)fs * (size_t)q); /* beyond 6: the parent's modes, through a node */
+    memcpy(d->fG + 6 * k, f, 6 * sizeof(double));
+    if (nb > 6) memcpy(d->fG_m + m->lmoff[k], f + 6, sizeof(double) * (size_t)(nb - 6));
 }
 
 vt_status vt__loops_solve(const vt_model *m, vt_data *d, int tasks, vt_error *err) {
     const int r = m->nrows, vel = (m->plan & VT_EFFECT_VELOCITY) != 0;
     char lab[160];
     double t0 = d->profile ? now_ns() : 0, t1 = 0, t2 = 0;
-    /* step 3: w_dot along the paths (parents come first in preorder) */
-    if (tasks) vt__loop_sweep_tasks(m, d, VT_LOOP_WDOT);
-    else
-        for (int q = 0; q < m->npath; q++) vt__loop_wdot_body(m, d, m->path_bodies[q]);
-    /* step 4: the constraint rows at the ends, d, and H seeded there */
-    memset(d->H, 0, sizeof(double) * (size_t)m->hsize);
+    /* step 4: the constraint rows at the ends (H's seeds) and d's velocity terms (step 3, w_dot,
+     * is folded into steps 4-5: see own_acc) */
     for (int l = 0; l < m->nloops; l++) {
         const vt_mloop *L = &m->loops[l];
         loop_end A, B;
@@ -580,12 +736,6 @@ vt_status vt__loops_solve(const vt_model *m, vt_data *d, int tasks, vt_error *er
                             loop_label(m, l, lab, sizeof lab));
         for (int i = 0; i < L->rows; i++) {
             double s = -d->cdv[L->row + i];
-            for (int e = 0; e < 2; e++) {
-                int k = L->body[e];
-                if (k < 0) continue;
-                const double *C = (e ? CB : CA) + 6 * i, *w = d->wacc + 6 * k;
-                for (int c = 0; c < 6; c++) s -= C[c] * w[c];
-            }
             if (d->baum_alpha != 0 || d->baum_beta != 0) { /* phi_ddot + 2 alpha phi_dot + beta^2 phi = 0 */
                 double pd = 0;
                 for (int e = 0; e < 2; e++) {
@@ -598,29 +748,15 @@ vt_status vt__loops_solve(const vt_model *m, vt_data *d, int tasks, vt_error *er
             }
             d->dvec[L->row + i] = s;
         }
-        for (int e = 0; e < 2; e++) {
-            int k = L->body[e];
-            if (k < 0) continue;
-            int slot = -1;
-            for (int t = m->act_begin[k]; t < m->act_begin[k + 1]; t++)
-                if (m->act_loop[t] == l) slot = t;
-            double *h = d->H + m->act_off[slot];
-            const double *C = e ? CB : CA;
-            const int nb = body_nb(m, k);
-            for (int i = 0; i < L->rows; i++)
-                for (int c = 0; c < 6; c++) h[nb * i + c] += C[6 * i + c];
-        }
     }
     /* steps 4-5: up the paths, children first; then K's row blocks */
-    if (tasks) vt__loop_sweep_tasks(m, d, VT_LOOP_H);
-    else
-        for (int q = m->npath - 1; q >= 0; q--) vt__loop_h_body(m, d, m->path_bodies[q]);
     memset(d->K, 0, sizeof(double) * (size_t)r * (size_t)r);
     if (tasks) {
+        vt__loop_h_tasks(m, d);
 #pragma omp taskloop grainsize(1) default(none) firstprivate(m, d)
         for (int l = 0; l < m->nloops; l++) k_row_block(m, d, l);
     } else
-        for (int l = 0; l < m->nloops; l++) k_row_block(m, d, l);
+        for (int q = m->npath - 1; q >= 0; q--) vt__loop_h_body(m, d, m->path_bodies[q], 1);
     if (d->profile) t1 = now_ns();
     /* step 6: K lambda = d */
     memcpy(d->Kf, d->K, sizeof(double) * (size_t)r * (size_t)r);
@@ -707,23 +843,12 @@ vt_status vt__loops_solve(const vt_model *m, vt_data *d, int tasks, vt_error *er
         d->loop_rank = rank;
     }
     if (d->profile) t2 = now_ns();
-    /* step 7: f^Gamma at the ends, f^Gamma* up the paths */
-    for (int q = 0; q < m->npath; q++) memset(d->fG + 6 * m->path_bodies[q], 0, 6 * sizeof(double));
-    if (m->lmsize) memset(d->fG_m, 0, sizeof(double) * (size_t)m->lmsize);
-    for (int l = 0; l < m->nloops; l++) {
-        const vt_mloop *L = &m->loops[l];
-        for (int e = 0; e < 2; e++) {
-            int k = L->body[e];
-            if (k < 0) continue;
-            const double *C = (e ? d->CB : d->CA) + 6 * L->row;
-            double *f = d->fG + 6 * k;
-            for (int i = 0; i < L->rows; i++)
-                for (int c = 0; c < 6; c++) f[c] += C[6 * i + c] * d->lambda[L->row + i];
-        }
-    }
-    if (tasks) vt__loop_sweep_tasks(m, d, VT_LOOP_F);
-    else
-        for (int q = m->npath - 1; q >= 0; q--) vt__loop_f_body(m, d, m->path_bodies[q]);
+    /* step 7: f^Gamma* on the paths, from H and lambda, where step 8 needs it (fpath_bodies) */
+    if (tasks) {
+#pragma omp taskloop grainsize(256) default(none) firstprivate(m, d)
+        for (int q = 0; q < m->nfpath; q++) vt__loop_f_body(m, d, m->fpath_bodies[q]);
+    } else
+        for (int q = 0; q < m->nfpath; q++) vt__loop_f_body(m, d, m->fpath_bodies[q]);
     if (d->profile) {
         double t3 = now_ns();
         d->prof_ns[1] += t1 - t0;

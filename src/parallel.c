@@ -281,52 +281,36 @@ static void back_task(const vt_model *m, vt_data *d, int t, int kin, kin_flags f
     d->task_bad[t] = bad;
 }
 
-/* The loop stage's sweeps over the same tasks, path bodies only (a task whose chain root is on no
- * path has none: paths run up to the roots). Step 3 goes down like step 8; steps 4-5 and 7 go up
- * like step 2, every body pulling its children's shares in a fixed order (loops.c). */
-static inline void loop_body(const vt_model *m, vt_data *d, int k, int which) {
-    if (which == VT_LOOP_WDOT) vt__loop_wdot_body(m, d, k);
-    else if (which == VT_LOOP_H) vt__loop_h_body(m, d, k);
-    else vt__loop_f_body(m, d, k);
-}
-
+/* Steps 4-5 of the loop stage over the same tasks, path bodies only (a task whose chain root is on
+ * no path has none: paths run up to the roots). They go up like step 2, every body pulling its
+ * children's shares in a fixed order (loops.c). */
 static int task_on_path(const vt_model *m, int t) {
     const vt_task *T = &m->tasks[t];
     return T->nbody > 0 ? m->act_n[m->sched_bodies[T->body_begin]] > 0 : 1;
 }
 
-static void loop_task(const vt_model *m, vt_data *d, int t, int which) {
+static void loop_task(const vt_model *m, vt_data *d, int t) {
     const vt_task *T = &m->tasks[t];
-    const int down = which == VT_LOOP_WDOT;
-    if (down)
-        for (int j = 0; j < T->nbody; j++) {
-            int k = m->sched_bodies[T->body_begin + j];
-            if (m->act_n[k]) loop_body(m, d, k, which);
-        }
     for (int s = 0; s < T->nspawn; s++) {
         int c = m->sched_spawn[T->spawn_begin + s];
         if (!task_on_path(m, c)) continue;
-#pragma omp task default(none) firstprivate(m, d, c, which)
-        loop_task(m, d, c, which);
+#pragma omp task default(none) firstprivate(m, d, c)
+        loop_task(m, d, c);
     }
     for (int r = 0; r < T->nrange; r++) {
         const int qb = m->range_path[2 * (T->range_begin + r)], qe = m->range_path[2 * (T->range_begin + r) + 1];
-        if (down)
-            for (int q = qb; q < qe; q++) loop_body(m, d, m->path_bodies[q], which);
-        else
-            for (int q = qe - 1; q >= qb; q--) loop_body(m, d, m->path_bodies[q], which);
+        for (int q = qe - 1; q >= qb; q--) vt__loop_h_body(m, d, m->path_bodies[q], 0);
     }
-    if (down) return;
 #pragma omp taskwait
     for (int j = T->nbody - 1; j >= 0; j--) {
         int k = m->sched_bodies[T->body_begin + j];
-        if (m->act_n[k]) loop_body(m, d, k, which);
+        if (m->act_n[k]) vt__loop_h_body(m, d, k, 0);
     }
 }
 
-void vt__loop_sweep_tasks(const vt_model *m, vt_data *d, int which) {
+void vt__loop_h_tasks(const vt_model *m, vt_data *d) {
 #pragma omp taskgroup
-    loop_task(m, d, 0, which);
+    loop_task(m, d, 0);
 }
 
 /* steps 1, 2, 8 as tasks, and between them the cut joints' steps 3-5 and 7 as tasks over the same

@@ -457,9 +457,12 @@ VT_INLINE void fwd_body(const vt_model *m, vt_data *d, const int kind, const int
                 const double *u = d->U + 6 * P->dof, *a = P->axis;
                 double z = u[0] * x[0] + u[1] * x[1] + u[2] * x[2] + u[3] * x[3] + u[4] * x[4] + u[5] * x[5];
                 double qa = d->apr[P->dof] - d->L[P->d2] * z;
-                if (loops) { /* + N'_ii f^Gamma*_i, Eq. 25 */
-                    const double *f = d->fG + 6 * k + (kind == VT_K_REV ? 3 : 0);
-                    qa += d->L[P->d2] * ax_dot(a, f, ax);
+                if (loops) { /* + N'_ii f^Gamma*_i (Eq. 25): f^Gamma*_i = H_i^T lambda (Eq. 37 in closed form),
+                              * so M'^-1 a^T H_i^T lambda = sum of z lambda, z = M'^-1 a^T h per row of H_i */
+                    double sf = 0; /* the body's rows are contiguous in Zall */
+                    for (int j = m->act_grow[m->act_begin[k]], je = m->act_grow[m->act_begin[k + 1]]; j < je; j++)
+                        sf += d->Zall[j] * d->lambda[m->grow_lambda[j]];
+                    qa += sf;
                 }
                 qdd[0] = qa;
                 _Pragma("GCC unroll 36")

@@ -21,9 +21,9 @@ void vt_model_free(vt_model *m) {
     if (m->loop_name)
         for (int l = 0; l < m->nloops; l++) free(m->loop_name[l]);
     free(m->loops); free(m->loop_name); free(m->act_begin); free(m->act_n); free(m->act_loop);
-    free(m->act_off); free(m->act_par); free(m->path_bodies);
-    free(m->act_body); free(m->act_grow); free(m->act_hout); free(m->act_cbegin); free(m->act_child);
-    free(m->lslot_begin); free(m->lslot); free(m->path_pos); free(m->pch_begin); free(m->pch); free(m->range_path);
+    free(m->act_off); free(m->act_par); free(m->path_bodies); free(m->fpath_bodies);
+    free(m->act_body); free(m->act_grow); free(m->grow_lambda); free(m->act_hout); free(m->act_end); free(m->act_cbegin); free(m->act_child);
+    free(m->lslot_begin); free(m->lslot); free(m->range_path);
     free(m->mb); free(m->modal_data); free(m->lmoff);
     free(m->name);
     free(m);
