@@ -1,6 +1,8 @@
 /* Cut joints: ns per call on n = 4096 trees with 0, 1, 10, 100 ball loops (vtdyn generate --loops),
- * split into the passes, steps 3-5 (w_dot, H, K), step 6 (the solve) and step 7; and a 512-body
- * chain closed onto the world by one ball (Simbody, timed on this machine: 1284 ns per body).
+ * split into the passes, steps 3-5 (w_H_K: a_i of w_dot, H, G, K and d in one sweep up the paths),
+ * step 6 (the solve) and step 7; and the 512-body chain closed by one ball (`vtdyn generate chain
+ * --n 512 --loops 1`: a loop from b170 to b341), whose time against Simbody's in the same run is
+ * bench_peer_simbody's (1284 ns per body was Simbody's time here when the issue was filed).
  * CSV on stdout; OpenBLAS runs without threads of its own (OPENBLAS_NUM_THREADS=1 unless set).
  * Usage: bench_loops [seconds per case] */
 #include "bench_util.h"
@@ -58,7 +60,8 @@ int main(int argc, char **argv) {
     double sp[4];
     double ns = run_case("chain", 512, 1, sec, sp);
     printf("chain,512,1,%.0f,,%.0f,%.0f,%.0f,%.0f\n", ns, sp[0], sp[1], sp[2], sp[3]);
-    printf("# 512-body chain closed by a ball: %.1f ns per body; Simbody 1284 ns per body here: %.1fx faster (target >= 10x)\n",
+    printf("# 512-body chain closed by a ball: %.1f ns per body; against Simbody's 1284 ns per body when the issue was "
+           "filed: %.1fx (target >= 10x; bench_peer_simbody times both in one run)\n",
            ns / 512, 1284.0 / (ns / 512));
     return 0;
 }

@@ -1,15 +1,15 @@
 #!/usr/bin/env bash
 # Installs the Debian packages vtdyn needs (only those missing), then configures and builds
 # build/ (Release, portable flags). Usage: scripts/setup.sh [--peers] [extra cmake arguments]
-# --peers also installs MuJoCo and Bullet (Debian's libmujoco-dev, libbullet-dev), which only the
-# peer benchmarks (bench/bench_peer_*) use.
+# --peers also installs MuJoCo, Bullet and Simbody (Debian's libmujoco-dev, libbullet-dev,
+# libsimbody-dev), which only the peer benchmarks (bench/bench_peer_*) use.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 PKGS="gcc make cmake pkg-config libhwloc-dev libopenblas-dev liblapacke-dev libcmocka-dev libcjson-dev
       libsundials-dev libxml2-dev gnuplot-nox valgrind"
 if [ "${1:-}" = "--peers" ]; then
-  PKGS="$PKGS g++ libmujoco-dev libbullet-dev"
+  PKGS="$PKGS g++ libmujoco-dev libbullet-dev libsimbody-dev"
   shift
 fi
 missing=""
