@@ -45,7 +45,7 @@ find_path(SIMBODY_INCLUDE Simbody.h PATH_SUFFIXES simbody)
 if(SIMBODY_LIB AND SIMBODY_MATH_LIB AND SIMBODY_COMMON_LIB AND SIMBODY_INCLUDE AND CMAKE_CXX_COMPILER)
   enable_language(CXX)
   add_executable(bench_peer_simbody bench_peer_simbody.cpp)
-  target_include_directories(bench_peer_simbody PRIVATE ${SIMBODY_INCLUDE})
+  target_include_directories(bench_peer_simbody SYSTEM PRIVATE ${SIMBODY_INCLUDE}) # its headers warn under -Wall
   target_link_libraries(bench_peer_simbody PRIVATE vtdyn_static ${SIMBODY_LIB} ${SIMBODY_MATH_LIB} ${SIMBODY_COMMON_LIB} PkgConfig::CJSON PkgConfig::HWLOC PkgConfig::LIBXML2 OpenMP::OpenMP_C ${VTDYN_SUNDIALS_LIBS} ${LAPACKE_LIB} ${OPENBLAS_LIB} ${MATH_LIB})
   add_test(NAME peer_simbody_agrees COMMAND bench_peer_simbody 0)
   set_tests_properties(peer_simbody_agrees PROPERTIES ENVIRONMENT "OMP_WAIT_POLICY=passive")

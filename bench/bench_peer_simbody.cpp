@@ -15,6 +15,7 @@
 #include "bench_util.h"
 #include "vtdyn/vtdyn.h"
 #include <Simbody.h>
+#include <algorithm>
 #include <cjson/cJSON.h>
 #include <cmath>
 #include <cstdio>

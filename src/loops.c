@@ -295,32 +295,18 @@ static void end_of(const vt_model *m, const vt_data *d, int k, loop_end *X) {
     else memset(X->v, 0, sizeof X->v);
 }
 
-/* through_joint for a 1-DOF joint: N'_ii = a a^T / M'_i, no 6 x nv operators; ax as in passes.c (a
- * compile-time constant: the sparse products for a revolute joint about a coordinate axis) */
-VT_INLINE void through_onedof(const vt_data *d, const vt_pbody *P, int k, const double *h, double *out, const int ax) {
-    double g[6];
-    const double *a = P->axis, *u = d->U + 6 * P->dof, *hs = h + (P->kind == VT_K_REV ? 3 : 0);
-    const double z = ax_dot(a, hs, ax) * d->L[P->d2];
-    for (int c = 0; c < 6; c++) g[c] = h[c] - u[c] * z;
-    sv_xform_force_T_ax(d->El + 9 * k, d->rl + 3 * k, g, out, ax);
+/* h A_{i,i-1} across a 1-DOF joint, given z = M'^-1 a^T h: (h - U z) carried to the parent
+ * (N'_ii = a a^T / M'_i, no 6 x nv operators); ax as in passes.c (a compile-time constant: the
+ * sparse products for a revolute joint about a coordinate axis) */
+VT_INLINE void through_onedof(const double u[6], const double E[9], const double r[3], const double h[6], double z,
+                              double out[6], const int ax) {
+    double y[6];
+    _Pragma("GCC unroll 6")
+    for (int c = 0; c < 6; c++) y[c] = h[c] - u[c] * z;
+    sv_xform_force_T_ax(E, r, y, out, ax);
 }
 
-/* through_onedof for rows of h (stride nb) into out (stride no), the kernel chosen once for them */
-VT_INLINE void through_onedof_rows(const vt_data *d, const vt_pbody *P, int k, const double *h, int nb, int rows,
-                                   double *out, int no, const int ax) {
-    for (int i = 0; i < rows; i++) through_onedof(d, P, k, h + nb * i, out + no * i, ax);
-}
-static void through_onedof_any(const vt_data *d, const vt_pbody *P, int k, const double *h, int nb, int rows,
-                               double *out, int no) {
-    switch (P->ax) {
-    case 0: through_onedof_rows(d, P, k, h, nb, rows, out, no, 0); break;
-    case 1: through_onedof_rows(d, P, k, h, nb, rows, out, no, 1); break;
-    case 2: through_onedof_rows(d, P, k, h, nb, rows, out, no, 2); break;
-    default: through_onedof_rows(d, P, k, h, nb, rows, out, no, -1); break;
-    }
-}
-
-/* h <- h A_{k,p}: h - (h T) M'^-1 U^T, then carried to the parent; also A^T f for Eq. 37. h has
+/* h <- h A_{k,p}: h - (h T) M'^-1 U^T, then carried to the parent (1-DOF joints: onedof_slot). h has
  * 6 + m entries on a modal body; out gets 6, plus the parent's modes through a node: returns how many */
 static int through_joint(const vt_model *m, const vt_data *d, int k, const double *h, double *out) {
     double y[6], t[6], g[6];
@@ -331,10 +317,6 @@ static int through_joint(const vt_model *m, const vt_data *d, int k, const doubl
     }
     if (P->kind == VT_K_FREE) { /* A_{i,i-1} = 0 exactly: nothing crosses a free joint */
         memset(out, 0, 6 * sizeof(double));
-        return 6;
-    }
-    if (P->kind == VT_K_REV || P->kind == VT_K_PRI) {
-        through_onedof_any(d, P, k, h, 6, 1, out, 6);
         return 6;
     }
     if (P->nv > 0) {
@@ -351,11 +333,6 @@ static int through_joint(const vt_model *m, const vt_data *d, int k, const doubl
 /* through_joint for rows of h (stride nb) into out (stride no): returns the entries per row */
 static int through_rows(const vt_model *m, const vt_data *d, int k, const double *h, int nb, int rows, double *out,
                         int no) {
-    const vt_pbody *P = &m->pb[k];
-    if (P->kind == VT_K_REV || P->kind == VT_K_PRI) {
-        through_onedof_any(d, P, k, h, nb, rows, out, no);
-        return 6;
-    }
     int w = 6;
     for (int i = 0; i < rows; i++) w = through_joint(m, d, k, h + nb * i, out + no * i);
     return w;
@@ -435,7 +412,8 @@ static void residual_upper(const double *K, int r, const double *x, const double
  * w_dot_i = A_{i,i-1} w_dot_{i-1} + a_i. The recursion unrolls to w_dot_e = sum_i A_{e,i} a_i over
  * the path of an end e, and H_i sums C_e A_{e,i} over the ends (Eq. 50), so the C w_dot that d needs
  * (Eq. 49) is sum_i H_i a_i: one dot product per row at each body, beside the G rows, instead of a
- * third sweep whose every body waits on its parent. acc: 6, plus the body's modes on a modal one. */
+ * third sweep whose every body waits on its parent. acc: 6, plus the body's modes on a modal one.
+ * (1-DOF joints: h_body_onedof forms its a_i itself.) */
 static void own_acc(const vt_model *m, vt_data *d, int k) {
     const int vel = (m->plan & VT_EFFECT_VELOCITY) != 0;
     const vt_pbody *P = &m->pb[k];
@@ -447,12 +425,7 @@ static void own_acc(const vt_model *m, vt_data *d, int k) {
         return;
     }
     for (int c = 0; c < 6; c++) w[c] = vel ? d->bias[6 * k + c] : 0;
-    if (P->kind == VT_K_REV || P->kind == VT_K_PRI) { /* T_ii = the axis: no 6 x nv operators */
-        const double qa = d->apr[P->dof];
-        double *wa = w + (P->kind == VT_K_REV ? 3 : 0);
-        if (P->ax >= 0) wa[P->ax] += qa;
-        else for (int c = 0; c < 3; c++) wa[c] += P->axis[c] * qa;
-    } else if (P->nv > 0) {
+    if (P->nv > 0) {
         double S[36];
         vt__body_S(m, d, k, S);
         for (int j = 0; j < P->nv; j++)
@@ -577,11 +550,8 @@ VT_INLINE void onedof_slot(const vt_model *m, vt_data *d, const onedof_ops *o, i
         zr[i] = z; /* step 8's N'_ii f^Gamma*_i = sum of z lambda over the rows (Eq. 25 with 37) */
         if (fuse) dv[i] -= h_dot_acc(hi, o->w); /* k_slot's d summand, from what is at hand */
         if (!out) continue;
-        double y[6];
-        _Pragma("GCC unroll 6")
-        for (int c = 0; c < 6; c++) y[c] = hi[c] - o->u[c] * z;
         double *oi = out + o->pnb * i;
-        sv_xform_force_T_ax(o->E, o->r, y, oi, ax);
+        through_onedof(o->u, o->E, o->r, hi, z, oi, ax);
         if (pad)
             for (int c = 6; c < o->pnb; c++) oi[c] = 0;
     }
@@ -596,7 +566,7 @@ VT_INLINE void onedof_slot(const vt_model *m, vt_data *d, const onedof_ops *o, i
 
 /* steps 4-5 on a rigid body with a 1-DOF joint (most bodies of a robot), ax a compile-time constant:
  * T_ii is the axis a, so one dot a^T h per row gives both its G row, a^T h M'^-1/2, and the z of
- * h A_{i,i-1} = (h - U M'^-1 a^T h) carried to the parent (through_onedof's arithmetic, in one pass).
+ * h A_{i,i-1} = (h - U M'^-1 a^T h) carried to the parent (through_onedof).
  * fuse: the body's one slot also adds its K and d summands (k_slot's, the same expressions) */
 VT_INLINE void h_body_onedof(const vt_model *m, vt_data *d, int k, const int ax, const int fuse) {
     const vt_pbody *P = &m->pb[k];
@@ -616,7 +586,7 @@ VT_INLINE void h_body_onedof(const vt_model *m, vt_data *d, int k, const int ax,
         else memset(o.w, 0, sizeof o.w);
         if (ax >= 0) o.w[o.off + ax] += qa;
         else for (int c = 0; c < 3; c++) o.w[o.off + c] += o.a[c] * qa;
-        memcpy(d->wacc + 6 * k, o.w, sizeof o.w); /* for k_slot where the K sums are not fused */
+        if (!fuse) memcpy(d->wacc + 6 * k, o.w, sizeof o.w); /* k_slot reads it where the sums are not fused */
     }
     for (int t = m->act_begin[k]; t < m->act_begin[k + 1]; t++) {
         const int rows = m->loops[m->act_loop[t]].rows;
