@@ -288,7 +288,7 @@ struct vt_data {
     int *iwork, nlwork, niwork;
     int loop_rank;
     int profile;         /* time the stages (vt_data_set_profile) */
-    double prof_ns[4];   /* passes, steps 3-5 (w_dot, H, K), step 6 (solve), step 7 */
+    double prof_ns[4];   /* passes, steps 3-5 (a_i, H, G, K, d), step 6 (solve), step 7 */
     double baum_alpha, baum_beta; /* Baumgarte terms in d (integration only) */
     int loop_solver;     /* how K lambda = d was solved last: 0 Cholesky, 1 certified by the shifted factor, 2 eigen, 3 certified by the bound */
     double k_cond;       /* condition estimate of K (1 / rcond, or the eigenvalue ratio) */

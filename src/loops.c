@@ -1,15 +1,18 @@
 /* Cut joints: the seed's steps 3-7. Only the bodies on the paths from loop ends to their roots
  * take part (the set is fixed at compile time); with no loops, or `loops` off, nothing here runs.
  *
- *   step 3  w_dot_i = A_{i,i-1} w_dot_{i-1} + a_i (Eq. 42) along the paths
+ *   step 3  w_dot_i = A_{i,i-1} w_dot_{i-1} + a_i (Eq. 42): never swept; d needs only C w_dot,
+ *           which is sum_i H_i a_i over the paths (own_acc), added in step 5's sweep
  *   step 4  C^Gamma, C_dot v and d = -C_dot v - C w_dot (Eq. 49) per loop; the rows H_ai of
  *           Eq. 50 carried up the paths: H_{a,i-1} += H_ai A_{i,i-1} (Eq. 51, never forming A)
  *   step 5  K = sum_i H_i N_ii H_i^T (Eq. 52), one block sum per body: every body adds
- *           G_i G_i^T with G_i = H_i T_ii L_i^-T (N_ii = T_ii M'_i^-1 T_ii^T, M'_i = L_i L_i^T)
+ *           G_i G_i^T with G_i = H_i T_ii L_i^-T (N_ii = T_ii M'_i^-1 T_ii^T, M'_i = L_i L_i^T),
+ *           in the same sweep up the paths as step 4's rows
  *   step 6  K lambda = d (Eq. 44): Cholesky when K is clearly regular, else the symmetric
  *           eigen-decomposition: rank by model.md's tolerance, minimum-norm lambda, and an
  *           inconsistent system (d outside the range of K) is an error naming the loop
- *   step 7  f^Gamma_i = C^T lambda at the ends (Eq. 48), f^Gamma*_i backward (Eq. 37)
+ *   step 7  f^Gamma*_i (Eqs. 48, 37) = H_i^T lambda in closed form, where step 8 reads it; a 1-DOF
+ *           joint needs only N'_ii f^Gamma*_i = sum z lambda (Zall), which step 8 forms itself
  * Step 8 (passes.c) adds N'_ii f^Gamma*_i to v'_dot_i.
  */
 #include "joints.h"

@@ -10,8 +10,9 @@
  *                      light ranges, wait, then the chain's step 2 bottom-up (its children are all done);
  *   step 8: the chain top-down, then spawn the heavy subtrees and sweep the light ranges.
  *   cut joints (loops.c), between steps 2 and 8, over the same tasks but only the bodies on the
- *   paths to loop ends: step 3 like step 8; steps 4-5 (H, G) and step 7 (f^Gamma*) like step 2;
- *   K's row blocks as a task loop, one block row per loop; step 6 (the solve) on one thread.
+ *   paths to loop ends: steps 4-5 (a_i, H, G; step 3 folded in) like step 2; K's and d's row
+ *   blocks as a task loop, one block row per loop; step 6 (the solve) on one thread; step 7
+ *   (f^Gamma* = H^T lambda, body by body) as a task loop.
  *
  * Bit-identical results for every thread count: each body is computed by the same kernel from the
  * same inputs whoever runs it, and a parent adds its children's shares (R^T M* A, R^T (p - M* a))
@@ -313,7 +314,7 @@ void vt__loop_h_tasks(const vt_model *m, vt_data *d) {
     loop_task(m, d, 0);
 }
 
-/* steps 1, 2, 8 as tasks, and between them the cut joints' steps 3-5 and 7 as tasks over the same
+/* steps 1, 2, 8 as tasks, and between them the cut joints' steps 4-5 and 7 as tasks over the same
  * schedule (step 6, the solve, on one thread); the largest singular body (what a serial sweep
  * reports first), or -1; *st the loop stage's status */
 int vt__forward_parallel(const vt_model *m, vt_data *d, vt_status *st, vt_error *err) {
