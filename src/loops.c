@@ -605,7 +605,7 @@ void vt__loop_h_body(const vt_model *m, vt_data *d, int k, int sum_k) {
     const vt_pbody *P = &m->pb[k];
     if (P->kind == VT_K_REV || P->kind == VT_K_PRI) {
         const int fuse = sum_k && m->act_begin[k + 1] - m->act_begin[k] == 1;
-        switch (P->ax * 2 + fuse) {
+        switch (d->pb[k].ax * 2 + fuse) { /* steps 1, 2 and 8's flag: with flex off, the node's frame at eta */
         case 0: h_body_onedof(m, d, k, 0, 0); break;
         case 1: h_body_onedof(m, d, k, 0, 1); break;
         case 2: h_body_onedof(m, d, k, 1, 0); break;

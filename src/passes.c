@@ -445,8 +445,8 @@ int vt__back_range(const vt_model *m, vt_data *d, int b, int e) {
 }
 
 /* one body of step 8 */
-VT_INLINE void fwd_body(const vt_model *m, vt_data *d, const int kind, const int ax, const int k, const int vel, const int loops) {
-            const vt_pbody *P = &m->pb[k];
+VT_INLINE void fwd_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const int kind, const int ax, const int k, const int vel, const int loops) {
+            const vt_pbody *P = &pb[k];
             const double *b = vel ? d->bias + 6 * k : zero6;
             const double *ap = P->parent >= 0 ? d->acc + 6 * P->parent : zero6;
             double *acc = d->acc + 6 * k, *qdd = d->qdd + P->voff;
@@ -524,27 +524,30 @@ VT_INLINE void fwd_body(const vt_model *m, vt_data *d, const int kind, const int
 /* step 8 over [b, e), parents first: (A'_{i,i-1}, a'_i, v_dot_{i-1}) => v'_dot_i (Eq. 25), v_dot_i (Eq. 7):
  * v'_dot_i = a'_i - M'^-1 U^T (R_{i,i-1} v_dot_{i-1}),  v_dot_i = R_{i,i-1} v_dot_{i-1} + T_ii v'_dot_i + b_i */
 #define FWD_RUN(K)                                                                                           \
-    static __attribute__((noinline)) void fwd_run_##K(const vt_model *m, vt_data *d, int lo, int hi, int sparse, \
+    static __attribute__((noinline)) void fwd_run_##K(const vt_model *m, vt_data *d, const vt_pbody *pb, int lo, int hi, int sparse, \
                                                       int vel, int loops) {                                  \
         if (K != VT_K_REV || !sparse) {                                                                      \
-            for (int k = lo; k < hi; k++) fwd_body(m, d, K, -1, k, vel, loops);                              \
+            for (int k = lo; k < hi; k++) fwd_body(m, d, pb, K, -1, k, vel, loops);                          \
             return;                                                                                          \
         }                                                                                                    \
         for (int k = lo; k < hi; k++)                                                                        \
-            switch (m->pb[k].ax) {                                                                           \
-            case 0: fwd_body(m, d, K, 0, k, vel, loops); break;                                              \
-            case 1: fwd_body(m, d, K, 1, k, vel, loops); break;                                              \
-            case 2: fwd_body(m, d, K, 2, k, vel, loops); break;                                              \
-            default: fwd_body(m, d, K, -1, k, vel, loops); break;                                            \
+            switch (pb[k].ax) {                                                                              \
+            case 0: fwd_body(m, d, pb, K, 0, k, vel, loops); break;                                          \
+            case 1: fwd_body(m, d, pb, K, 1, k, vel, loops); break;                                          \
+            case 2: fwd_body(m, d, pb, K, 2, k, vel, loops); break;                                          \
+            default: fwd_body(m, d, pb, K, -1, k, vel, loops); break;                                        \
             }                                                                                                \
     }
 FWD_RUN(VT_K_FIXED) FWD_RUN(VT_K_REV) FWD_RUN(VT_K_PRI) FWD_RUN(VT_K_MULTI) FWD_RUN(VT_K_SPH) FWD_RUN(VT_K_FREE)
 
 void vt__fwd_range(const vt_model *m, vt_data *d, int b, int e) {
     const int vel = (m->plan & VT_EFFECT_VELOCITY) != 0, loops = (m->plan & VT_EFFECT_LOOPS) != 0;
+    /* the same geometry as steps 1 and 2 read: with flex off, a joint on a node has the node's frame
+     * at the current eta, and its pb.ax (the sparse kernels' flag) is that frame's, not the rest one's */
+    const vt_pbody *const pb = PB_BASE(m, d);
     for (int ru = m->run_of[b]; ru < m->nruns && m->runs[ru].begin < e; ru++) {
         const int lo = m->runs[ru].begin > b ? m->runs[ru].begin : b, hi = m->runs[ru].end < e ? m->runs[ru].end : e;
-#define LOOP(K) fwd_run_##K(m, d, lo, hi, m->runs[ru].sparse, vel, loops)
+#define LOOP(K) fwd_run_##K(m, d, pb, lo, hi, m->runs[ru].sparse, vel, loops)
 #define MODAL_LOOP for (int k = lo; k < hi; k++) vt__modal_fwd(m, d, k, vel, loops)
         DISPATCH_KIND(m->runs[ru].kind);
 #undef LOOP

@@ -624,6 +624,49 @@ static void test_flex_off(void **s) {
     vt_builder_free(bf); vt_builder_free(br);
 }
 
+/* flex off with the bodies deformed, on `vtdyn generate --flex`'s beams: each joint sits on its
+ * parent's tip node with R0 = E3 and an axis along y or z, so at rest it runs the sparse axis kernels;
+ * at eta != 0 the node turns the frame and every pass must take the general kernel for it. Against
+ * the long-double reference, without and with a loop (the loop stage reads the same flag). */
+static void test_flex_off_deformed_nodes(void **s) {
+    (void)s;
+    for (int loops = 0; loops <= 1; loops++) {
+        vt_generate_options o = {.kind = "chain", .n = 6, .joint = "revolute", .flex = 2, .seed = 3};
+        vt_error err;
+        char *txt = vt_generate(&o, &err);
+        assert_non_null(txt);
+        vt_builder *b;
+        assert_int_equal(vt_scene_parse(txt, strlen(txt), "generated", &b, &err), VT_OK);
+        free(txt);
+        vt_builder_set_effect(b, VT_EFFECT_FLEX, 0);
+        if (loops) { /* the tip to a point of the world (3 independent rows at this state) */
+            const double xa[3] = {0.1, 0, 0}, xb[3] = {0.3, 0.2, 0}, zero[3] = {0, 0, 0};
+            assert_true(vt_builder_add_loop(b, "tip", "ball", "b5", xa, zero, "world", xb, zero, 0, &err) >= 0);
+        }
+        vt_model *m = compile_ok(b);
+        vt_data *d = vt_data_create(m);
+        double *q = vt_data_q(d);
+        int deformed = 0;
+        for (int i = 0; i < vt_model_nbodies(m); i++) {
+            vt_layout L;
+            vt_model_layout(m, i, &L);
+            for (int j = 0; j < L.nm; j++, deformed++) q[L.q_offset + L.nq + j] = j ? -0.002 : 0.003;
+        }
+        assert_true(deformed >= 10);
+        assert_int_equal(vt_forward(m, d, &err), VT_OK);
+        const int nv = vt_model_nv(m);
+        double *rq = malloc(sizeof(double) * (size_t)nv);
+        assert_int_equal(vt_reference_forward(m, d, 1, rq, NULL, &err), VT_OK);
+        double e = rel_err(vt_data_qdd(d), rq, nv);
+        print_message("flex off, deformed nodes, %d loop(s): %.2e against the long-double reference\n", loops, e);
+        assert_true(e <= 1e-10);
+        free(rq);
+        vt_data_free(d);
+        vt_model_free(m);
+        vt_builder_free(b);
+    }
+}
+
 /* the scene writer keeps modal data: the same bits back */
 static void test_roundtrip_and_errors(void **s) {
     (void)s;
@@ -749,6 +792,7 @@ int main(void) {
         cmocka_unit_test(test_welded_modal_body),
         cmocka_unit_test(test_stiff_limit),
         cmocka_unit_test(test_flex_off),
+        cmocka_unit_test(test_flex_off_deformed_nodes),
         cmocka_unit_test(test_roundtrip_and_errors),
         cmocka_unit_test(test_spec_example),
     };
