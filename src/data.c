@@ -16,6 +16,7 @@ vt_data *vt_data_create(const vt_model *m) {
     d->tau_eff = calloc(nv, sizeof(double));
     d->El = calloc(9 * n, sizeof(double));
     d->rl = calloc(3 * n, sizeof(double));
+    d->cs = calloc(3 * n, sizeof(double));
     d->Ew = calloc(9 * n, sizeof(double));
     d->rw = calloc(3 * n, sizeof(double));
     d->gb = calloc(3 * n, sizeof(double));
@@ -29,7 +30,7 @@ vt_data *vt_data_create(const vt_model *m) {
     d->U = calloc(6 * nv, sizeof(double));
     d->L = calloc((size_t)m->ndof2 + 1, sizeof(double));
     d->apr = calloc(nv, sizeof(double));
-    if (!d->q || !d->v || !d->tau || !d->qdd || !d->tau_eff || !d->El || !d->rl || !d->Ew || !d->rw || !d->gb ||
+    if (!d->q || !d->v || !d->tau || !d->qdd || !d->tau_eff || !d->El || !d->rl || !d->cs || !d->Ew || !d->rw || !d->gb ||
         !d->vel || !d->bias || !d->pcon || !d->con || !d->acc || !d->fext || !d->S || !d->U || !d->L ||
         !d->apr) {
         vt_data_free(d);
@@ -43,11 +44,13 @@ vt_data *vt_data_create(const vt_model *m) {
         }
     d->pb = m->pb;
     if (m->flex_locked) {
-        d->pbl = malloc(sizeof(vt_pbody) * n);
+        d->pbl = aligned_alloc(64, sizeof(vt_pbody) * n);
         if (!d->pbl) { vt_data_free(d); return NULL; }
         memcpy(d->pbl, m->pb, sizeof(vt_pbody) * n);
         d->pb = d->pbl;
     }
+    for (int k = 0; k < m->n; k++) /* r_i of a joint that only turns or does not move (step 1 skips it) */
+        if (d->pb[k].kind == VT_K_REV || d->pb[k].kind == VT_K_FIXED) memcpy(d->rl + 3 * k, d->pb[k].p0, 3 * sizeof(double));
     d->mws = calloc((size_t)m->mws_size + 1, sizeof(double));
     d->acc_out = calloc(6 + VT_MAX_MODES, sizeof(double));
     if (!d->mws || !d->acc_out) { vt_data_free(d); return NULL; }
@@ -62,7 +65,7 @@ vt_data *vt_data_create(const vt_model *m) {
 void vt_data_free(vt_data *d) {
     if (!d) return;
     free(d->q); free(d->v); free(d->tau); free(d->qdd); free(d->tau_eff);
-    free(d->El); free(d->rl); free(d->Ew); free(d->rw); free(d->gb); free(d->vel); free(d->bias);
+    free(d->El); free(d->rl); free(d->cs); free(d->Ew); free(d->rw); free(d->gb); free(d->vel); free(d->bias);
     free(d->pcon); free(d->con); free(d->acc); free(d->fext); free(d->S); free(d->U); free(d->L);
     free(d->apr); free(d->task_bad); free(d->pbl); free(d->mws); free(d->acc_out);
     vt__loops_free(d);

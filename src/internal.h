@@ -116,22 +116,30 @@ enum {
 };
 
 /* per body, in pass (seed) order: what the passes read */
-typedef struct {
+/* The fields the rigid kernels read on every body come first, laid out for the sparse revolute
+ * kernels: step 1 and step 8 read line 0 alone (p0 and the ints), step 2 lines 0-2 (the inertia);
+ * R0 and its products, which only the general-axis and prismatic kernels read, come last. On trees
+ * larger than the caches the passes stream this array, so each line a pass skips is traffic saved. */
+typedef struct __attribute__((aligned(64))) {
+    /* line 0 */
+    double p0[3];        /* joint input frame in the parent: origin */
     int parent;          /* pass index, -1: the world (frame N) */
     int kind;
-    int nq, nv;          /* the joint's (modal coordinates follow them in the layout) */
+    int nv;              /* the joint's (modal coordinates follow them in the layout) */
     int qoff, voff;      /* into q and v/qdd/tau (layout order) */
-    int mi;              /* index in model->mb (a modal body or a joint on a node), -1 */
     int dof;             /* pass-order dof offset: S, U, a' */
     int d2;              /* offset of the nv x nv factor of M'_i */
     int child_begin, nchild; /* into model->children (pass indices, scene order) */
     int ax;              /* REV with R0 = E3 and a = e_ax: ax in 0..2 (passes.c's sparse kernels); else -1 */
-    double p0[3], R0[9]; /* joint input frame in the parent */
-    double axis[3];      /* REV, PRI */
-    double RK[9], RK2[9];/* REV: R0 [a]x and R0 [a]x^2 (Rodrigues about a, premultiplied by R0) */
-    double R0a[3];       /* PRI: R0 a */
+    /* line 1 */
+    int nq;
+    int mi;              /* index in model->mb (a modal body or a joint on a node), -1 */
     double mass, mc[3];  /* m, m c */
     double Io[6];        /* I_o: M_i = [[m E3, -[mc]x], [[mc]x, I_o]] (sym6_rigid) */
+    double axis[3];      /* REV, PRI */
+    double R0[9];        /* joint input frame in the parent: rotation */
+    double RK[9], RK2[9];/* REV: R0 [a]x and R0 [a]x^2 (Rodrigues about a, premultiplied by R0) */
+    double R0a[3];       /* PRI: R0 a */
 } vt_pbody;
 
 /* joint geometry for the generic kinematics (joints_t.h), pass order */
@@ -266,7 +274,11 @@ struct vt_data {
     double *tau_eff;     /* tau + springs (layout order) */
     const double *tau_extra; /* an extra generalized force, whatever the effects (integrators' M^-1 y) */
     /* pass order workspace */
-    double *El, *rl;     /* R_{i,i-1} as (E, r): body i's frame in its parent's */
+    double *El, *rl;     /* R_{i,i-1} as (E, r): body i's frame in its parent's. rl of a revolute or fixed
+                          * joint is p0, set once (vt_data_create, vt__flex_lock); El of a sparse revolute
+                          * joint and its bias are stored only when the loop stage or the world poses need
+                          * them (passes.c, kin_body) */
+    double *cs;          /* sparse revolute joints: E's two numbers (1 - (1 - cos q), sin q) and qd, steps 2 and 8 */
     double *Ew, *rw;     /* world pose */
     double *gb;          /* gravity in body axes */
     double *vel, *bias;  /* v_i (Eq. 6), b_i (Eq. 8) */

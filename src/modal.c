@@ -220,6 +220,7 @@ void vt__flex_lock(const vt_model *m, vt_data *d) {
             double pn[3], Rn[9], th[3];
             node_pose(B->mp, B->Phi, B->Psi, d->q + B->peta_q, B->p00, B->R00, pn, Rn, th);
             vt__pbody_frame(P, pn, Rn);
+            memcpy(d->rl + 3 * B->body, P->p0, sizeof P->p0); /* r_i of a revolute or fixed joint: step 1 skips it */
         }
     }
 }

@@ -47,14 +47,42 @@ void vt__joint_forces(const vt_model *m, vt_data *d) {
         for (int k = 0; k < m->nv; k++) d->tau_eff[k] += d->tau_extra[k];
 }
 
-/* local pose of body k's frame in its parent's: R_{i,i-1} as (E, r). Writes T_ii (MULTI) and
- * T_dot_ii v' (MULTI, into cd) where asked. */
+/* b_i = v_i x (qd e_ax) of a sparse revolute joint, its zero terms left out (i, j != ax: v[3 + ax]
+ * does not enter). Step 1 and steps 2 and 8 form it with this one expression, so the same bits. */
+VT_INLINE void sparse_bias(const double v[6], const double w, const int ax, double b[6]) {
+    const int i = (ax + 1) % 3, j = (ax + 2) % 3;
+    b[ax] = 0; b[i] = v[j] * w; b[j] = -(v[i] * w);
+    b[3 + ax] = 0; b[3 + i] = v[3 + j] * w; b[3 + j] = -(v[3 + i] * w);
+}
+
+/* steps 2 and 8: R_{i,i-1} of body k as step 1 left it. A sparse revolute joint's E is rebuilt from
+ * cs in registers (E3 off the plane of rotation, e = 1 - (1 - cos q), s = sin q: step 1's numbers);
+ * a revolute or fixed joint's r is p0. On trees larger than the caches this is most of what the
+ * passes would stream: 24 bytes for a sparse joint (with qd for b_i) against 144 for (E, r, b_i). */
+VT_INLINE void compact_pose(const vt_data *d, const vt_pbody *P, const int kind, const int ax, const int k, double Eb[9],
+                            const double **E, const double **r) {
+    if (kind == VT_K_REV && ax >= 0) {
+        const int i = (ax + 1) % 3, j = (ax + 2) % 3;
+        const double e = d->cs[3 * k], s = d->cs[3 * k + 1];
+        _Pragma("GCC unroll 36")
+        for (int t = 0; t < 9; t++) Eb[t] = 0;
+        Eb[4 * ax] = 1;
+        Eb[4 * i] = e; Eb[4 * j] = e;
+        Eb[3 * i + j] = -s; Eb[3 * j + i] = s;
+        *E = Eb;
+    } else
+        *E = d->El + 9 * k;
+    *r = (kind == VT_K_REV || kind == VT_K_FIXED) ? P->p0 : d->rl + 3 * k;
+}
+
+/* local pose of body k's frame in its parent's: R_{i,i-1} as (E, r), into E and r (the caller
+ * stores them). Writes T_ii (MULTI) and T_dot_ii v' (MULTI, into cd) where asked. */
 /* pb: the bodies' geometry (PB_BASE), read once per range so that the calls in the kernels (sin, cos)
  * do not make the compiler reload it */
-VT_INLINE void local_pose(const vt_model *m, vt_data *d, const vt_pbody *pb, int kind, const int ax, int k, double *cd) {
+VT_INLINE void local_pose(const vt_model *m, vt_data *d, const vt_pbody *pb, int kind, const int ax, int k, double *cd,
+                          double E[9], double r[3]) {
     const vt_pbody *P = &pb[k];
     const double *q = d->q + P->qoff;
-    double *E = d->El + 9 * k, *r = d->rl + 3 * k;
     switch (kind) {
     case VT_K_REV: { /* R0 Rot(a, q) = R0 + sin q R0[a]x + (1 - cos q) R0[a]x^2 */
         double s = sin(q[0]), c1 = 1 - cos(q[0]);
@@ -99,8 +127,19 @@ VT_INLINE void kin_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const
                         const int want_world, const int want_grav) {
             const vt_pbody *P = &pb[k];
             double cd[6] = {0, 0, 0, 0, 0, 0};
-            local_pose(m, d, pb, kind, ax, k, (want_vel && kind == VT_K_MULTI) ? cd : NULL);
-            const double *E = d->El + 9 * k, *r = d->rl + 3 * k;
+            double E[9], r[3];
+            local_pose(m, d, pb, kind, ax, k, (want_vel && kind == VT_K_MULTI) ? cd : NULL, E, r);
+            /* What steps 2 and 8 read back (compact_pose): a sparse joint's rotation as its two numbers
+             * (cs), and r_i only where it moves (a revolute or fixed joint's is p0, set once in rl by
+             * vt_data_create). The full E and b_i of a sparse joint are stored too when the loop stage or
+             * the world-pose readers want them (want_world: loops, applied loads, vt_kinematics). */
+            if (kind == VT_K_REV && ax >= 0) {
+                d->cs[3 * k] = E[4 * ((ax + 1) % 3)];
+                d->cs[3 * k + 1] = E[3 * ((ax + 2) % 3) + (ax + 1) % 3];
+                d->cs[3 * k + 2] = d->v[P->voff]; /* qd, for b_i: read here in pass order, not again from v */
+            }
+            if (!(kind == VT_K_REV && ax >= 0) || want_world) memcpy(d->El + 9 * k, E, sizeof E);
+            if (kind != VT_K_REV && kind != VT_K_FIXED) memcpy(d->rl + 3 * k, r, sizeof r);
             if (want_world) { /* world pose: rotation and origin */
                 const double *Ep = P->parent >= 0 ? d->Ew + 9 * P->parent : eye3;
                 m3_mul_ax(Ep, E, d->Ew + 9 * k, ax);
@@ -117,12 +156,10 @@ VT_INLINE void kin_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const
             double *v = d->vel + 6 * k, *b = d->bias + 6 * k;
             double sq[6] = {0, 0, 0, 0, 0, 0}; /* T_ii v'_i */
             sv_xform_motion_ax(E, r, vp, v, ax);
-            if (ax >= 0) { /* T_ii v'_i = qd e_ax (angular); b_i = v_i x (T_ii v'_i), its zero terms left out */
-                const int i = (ax + 1) % 3, j = (ax + 2) % 3;
-                const double w = qd[0];
-                v[3 + ax] += w;
-                b[ax] = 0; b[i] = v[j] * w; b[j] = -(v[i] * w);
-                b[3 + ax] = 0; b[3 + i] = v[3 + j] * w; b[3 + j] = -(v[3 + i] * w);
+            if (ax >= 0) { /* T_ii v'_i = qd e_ax (angular); b_i = v_i x (T_ii v'_i) (sparse_bias), kept only where
+                            * the loop stage reads it: steps 2 and 8 form it from v_i again */
+                v[3 + ax] += qd[0];
+                if (want_world) sparse_bias(v, qd[0], ax, b);
                 return;
             }
             switch (kind) {
@@ -152,6 +189,27 @@ VT_INLINE void kin_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const
             for (int c = 0; c < 6; c++) b[c] = t[c] + cd[c];
         }
 
+/* On trees whose scene order is not the pass order (random and binary trees, say) q, v, tau and qdd
+ * are read at scattered places (layout order), and a parent other than k - 1 was visited a whole
+ * subtree ago: ask for body k's of those a few bodies ahead, so the misses overlap the work. */
+#define VT_AHEAD 8
+VT_INLINE void prefetch_kin(const vt_data *d, const vt_pbody *P) {
+    __builtin_prefetch(d->q + P->qoff);
+    __builtin_prefetch(d->v + P->voff);
+    if (P->parent >= 0) {
+        __builtin_prefetch(d->vel + 6 * P->parent);
+        __builtin_prefetch(d->vel + 6 * P->parent + 5);
+        __builtin_prefetch(d->gb + 3 * P->parent);
+    }
+}
+VT_INLINE void prefetch_fwd(const vt_data *d, const vt_pbody *P) {
+    __builtin_prefetch(d->qdd + P->voff, 1);
+    if (P->parent >= 0) {
+        __builtin_prefetch(d->acc + 6 * P->parent);
+        __builtin_prefetch(d->acc + 6 * P->parent + 5);
+    }
+}
+
 /* step 1 over the pass-order range [b, e), parents first: (q, v) => (R_{i,i-1}, T_ii, v_i by Eq. 6,
  * b_i by Eq. 8; world rotations, gravity in body axes). Dispatch once per run of same-kind bodies. */
 /* One function per kernel kind and stage (not inlined into the dispatcher): each is compiled on its
@@ -161,19 +219,24 @@ VT_INLINE void kin_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const
  * others run the general kernel with no per-body choice. Steps 1, 2 and 8 read the same flag, so a
  * body's b_i is written and read by the same kind of kernel. */
 #define KIN_RUN(K)                                                                                           \
-    static __attribute__((noinline)) void kin_run_##K(const vt_model *m, vt_data *d, const vt_pbody *pb, int lo,  \
+    static __attribute__((noinline)) void kin_run_##K(const vt_model *m, vt_data *d, const vt_pbody *pb, int lo, \
                                                       int hi, int sparse, int want_vel, int want_world, int want_grav) { \
         if (K != VT_K_REV || !sparse) {                                                                      \
-            for (int k = lo; k < hi; k++) kin_body(m, d, pb, K, -1, k, want_vel, want_world, want_grav);       \
+            for (int k = lo; k < hi; k++) {                                                                  \
+                if (k + VT_AHEAD < hi) prefetch_kin(d, &pb[k + VT_AHEAD]);                                   \
+                kin_body(m, d, pb, K, -1, k, want_vel, want_world, want_grav);                               \
+            }                                                                                                \
             return;                                                                                          \
         }                                                                                                    \
-        for (int k = lo; k < hi; k++)                                                                        \
+        for (int k = lo; k < hi; k++) {                                                                      \
+            if (k + VT_AHEAD < hi) prefetch_kin(d, &pb[k + VT_AHEAD]);                                       \
             switch (pb[k].ax) {                                                                              \
             case 0: kin_body(m, d, pb, K, 0, k, want_vel, want_world, want_grav); break;                     \
             case 1: kin_body(m, d, pb, K, 1, k, want_vel, want_world, want_grav); break;                     \
             case 2: kin_body(m, d, pb, K, 2, k, want_vel, want_world, want_grav); break;                     \
             default: kin_body(m, d, pb, K, -1, k, want_vel, want_world, want_grav); break;                   \
             }                                                                                                \
+        }                                                                                                    \
     }
 KIN_RUN(VT_K_FIXED) KIN_RUN(VT_K_REV) KIN_RUN(VT_K_PRI) KIN_RUN(VT_K_MULTI) KIN_RUN(VT_K_SPH) KIN_RUN(VT_K_FREE)
 
@@ -220,13 +283,33 @@ static vt_status singular(const vt_model *m, const vt_data *d, int k, vt_error *
 }
 
 /* one body of step 2; 0 when M'_i is singular */
+/* what a body hands its parent (Eq. 34's summand R^T M* A, and R^T (p - M* a)), and the stack of
+ * them that a run keeps (see BACK_RUN) */
+typedef struct {
+    sym6 con;
+    double pcon[6];
+} share;
+#define VT_SHARE_STACK 256
+typedef struct {
+    share s[VT_SHARE_STACK];
+    int who[VT_SHARE_STACK]; /* the body whose share it is */
+    int top;
+    int lo;                  /* the run's first body: a parent below it is in another run */
+} share_stack;
+/* GCC cannot see that who[top - 1] was written by the push that raised top: no entry is read
+ * before it is pushed (share_stack starts empty), so its "may be used uninitialized" is silenced
+ * here instead of clearing the stack on every run */
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 VT_INLINE int back_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const int kind, const int ax, const int k, const int vel, const int grav,
-                        const int app) {
+                        const int app, share_stack *st) {
             const vt_pbody *P = &pb[k];
             sym6 Ms;          /* M*_i, Eq. (34) */
             sym6_rigid(P->mass, P->mc, P->Io, &Ms);
             double p[6] = {0, 0, 0, 0, 0, 0}; /* p_i: f_i plus the children's articulated bias */
             const double *v = d->vel + 6 * k, *b = d->bias + 6 * k;
+            double bs[6];
+            if (kind == VT_K_REV && ax >= 0 && vel) { sparse_bias(v, d->cs[3 * k + 2], ax, bs); b = bs; }
             if (vel) { /* f_inertial = -v x* (M v) */
                 double h[6], t[6];
                 rb_momentum(P->mass, P->mc, P->Io, v, h);
@@ -247,8 +330,10 @@ VT_INLINE int back_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const
                 for (int c = 0; c < 6; c++) p[c] += d->fext[6 * k + c];
             for (int c = 0; c < P->nchild; c++) {
                 int j = m->children[P->child_begin + c];
-                sym6_add(&Ms, &d->con[j]);
-                const double *pj = d->pcon + 6 * j;
+                /* the children on the stack are on top, first child first (reverse preorder) */
+                const share *sj = st->top > 0 && st->who[st->top - 1] == j ? &st->s[--st->top] : NULL;
+                sym6_add(&Ms, sj ? &sj->con : &d->con[j]);
+                const double *pj = sj ? sj->pcon : d->pcon + 6 * j;
                 _Pragma("GCC unroll 36")
                 for (int t = 0; t < 6; t++) p[t] += pj[t];
             }
@@ -376,22 +461,30 @@ VT_INLINE int back_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const
                 break;
             }
             if (P->parent < 0) return 1;
-            const double *E = d->El + 9 * k, *r = d->rl + 3 * k;
-            sym6_to_parent_ax(E, r, Ia, &d->con[k], ax);
-            sv_xform_force_T_ax(E, r, pa, d->pcon + 6 * k, ax);
+            double Eb[9];
+            const double *E, *r;
+            compact_pose(d, P, kind, ax, k, Eb, &E, &r);
+            share *out = NULL;
+            if (kind != VT_K_FREE && P->parent >= st->lo && st->top < VT_SHARE_STACK) {
+                st->who[st->top] = k;
+                out = &st->s[st->top++];
+            }
+            sym6_to_parent_ax(E, r, Ia, out ? &out->con : &d->con[k], ax);
+            sv_xform_force_T_ax(E, r, pa, out ? out->pcon : d->pcon + 6 * k, ax);
             return 1;
 }
 
 /* step 2 over [b, e), children first: (R_{i,i-1}, T_ii, b_i, M_i, f_i) => (M*_i, M'_i factor, N'_ii
  * via U, a'_i, and the parent's shares R^T M* A and R^T (p - M* a)), Eqs. 34, 36, 29, 28, 27.
  * Returns the largest pass index whose M'_i is singular (the first one a serial sweep meets), or -1. */
-/* Body k - 1 comes next. Its first child is k (preorder), just computed; its other children were
- * computed a whole subtree ago, so their shares may have left the caches on large trees: ask for
- * them now, one body's work ahead. */
-VT_INLINE void prefetch_shares(const vt_model *m, const vt_data *d, int p) {
+/* Body p's children in other runs handed their shares through memory, maybe a whole subtree ago
+ * (the ones in p's run are on the stack): ask for them a few bodies ahead. */
+VT_INLINE void prefetch_shares(const vt_model *m, const vt_data *d, int p, int hi) {
+    if (p + m->subtree_size[p] <= hi) return; /* its whole subtree is in the run: nothing in memory */
     const vt_pbody *P = &m->pb[p];
-    for (int c = 1; c < P->nchild; c++) {
+    for (int c = 0; c < P->nchild; c++) {
         const int j = m->children[P->child_begin + c];
+        if (j < hi) continue;
         const char *a = (const char *)&d->con[j];
         __builtin_prefetch(a);
         __builtin_prefetch(a + 64);
@@ -399,30 +492,41 @@ VT_INLINE void prefetch_shares(const vt_model *m, const vt_data *d, int p) {
         __builtin_prefetch(d->pcon + 6 * j);
     }
 }
+/* A body whose parent is in the same run hands its share through a stack on the C stack, not through
+ * con/pcon. In reverse preorder the shares a body waits for are on top of it, first child first:
+ * the children of p are p + 1 < c2 < ..., and the subtree of each later child is done before the
+ * earlier ones. So the stack stays a few dozen entries deep (108 at most on a 65536-body random
+ * tree; past 256, memory) and its top in L1: on a tree larger than the caches no share goes to
+ * memory and back, where a non-first child's share waited a whole subtree. A free joint hands
+ * nothing (con stays zero) and keeps memory. The same numbers are added in the same order either way, so a range split differently by
+ * the parallel schedule moves a share between stack and memory but never changes a bit. */
+#define BACK_BODY(K, AX) back_body(m, d, pb, K, AX, k, vel, grav, app, &st)
 #define BACK_RUN(K)                                                                                          \
-    static __attribute__((noinline)) int back_run_##K(const vt_model *m, vt_data *d, const vt_pbody *pb, int lo,  \
+    static __attribute__((noinline)) int back_run_##K(const vt_model *m, vt_data *d, const vt_pbody *pb, int lo, \
                                                       int hi, int sparse, int vel, int grav, int app) {      \
-        if (K != VT_K_REV || !sparse) {                                                                      \
-            for (int k = hi - 1; k >= lo; k--) {                                                             \
-                if (k > lo) prefetch_shares(m, d, k - 1);                                                    \
-                if (!back_body(m, d, pb, K, -1, k, vel, grav, app)) return k;                                \
-            }                                                                                                \
-            return -1;                                                                                       \
-        }                                                                                                    \
+        share_stack st;                                                                                      \
+        st.top = 0;                                                                                          \
+        st.lo = lo;                                                                                          \
         for (int k = hi - 1; k >= lo; k--) {                                                                 \
-            if (k > lo) prefetch_shares(m, d, k - 1);                                                        \
-            int ok;                                                                                          \
-            switch (pb[k].ax) {                                                                              \
-            case 0: ok = back_body(m, d, pb, K, 0, k, vel, grav, app); break;                                \
-            case 1: ok = back_body(m, d, pb, K, 1, k, vel, grav, app); break;                                \
-            case 2: ok = back_body(m, d, pb, K, 2, k, vel, grav, app); break;                                \
-            default: ok = back_body(m, d, pb, K, -1, k, vel, grav, app); break;                              \
+            if (k - VT_AHEAD >= lo) {                                                                        \
+                prefetch_shares(m, d, k - VT_AHEAD, hi);                                                     \
+                __builtin_prefetch(d->tau_eff + pb[k - VT_AHEAD].voff);                                      \
             }                                                                                                \
+            int ok;                                                                                          \
+            if (K != VT_K_REV || !sparse) ok = BACK_BODY(K, -1);                                             \
+            else                                                                                             \
+                switch (pb[k].ax) {                                                                          \
+                case 0: ok = BACK_BODY(K, 0); break;                                                         \
+                case 1: ok = BACK_BODY(K, 1); break;                                                         \
+                case 2: ok = BACK_BODY(K, 2); break;                                                         \
+                default: ok = BACK_BODY(K, -1); break;                                                       \
+                }                                                                                            \
             if (!ok) return k;                                                                               \
         }                                                                                                    \
         return -1;                                                                                           \
     }
 BACK_RUN(VT_K_FIXED) BACK_RUN(VT_K_REV) BACK_RUN(VT_K_PRI) BACK_RUN(VT_K_MULTI) BACK_RUN(VT_K_SPH) BACK_RUN(VT_K_FREE)
+#pragma GCC diagnostic pop
 
 int vt__back_range(const vt_model *m, vt_data *d, int b, int e) {
     const int vel = (m->plan & VT_EFFECT_VELOCITY) != 0;
@@ -448,10 +552,15 @@ int vt__back_range(const vt_model *m, vt_data *d, int b, int e) {
 VT_INLINE void fwd_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const int kind, const int ax, const int k, const int vel, const int loops) {
             const vt_pbody *P = &pb[k];
             const double *b = vel ? d->bias + 6 * k : zero6;
+            double bs[6];
+            if (kind == VT_K_REV && ax >= 0 && vel) { sparse_bias(d->vel + 6 * k, d->cs[3 * k + 2], ax, bs); b = bs; }
             const double *ap = P->parent >= 0 ? d->acc + 6 * P->parent : zero6;
             double *acc = d->acc + 6 * k, *qdd = d->qdd + P->voff;
             double x[6]; /* R_{i,i-1} v_dot_{i-1} */
-            sv_xform_motion_ax(d->El + 9 * k, d->rl + 3 * k, ap, x, ax);
+            double Eb[9];
+            const double *E, *r;
+            compact_pose(d, P, kind, ax, k, Eb, &E, &r);
+            sv_xform_motion_ax(E, r, ap, x, ax);
             switch (kind) {
             case VT_K_REV: case VT_K_PRI: {
                 const double *u = d->U + 6 * P->dof, *a = P->axis;
@@ -524,19 +633,24 @@ VT_INLINE void fwd_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const
 /* step 8 over [b, e), parents first: (A'_{i,i-1}, a'_i, v_dot_{i-1}) => v'_dot_i (Eq. 25), v_dot_i (Eq. 7):
  * v'_dot_i = a'_i - M'^-1 U^T (R_{i,i-1} v_dot_{i-1}),  v_dot_i = R_{i,i-1} v_dot_{i-1} + T_ii v'_dot_i + b_i */
 #define FWD_RUN(K)                                                                                           \
-    static __attribute__((noinline)) void fwd_run_##K(const vt_model *m, vt_data *d, const vt_pbody *pb, int lo, int hi, int sparse, \
-                                                      int vel, int loops) {                                  \
+    static __attribute__((noinline)) void fwd_run_##K(const vt_model *m, vt_data *d, const vt_pbody *pb, int lo, \
+                                                      int hi, int sparse, int vel, int loops) {              \
         if (K != VT_K_REV || !sparse) {                                                                      \
-            for (int k = lo; k < hi; k++) fwd_body(m, d, pb, K, -1, k, vel, loops);                          \
+            for (int k = lo; k < hi; k++) {                                                                  \
+                if (k + VT_AHEAD < hi) prefetch_fwd(d, &pb[k + VT_AHEAD]);                                   \
+                fwd_body(m, d, pb, K, -1, k, vel, loops);                                                    \
+            }                                                                                                \
             return;                                                                                          \
         }                                                                                                    \
-        for (int k = lo; k < hi; k++)                                                                        \
+        for (int k = lo; k < hi; k++) {                                                                      \
+            if (k + VT_AHEAD < hi) prefetch_fwd(d, &pb[k + VT_AHEAD]);                                       \
             switch (pb[k].ax) {                                                                              \
             case 0: fwd_body(m, d, pb, K, 0, k, vel, loops); break;                                          \
             case 1: fwd_body(m, d, pb, K, 1, k, vel, loops); break;                                          \
             case 2: fwd_body(m, d, pb, K, 2, k, vel, loops); break;                                          \
             default: fwd_body(m, d, pb, K, -1, k, vel, loops); break;                                        \
             }                                                                                                \
+        }                                                                                                    \
     }
 FWD_RUN(VT_K_FIXED) FWD_RUN(VT_K_REV) FWD_RUN(VT_K_PRI) FWD_RUN(VT_K_MULTI) FWD_RUN(VT_K_SPH) FWD_RUN(VT_K_FREE)
 

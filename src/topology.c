@@ -138,7 +138,8 @@ vt_model *vt_compile(const vt_builder *b, vt_error *err) {
     m->layout = calloc((size_t)n, sizeof *m->layout);
     m->pass_of_scene = malloc((size_t)n * sizeof(int));
     m->scene_of_pass = malloc((size_t)n * sizeof(int));
-    m->pb = calloc((size_t)n, sizeof *m->pb);
+    m->pb = aligned_alloc(64, (size_t)n * sizeof *m->pb); /* vt_pbody's cache-line layout */
+    if (m->pb) memset(m->pb, 0, (size_t)n * sizeof *m->pb);
     m->jg = calloc((size_t)n, sizeof *m->jg);
     m->children = malloc((size_t)n * sizeof(int));
     m->runs = malloc((size_t)n * sizeof *m->runs);

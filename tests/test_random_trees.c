@@ -258,6 +258,60 @@ static void test_axis_aligned_kernels(void **state) {
                   sparse_bodies, exact ? "bit for bit" : "within roundoff", worst_gen, worst_ref);
 }
 
+/* Step 2 hands a share to a parent in the same run through a stack (passes.c, BACK_RUN): in
+ * reverse preorder a body's children's shares are on top, first child first, and past 256 pending
+ * shares the rest go through memory. Long runs of sparse revolute joints (random recursive trees,
+ * where many bodies have several children) and a star of 300 two-body arms on one root (300 shares
+ * pending at the root, so the stack overflows and the root reads some from memory, some from the
+ * stack) against the long-double reference. */
+static void test_share_stack(void **state) {
+    (void)state;
+    rng r = {777};
+    double worst = 0;
+    for (int t = 0; t < 4; t++) {
+        rand_opts o = {.n = 300 + rng_int(&r, 300), .effects = VT_EFFECT_ALL, .mass_decades = 2, .axis_aligned = 1};
+        vt_builder *b = random_tree(&r, &o);
+        vt_model *m = compile_ok(b);
+        vt_data *d = vt_data_create(m);
+        int nv;
+        double e = passes_vs_reference(m, d, &nv);
+        if (!(e <= 1e-10)) fail_msg("revolute tree %d (n = %d): error %.3g > 1e-10", t, o.n, e);
+        if (e > worst) worst = e;
+        vt_data_free(d); vt_model_free(m); vt_builder_free(b);
+    }
+    vt_builder *b = vt_builder_create();
+    vt_error err;
+    char name[32], pname[32];
+    vt_body_desc d0;
+    vt_body_desc_init(&d0);
+    d0.name = "hub"; d0.joint = VT_JOINT_REVOLUTE; d0.axis[2] = 1;
+    d0.mass = 5; d0.inertia[0] = d0.inertia[1] = d0.inertia[2] = 0.1;
+    assert_int_equal(vt_builder_add_body(b, &d0, &err), 0);
+    for (int a = 0; a < 300; a++)
+        for (int seg = 0; seg < 2; seg++) {
+            vt_body_desc d;
+            vt_body_desc_init(&d);
+            snprintf(name, sizeof name, "arm%d_%d", a, seg);
+            if (seg) snprintf(pname, sizeof pname, "arm%d_0", a);
+            else snprintf(pname, sizeof pname, "hub");
+            d.name = name; d.parent = pname; d.joint = VT_JOINT_REVOLUTE;
+            for (int c = 0; c < 3; c++) d.axis[c] = c == (a + seg) % 3;
+            d.origin_xyz[0] = 0.2 * cos(a); d.origin_xyz[1] = 0.2 * sin(a); d.origin_xyz[2] = 0.05 * seg;
+            d.mass = pow(10, rng_range(&r, -1, 1));
+            for (int c = 0; c < 3; c++) { d.com[c] = rng_range(&r, -0.1, 0.1); d.inertia[c] = 0.01 * d.mass * rng_range(&r, 0.5, 1); }
+            d.q[0] = rng_range(&r, -1, 1); d.v[0] = rng_range(&r, -2, 2); d.tau[0] = rng_range(&r, -0.5, 0.5);
+            assert_true(vt_builder_add_body(b, &d, &err) > 0);
+        }
+    vt_model *m = compile_ok(b);
+    assert_true(vt__model_sparse_bodies(m) >= 600);
+    vt_data *d = vt_data_create(m);
+    int nv;
+    double e = passes_vs_reference(m, d, &nv);
+    print_message("share stack: revolute trees %.3g, a star of 300 arms %.3g against the long-double reference\n", worst, e);
+    assert_true(e <= 1e-10);
+    vt_data_free(d); vt_model_free(m); vt_builder_free(b);
+}
+
 int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_random_vs_long_double),
@@ -265,6 +319,7 @@ int main(void) {
         cmocka_unit_test(test_body_acc_finite_differences),
         cmocka_unit_test(test_effects_off),
         cmocka_unit_test(test_axis_aligned_kernels),
+        cmocka_unit_test(test_share_stack),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
