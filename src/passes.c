@@ -498,8 +498,9 @@ VT_INLINE void prefetch_shares(const vt_model *m, const vt_data *d, int p, int h
  * earlier ones. So the stack stays a few dozen entries deep (108 at most on a 65536-body random
  * tree; past 256, memory) and its top in L1: on a tree larger than the caches no share goes to
  * memory and back, where a non-first child's share waited a whole subtree. A free joint hands
- * nothing (con stays zero) and keeps memory. The same numbers are added in the same order either way, so a range split differently by
- * the parallel schedule moves a share between stack and memory but never changes a bit. */
+ * nothing (con stays zero) and keeps memory. The same numbers are added in the same order either
+ * way, so a range split differently by the parallel schedule moves a share between stack and memory
+ * but never changes a bit. */
 #define BACK_BODY(K, AX) back_body(m, d, pb, K, AX, k, vel, grav, app, &st)
 #define BACK_RUN(K)                                                                                          \
     static __attribute__((noinline)) int back_run_##K(const vt_model *m, vt_data *d, const vt_pbody *pb, int lo, \
@@ -549,7 +550,8 @@ int vt__back_range(const vt_model *m, vt_data *d, int b, int e) {
 }
 
 /* one body of step 8 */
-VT_INLINE void fwd_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const int kind, const int ax, const int k, const int vel, const int loops) {
+VT_INLINE void fwd_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const int kind, const int ax, const int k,
+                        const int vel, const int loops) {
             const vt_pbody *P = &pb[k];
             const double *b = vel ? d->bias + 6 * k : zero6;
             double bs[6];
