@@ -55,6 +55,18 @@ VT_INLINE void sparse_bias(const double v[6], const double w, const int ax, doub
     b[3 + ax] = 0; b[3 + i] = v[3 + j] * w; b[3 + j] = -(v[3 + i] * w);
 }
 
+/* E of a sparse revolute joint about e_ax: E3 off the plane of rotation, e on its diagonal (e = 1 -
+ * (1 - cos q), Rodrigues' sum without its zero terms), -s / s off it. Step 1 forms it from q, steps 2
+ * and 8 from the two numbers step 1 kept (cs): the same numbers. */
+VT_INLINE void sparse_rotation(const int ax, const double e, const double s, double E[9]) {
+    const int i = (ax + 1) % 3, j = (ax + 2) % 3;
+    _Pragma("GCC unroll 36")
+    for (int t = 0; t < 9; t++) E[t] = 0;
+    E[4 * ax] = 1;
+    E[4 * i] = e; E[4 * j] = e;
+    E[3 * i + j] = -s; E[3 * j + i] = s;
+}
+
 /* steps 2 and 8: R_{i,i-1} of body k as step 1 left it. A sparse revolute joint's E is rebuilt from
  * cs in registers (E3 off the plane of rotation, e = 1 - (1 - cos q), s = sin q: step 1's numbers);
  * a revolute or fixed joint's r is p0. On trees larger than the caches this is most of what the
@@ -62,13 +74,7 @@ VT_INLINE void sparse_bias(const double v[6], const double w, const int ax, doub
 VT_INLINE void compact_pose(const vt_data *d, const vt_pbody *P, const int kind, const int ax, const int k, double Eb[9],
                             const double **E, const double **r) {
     if (kind == VT_K_REV && ax >= 0) {
-        const int i = (ax + 1) % 3, j = (ax + 2) % 3;
-        const double e = d->cs[3 * k], s = d->cs[3 * k + 1];
-        _Pragma("GCC unroll 36")
-        for (int t = 0; t < 9; t++) Eb[t] = 0;
-        Eb[4 * ax] = 1;
-        Eb[4 * i] = e; Eb[4 * j] = e;
-        Eb[3 * i + j] = -s; Eb[3 * j + i] = s;
+        sparse_rotation(ax, d->cs[3 * k], d->cs[3 * k + 1], Eb);
         *E = Eb;
     } else
         *E = d->El + 9 * k;
@@ -87,12 +93,9 @@ VT_INLINE void local_pose(const vt_model *m, vt_data *d, const vt_pbody *pb, int
     case VT_K_REV: { /* R0 Rot(a, q) = R0 + sin q R0[a]x + (1 - cos q) R0[a]x^2 */
         double s = sin(q[0]), c1 = 1 - cos(q[0]);
         if (ax >= 0) { /* R0 = E3, a = e_ax: the same sums without their zero terms */
-            const int i = (ax + 1) % 3, j = (ax + 2) % 3;
-            _Pragma("GCC unroll 36")
-            for (int t = 0; t < 9; t++) E[t] = 0;
-            E[4 * ax] = 1;
-            E[4 * i] = 1 - c1; E[4 * j] = 1 - c1;
-            E[3 * i + j] = -s; E[3 * j + i] = s;
+            sparse_rotation(ax, 1 - c1, s, E);
+            d->cs[3 * k] = 1 - c1; /* what steps 2 and 8 rebuild it from (compact_pose) */
+            d->cs[3 * k + 1] = s;
         } else
             _Pragma("GCC unroll 36")
             for (int t = 0; t < 9; t++) E[t] = P->R0[t] + s * P->RK[t] + c1 * P->RK2[t];
@@ -133,11 +136,8 @@ VT_INLINE void kin_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const
              * (cs), and r_i only where it moves (a revolute or fixed joint's is p0, set once in rl by
              * vt_data_create). The full E and b_i of a sparse joint are stored too when the loop stage or
              * the world-pose readers want them (want_world: loops, applied loads, vt_kinematics). */
-            if (kind == VT_K_REV && ax >= 0) {
-                d->cs[3 * k] = E[4 * ((ax + 1) % 3)];
-                d->cs[3 * k + 1] = E[3 * ((ax + 2) % 3) + (ax + 1) % 3];
-                d->cs[3 * k + 2] = d->v[P->voff]; /* qd, for b_i: read here in pass order, not again from v */
-            }
+            if (kind == VT_K_REV && ax >= 0) /* with E's two numbers (local_pose): qd for b_i, in pass order */
+                d->cs[3 * k + 2] = d->v[P->voff];
             if (!(kind == VT_K_REV && ax >= 0) || want_world) memcpy(d->El + 9 * k, E, sizeof E);
             if (kind != VT_K_REV && kind != VT_K_FIXED) memcpy(d->rl + 3 * k, r, sizeof r);
             if (want_world) { /* world pose: rotation and origin */

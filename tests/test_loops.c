@@ -259,10 +259,7 @@ static void test_closed_chain_50(void **s) {
     (void)s;
     vt_generate_options o = {.kind = "chain", .n = 50, .joint = "revolute"};
     vt_error err;
-    char *t = vt_generate(&o, &err);
-    vt_builder *b;
-    assert_int_equal(vt_scene_parse(t, strlen(t), "chain", &b, &err), VT_OK);
-    free(t);
+    vt_builder *b = generated_builder(&o);
     vt_model *m0 = compile_ok(b);
     vt_data *d0 = vt_data_create(m0);
     vt_kinematics(m0, d0);

@@ -633,11 +633,7 @@ static void test_flex_off_deformed_nodes(void **s) {
     for (int loops = 0; loops <= 1; loops++) {
         vt_generate_options o = {.kind = "chain", .n = 6, .joint = "revolute", .flex = 2, .seed = 3};
         vt_error err;
-        char *txt = vt_generate(&o, &err);
-        assert_non_null(txt);
-        vt_builder *b;
-        assert_int_equal(vt_scene_parse(txt, strlen(txt), "generated", &b, &err), VT_OK);
-        free(txt);
+        vt_builder *b = generated_builder(&o);
         vt_builder_set_effect(b, VT_EFFECT_FLEX, 0);
         if (loops) { /* the tip to a point of the world (3 independent rows at this state) */
             const double xa[3] = {0.1, 0, 0}, xb[3] = {0.3, 0.2, 0}, zero[3] = {0, 0, 0};
@@ -672,11 +668,7 @@ static void test_roundtrip_and_errors(void **s) {
     (void)s;
     vt_generate_options o = {.kind = "random", .n = 30, .joint = "mixed", .flex = 3, .seed = 5};
     vt_error err;
-    char *t = vt_generate(&o, &err);
-    assert_non_null(t);
-    vt_builder *b;
-    assert_int_equal(vt_scene_parse(t, strlen(t), "gen", &b, &err), VT_OK);
-    free(t);
+    vt_builder *b = generated_builder(&o);
     char *j = vt_builder_to_json(b);
     vt_builder *b2;
     assert_int_equal(vt_scene_parse(j, strlen(j), "roundtrip", &b2, &err), VT_OK);

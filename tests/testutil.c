@@ -137,13 +137,18 @@ vt_model *compile_ok(vt_builder *b) {
     return m;
 }
 
-vt_model *generated_model(const vt_generate_options *o, int grain) {
+vt_builder *generated_builder(const vt_generate_options *o) {
     vt_error err;
     char *t = vt_generate(o, &err);
     if (!t) fail_msg("generate: %s", err.msg);
     vt_builder *b;
     if (vt_scene_parse(t, strlen(t), o->kind, &b, &err) != VT_OK) fail_msg("generated scene: %s", err.msg);
     free(t);
+    return b;
+}
+
+vt_model *generated_model(const vt_generate_options *o, int grain) {
+    vt_builder *b = generated_builder(o);
     if (grain > 0) vt_builder_set_grain(b, grain);
     vt_model *m = compile_ok(b);
     vt_builder_free(b);

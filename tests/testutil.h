@@ -30,6 +30,8 @@ vt_model *compile_ok(vt_builder *b);
  * frames: offsets within 0.3, rpy angles within +-rpy; a distance loop's length, or (length < 0)
  * one drawn in [0.2, 1) before the type. Names: prefix and the index. */
 void add_random_loops(rng *r, vt_builder *b, int n, int nloops, double rpy, double length, const char *prefix);
+/* vt_generate, parsed (a failure fails the test) */
+vt_builder *generated_builder(const vt_generate_options *o);
 /* vt_generate, parsed and compiled (grain > 0: the parallel schedule's grain) */
 vt_model *generated_model(const vt_generate_options *o, int grain);
 
