@@ -193,6 +193,7 @@ VT_INLINE void kin_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const
  * are read at scattered places (layout order), and a parent other than k - 1 was visited a whole
  * subtree ago: ask for body k's of those a few bodies ahead, so the misses overlap the work. */
 #define VT_AHEAD 8
+#define VT_FAR 16 /* the streams of step 2 (prefetch_far_back) */
 VT_INLINE void prefetch_kin(const vt_data *d, const vt_pbody *P) {
     __builtin_prefetch(d->q + P->qoff);
     __builtin_prefetch(d->v + P->voff);
@@ -492,6 +493,19 @@ VT_INLINE void prefetch_shares(const vt_model *m, const vt_data *d, int p, int h
         __builtin_prefetch(d->pcon + 6 * j);
     }
 }
+/* The streams step 2 walks in pass order, VT_FAR bodies ahead: on trees larger than the caches the
+ * hardware prefetcher alone falls behind on them, mostly on the three lines of pb. Only addresses
+ * known without a load: a prefetch whose address waits on a missing line holds up retirement
+ * (through pb[k - 16].voff, tau_eff's address, it cost more than the whole gain). */
+VT_INLINE void prefetch_far_back(const vt_data *d, const vt_pbody *pb, int f) {
+    const char *q = (const char *)&pb[f];
+    __builtin_prefetch(q);
+    __builtin_prefetch(q + 64);
+    __builtin_prefetch(q + 128);
+    __builtin_prefetch(d->vel + 6 * f);
+    __builtin_prefetch(d->cs + 3 * f);
+    __builtin_prefetch(d->gb + 3 * f);
+}
 /* A body whose parent is in the same run hands its share through a stack on the C stack, not through
  * con/pcon. In reverse preorder the shares a body waits for are on top of it, first child first:
  * the children of p are p + 1 < c2 < ..., and the subtree of each later child is done before the
@@ -513,6 +527,7 @@ VT_INLINE void prefetch_shares(const vt_model *m, const vt_data *d, int p, int h
                 prefetch_shares(m, d, k - VT_AHEAD, hi);                                                     \
                 __builtin_prefetch(d->tau_eff + pb[k - VT_AHEAD].voff);                                      \
             }                                                                                                \
+            if (k - VT_FAR >= lo) prefetch_far_back(d, pb, k - VT_FAR);                                      \
             int ok;                                                                                          \
             if (K != VT_K_REV || !sparse) ok = BACK_BODY(K, -1);                                             \
             else                                                                                             \
