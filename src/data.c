@@ -238,7 +238,7 @@ void vt_data_add_body_force(vt_data *d, int body, const double force[3], const d
 }
 
 void vt_data_add_joint_force(vt_data *d, int k, double tau) {
-    if (k >= 0 && k < d->m->nv) d->tau_eff[k] += tau;
+    if (k >= 0 && k < d->m->nv) d->tau_eff[d->m->tau_dst[k]] += tau;
 }
 
 void vt_data_set_baumgarte(vt_data *d, double alpha, double beta) {

@@ -177,6 +177,7 @@ typedef struct {
     int nm, nb, nt;      /* own modes, 6 + nm (body velocity), nv + nm (v'_i) */
     int mp;              /* the parent's modes that the node couples; 0: no node */
     int eta_q, eta_v;    /* own eta in q, eta_dot in v (layout) */
+    int tau_m;           /* its modal coordinates' forces in data->tau_eff (pass order) */
     int peta_q, peta_v;  /* the parent's */
     const double *Pt, *Pr, *Mee, *Kee, *Dee; /* own invariants (nm > 0) */
     const double *Phi, *Psi;                 /* the node (mp > 0) */
@@ -187,6 +188,7 @@ typedef struct {
 
 typedef struct {
     int v, q;            /* indices into v and q (layout order) */
+    int t;               /* and into data->tau_eff (pass order) */
     double k, d, qref;
 } vt_spring;
 
@@ -224,6 +226,11 @@ struct vt_model {
     int default_threads;      /* cores reported by hwloc */
     long l2_bytes;
     int *subtree_size;
+    /* data->tau_eff is in pass order, so that step 2 streams it: the joint coordinates at pb.dof
+     * (0..njdof), then each modal body's at mb.tau_m; tau_src[i] is entry i's index in the layout,
+     * tau_dst its inverse */
+    int njdof;
+    int *tau_src, *tau_dst;
     int *seed_number;         /* scene index -> 1-based seed number */
     /* force elements */
     vt_spring *springs;
@@ -271,7 +278,7 @@ struct vt_data {
     double *mws;         /* modal kernels' workspace */
     double *acc_out;     /* 6 + modes: vt_data_body_acc of a modal body */
     double *q, *v, *tau, *qdd;
-    double *tau_eff;     /* tau + springs (layout order) */
+    double *tau_eff;     /* tau + springs (pass order: model->tau_src) */
     const double *tau_extra; /* an extra generalized force, whatever the effects (integrators' M^-1 y) */
     /* pass order workspace */
     double *El, *rl;     /* R_{i,i-1} as (E, r): body i's frame in its parent's. rl of a revolute or fixed

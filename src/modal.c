@@ -376,10 +376,10 @@ int vt__modal_back(const vt_model *m, vt_data *d, int k, int vel, int grav, int 
     for (int a = 0; a < nt; a++) /* symmetrise (ERRATA: M* is symmetric in exact arithmetic only) */
         for (int c = a + 1; c < nt; c++) L[a * nt + c] = L[c * nt + a] = 0.5 * (L[a * nt + c] + L[c * nt + a]);
     if (nt && !chol_inplace(nt, L)) return 0;
-    const double *b = d->bias + 6 * k, *tq = d->tau_eff + P->voff;
+    const double *b = d->bias + 6 * k, *tqj = d->tau_eff + P->dof, *tqm = d->tau_eff + B->tau_m - nvj;
     double *apr = w.apr;
     for (int a = 0; a < nt; a++) { /* a'_i = M'^-1 (tau + T^T p - U^T b), Eq. 28 */
-        double x = tq[a];
+        double x = a < nvj ? tqj[a] : tqm[a];
         if (a < nvj)
             for (int t = 0; t < 6; t++) x += S[6 * a + t] * p[t];
         else

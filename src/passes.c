@@ -36,15 +36,19 @@ static const double eye3[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
 
 /* step 0: (tau, q, v) => tau_eff: applied joint forces plus joint spring-dampers */
 void vt__joint_forces(const vt_model *m, vt_data *d) {
-    if (m->plan & VT_EFFECT_APPLIED) memcpy(d->tau_eff, d->tau, (size_t)m->nv * sizeof(double));
+    /* gathered into pass order here, in one tight loop whose scattered reads overlap, rather than
+     * one scattered read per body in step 2 */
+    const int *src = m->tau_src;
+    if (m->plan & VT_EFFECT_APPLIED)
+        for (int i = 0; i < m->nv; i++) d->tau_eff[i] = d->tau[src[i]];
     else memset(d->tau_eff, 0, (size_t)m->nv * sizeof(double));
     if (m->plan & VT_EFFECT_SPRINGS)
         for (int s = 0; s < m->nsprings; s++) {
             const vt_spring *sp = &m->springs[s];
-            d->tau_eff[sp->v] += -sp->k * (d->q[sp->q] - sp->qref) - sp->d * d->v[sp->v];
+            d->tau_eff[sp->t] += -sp->k * (d->q[sp->q] - sp->qref) - sp->d * d->v[sp->v];
         }
     if (d->tau_extra)
-        for (int k = 0; k < m->nv; k++) d->tau_eff[k] += d->tau_extra[k];
+        for (int i = 0; i < m->nv; i++) d->tau_eff[i] += d->tau_extra[src[i]];
 }
 
 /* b_i = v_i x (qd e_ax) of a sparse revolute joint, its zero terms left out (i, j != ax: v[3 + ax]
@@ -338,7 +342,7 @@ VT_INLINE int back_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const
                 _Pragma("GCC unroll 36")
                 for (int t = 0; t < 6; t++) p[t] += pj[t];
             }
-            const double *tq = d->tau_eff + P->voff;
+            const double *tq = d->tau_eff + P->dof;
             double Mb[6] = {0, 0, 0, 0, 0, 0};
             if (vel) sym6_mulv_ax(&Ms, b, Mb, ax); /* b[ax] = b[3 + ax] = 0 on a sparse joint */
             double pa[6]; /* p_i - M*_i a_i, a_i = b_i + T_ii a'_i (Eq. 32) */
@@ -496,7 +500,7 @@ VT_INLINE void prefetch_shares(const vt_model *m, const vt_data *d, int p, int h
 /* The streams step 2 walks in pass order, VT_FAR bodies ahead: on trees larger than the caches the
  * hardware prefetcher alone falls behind on them, mostly on the three lines of pb. Only addresses
  * known without a load: a prefetch whose address waits on a missing line holds up retirement
- * (through pb[k - 16].voff, tau_eff's address, it cost more than the whole gain). */
+ * (through pb[k - 16].voff, a scattered tau's address, it cost more than the whole gain). */
 VT_INLINE void prefetch_far_back(const vt_data *d, const vt_pbody *pb, int f) {
     const char *q = (const char *)&pb[f];
     __builtin_prefetch(q);
@@ -523,10 +527,7 @@ VT_INLINE void prefetch_far_back(const vt_data *d, const vt_pbody *pb, int f) {
         st.top = 0;                                                                                          \
         st.lo = lo;                                                                                          \
         for (int k = hi - 1; k >= lo; k--) {                                                                 \
-            if (k - VT_AHEAD >= lo) {                                                                        \
-                prefetch_shares(m, d, k - VT_AHEAD, hi);                                                     \
-                __builtin_prefetch(d->tau_eff + pb[k - VT_AHEAD].voff);                                      \
-            }                                                                                                \
+            if (k - VT_AHEAD >= lo) prefetch_shares(m, d, k - VT_AHEAD, hi);                                 \
             if (k - VT_FAR >= lo) prefetch_far_back(d, pb, k - VT_FAR);                                      \
             int ok;                                                                                          \
             if (K != VT_K_REV || !sparse) ok = BACK_BODY(K, -1);                                             \

@@ -15,7 +15,7 @@ void vt_model_free(vt_model *m) {
     free(m->q0); free(m->v0); free(m->tau0); free(m->com);
     free(m->pb); free(m->jg); free(m->children); free(m->runs); free(m->run_of);
     free(m->tasks); free(m->sched_bodies); free(m->sched_ranges); free(m->sched_spawn);
-    free(m->subtree_size); free(m->seed_number);
+    free(m->subtree_size); free(m->seed_number); free(m->tau_src); free(m->tau_dst);
     free(m->springs); free(m->applied);
     free(m->branch_first); free(m->branch_len);
     if (m->loop_name)
@@ -242,6 +242,7 @@ vt_model *vt_compile(const vt_builder *b, vt_error *err) {
         memcpy(m->com + 3 * k, c, sizeof c);
     }
     m->ndof2 = d2;
+    m->njdof = dof;
     /* subtree sizes (reverse preorder) */
     for (int k = n - 1; k >= 0; k--) {
         m->subtree_size[k] = 1;
@@ -319,6 +320,18 @@ vt_model *vt_compile(const vt_builder *b, vt_error *err) {
     if (e & VT_EFFECT_APPLIED) m->plan |= VT_EFFECT_APPLIED;
     if (!(m->plan & VT_EFFECT_APPLIED)) m->napplied = 0;
     if (vt__modal_compile(m, b, err) != VT_OK) goto fail; /* kinds of modal bodies; flex, springs */
+    m->tau_src = malloc(((size_t)nv + 1) * sizeof(int));
+    m->tau_dst = malloc(((size_t)nv + 1) * sizeof(int));
+    if (!m->tau_src || !m->tau_dst) goto nomem;
+    for (int k = 0; k < n; k++)
+        for (int c = 0; c < m->pb[k].nv; c++) m->tau_src[m->pb[k].dof + c] = m->pb[k].voff + c;
+    for (int i = 0, t = m->njdof; i < m->nmb; i++) {
+        vt_mbody *B = &m->mb[i];
+        B->tau_m = t;
+        for (int c = 0; c < B->nm; c++) m->tau_src[t++] = B->eta_v + c;
+    }
+    for (int i = 0; i < nv; i++) m->tau_dst[m->tau_src[i]] = i;
+    for (int s = 0; s < m->nsprings; s++) m->springs[s].t = m->tau_dst[m->springs[s].v];
     /* kernel runs */
     m->run_of = malloc((size_t)n * sizeof(int));
     if (!m->run_of) goto nomem;
