@@ -20,8 +20,11 @@ static void cb(const vt_model *m, vt_data *d, void *user) {
     vt_data_add_joint_force(d, L->k, L->tau);
 }
 
-/* 12 bodies: a free root, then spherical, revolute, universal, prismatic ...; `loaded` gives body
- * `lb` the constant force/torque and coordinate k the extra tau in the description itself */
+/* 12 bodies: a free root, then spherical, revolute, universal, prismatic ... in two branches of
+ * interleaved scene indices (1, 3, 5, ... and 2, 4, 6, ...), so that the pass order is not the
+ * scene's and a coordinate's layout index is not its pass-order one (tau_eff is kept in pass
+ * order); `loaded` gives body `lb` the constant force/torque and coordinate k the extra tau in the
+ * description itself */
 static vt_model *system12(int loaded, const loads *L) {
     vt_builder *b = vt_builder_create();
     vt_error err;
@@ -32,7 +35,7 @@ static vt_model *system12(int loaded, const loads *L) {
         vt_body_desc d;
         vt_body_desc_init(&d);
         snprintf(name, sizeof name, "b%d", i);
-        snprintf(parent, sizeof parent, "b%d", i - 1);
+        snprintf(parent, sizeof parent, "b%d", i <= 2 ? 0 : i - 2);
         d.name = name;
         d.parent = i ? parent : "world";
         d.mass = 1 + 0.1 * i;
@@ -69,6 +72,7 @@ static void test_callback_equals_constant_loads(void **s) {
     for (int body = 0; body < 12; body += 3) {
         loads L = {.body = body, .F = {1.5, -0.3, 2.0}, .T = {0.2, 0.1, -0.4}, .k = 2 + body, .tau = 0.7};
         vt_model *m1 = system12(1, &L), *m2 = system12(0, &L);
+        assert_int_not_equal(vt_model_seed_number(m1, 2), 3); /* the scene order is not the pass order */
         vt_data *d1 = vt_data_create(m1), *d2 = vt_data_create(m2);
         vt_data_set_force_callback(d2, cb, &L);
         vt_error err;

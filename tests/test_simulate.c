@@ -283,6 +283,87 @@ static void test_intermediate_axis(void **s) {
     vt_sim_free(sim); vt_data_free(dd); vt_model_free(m); vt_builder_free(b);
 }
 
+/* Two branches of 8 bodies on one root (revolute, universal, prismatic, spherical, with springs and
+ * dampers and applied joint forces), the bodies listed branch by branch (the scene order is the pass
+ * order) or interleaved (it is not): the same system in two layouts. */
+static vt_model *two_branches(int interleaved) {
+    vt_builder *b = vt_builder_create();
+    vt_error err;
+    const vt_joint_type types[4] = {VT_JOINT_REVOLUTE, VT_JOINT_UNIVERSAL, VT_JOINT_PRISMATIC, VT_JOINT_SPHERICAL};
+    char name[16], parent[16];
+    for (int t = 0; t < 17; t++) {
+        /* body j: 0 the root, 1..8 branch A, 9..16 branch B */
+        int j = !interleaved || t == 0 ? t : (t % 2 ? 1 + t / 2 : 9 + (t - 1) / 2);
+        vt_body_desc d;
+        vt_body_desc_init(&d);
+        snprintf(name, sizeof name, "b%d", j);
+        if (j == 0) snprintf(parent, sizeof parent, "world");
+        else snprintf(parent, sizeof parent, "b%d", j == 1 || j == 9 ? 0 : j - 1);
+        d.name = name;
+        d.parent = parent;
+        d.mass = 1 + 0.1 * j;
+        d.com[0] = 0.05; d.com[1] = 0.01 * j;
+        d.inertia[0] = 0.002; d.inertia[1] = 0.003; d.inertia[2] = 0.004;
+        d.joint = types[j % 4];
+        d.axis[0] = 0.3; d.axis[1] = 1; d.axis[2] = 0.2;
+        d.axis2[0] = 1; d.axis2[1] = 0; d.axis2[2] = 0.4;
+        d.origin_xyz[0] = j ? 0.1 : 0;
+        d.origin_xyz[1] = j >= 9 ? 0.05 : 0;
+        d.origin_rpy[2] = 0.2 * j;
+        int nq = vt_joint_type_nq(d.joint, 0), nv = vt_joint_type_nv(d.joint, 0);
+        for (int k = 0; k < nq; k++) d.q[k] = 0.1 * sin(3 * j + k);
+        if (d.joint == VT_JOINT_SPHERICAL) { d.q[0] = 0.97; d.q[1] = 0.1; d.q[2] = 0.1; d.q[3] = sqrt(1 - 0.97 * 0.97 - 0.02); }
+        for (int k = 0; k < nv; k++) { d.v[k] = 0.3 * cos(j + k); d.tau[k] = 0.05 * sin(2 * j + k); }
+        if (d.joint != VT_JOINT_SPHERICAL)
+            for (int k = 0; k < nq; k++) { d.spring_k[k] = 2 + j; d.spring_d[k] = 0.01 * j; d.spring_qref[k] = 0.05; }
+        if (vt_builder_add_body(b, &d, &err) < 0) fail_msg("%s", err.msg);
+    }
+    vt_model *m = compile_ok(b);
+    vt_builder_free(b);
+    return m;
+}
+
+/* Every integrator gives the same motion for the same system in either layout (bit for bit with a
+ * fixed step, the pass order being the same): the passes keep joint forces in pass order internally, and the
+ * symplectic step hands its momentum correction to vt_forward in the layout, so a slip in either
+ * mapping shows here; on a chain the two orders coincide and it cannot. */
+static void test_layout_invariance(void **s) {
+    (void)s;
+    vt_model *a = two_branches(0), *b = two_branches(1);
+    assert_int_not_equal(vt_model_seed_number(b, 2), 3); /* interleaved: not the pass order */
+    const vt_integrator methods[4] = {VT_INT_EULER, VT_INT_RK4, VT_INT_SYMPLECTIC, VT_INT_DOPRI5};
+    const int nq = vt_model_nq(a), n = vt_model_nbodies(a);
+    double *xa = malloc(sizeof(double) * (size_t)nq);
+    for (int t = 0; t < 4; t++) {
+        double worst = 0, moved = 0;
+        vt_data *da = vt_data_create(a), *db = vt_data_create(b);
+        memcpy(xa, vt_data_q(da), sizeof(double) * (size_t)nq); /* the initial q */
+        vt_sim_options o = {.method = methods[t], .dt = 1e-3, .rtol = 1e-10, .atol = 1e-12};
+        vt_error err;
+        vt_sim *sa = vt_sim_create(a, da, &o, &err), *sb = vt_sim_create(b, db, &o, &err);
+        assert_non_null(sa); assert_non_null(sb);
+        if (vt_sim_advance(sa, 0.2, &err) != VT_OK || vt_sim_advance(sb, 0.2, &err) != VT_OK) fail_msg("%s", err.msg);
+        for (int i = 0; i < n; i++) {
+            vt_layout la, lb;
+            vt_model_layout(a, i, &la);
+            vt_model_layout(b, vt_model_body_index(b, la.body), &lb);
+            for (int k = 0; k < la.nq; k++) {
+                worst = fmax(worst, fabs(vt_data_q(da)[la.q_offset + k] - vt_data_q(db)[lb.q_offset + k]));
+                moved = fmax(moved, fabs(vt_data_q(da)[la.q_offset + k] - xa[la.q_offset + k]));
+            }
+            for (int k = 0; k < la.nv; k++)
+                worst = fmax(worst, fabs(vt_data_v(da)[la.v_offset + k] - vt_data_v(db)[lb.v_offset + k]));
+        }
+        print_message("method %d: the two layouts differ by %.3g after 0.2 s (q moved by up to %.3g)\n", t, worst, moved);
+        /* fixed steps: the same operations on the same numbers; dopri5's error norm sums in layout order */
+        if (!(worst <= (methods[t] == VT_INT_DOPRI5 ? 1e-9 : 0))) fail_msg("method %d: layouts differ by %.3g", t, worst);
+        assert_true(moved > 1e-2);
+        vt_sim_free(sa); vt_sim_free(sb); vt_data_free(da); vt_data_free(db);
+    }
+    free(xa);
+    vt_model_free(a); vt_model_free(b);
+}
+
 int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_orders),
@@ -292,6 +373,7 @@ int main(void) {
         cmocka_unit_test(test_energy),
         cmocka_unit_test(test_loop_stabilization),
         cmocka_unit_test(test_intermediate_axis),
+        cmocka_unit_test(test_layout_invariance),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
