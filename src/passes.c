@@ -193,9 +193,10 @@ VT_INLINE void kin_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const
             for (int c = 0; c < 6; c++) b[c] = t[c] + cd[c];
         }
 
-/* On trees whose scene order is not the pass order (random and binary trees, say) q, v, tau and qdd
- * are read at scattered places (layout order), and a parent other than k - 1 was visited a whole
- * subtree ago: ask for body k's of those a few bodies ahead, so the misses overlap the work. */
+/* On trees whose scene order is not the pass order (random and binary trees, say) q, v and qdd are
+ * read at scattered places (layout order; tau_eff is gathered into pass order by step 0), and a
+ * parent other than k - 1 was visited a whole subtree ago: ask for body k's of those a few bodies
+ * ahead, so the misses overlap the work. */
 #define VT_AHEAD 8
 #define VT_FAR 16 /* the streams of step 2 (prefetch_far_back) */
 VT_INLINE void prefetch_kin(const vt_data *d, const vt_pbody *P) {

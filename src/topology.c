@@ -323,6 +323,7 @@ vt_model *vt_compile(const vt_builder *b, vt_error *err) {
     m->tau_src = malloc(((size_t)nv + 1) * sizeof(int));
     m->tau_dst = malloc(((size_t)nv + 1) * sizeof(int));
     if (!m->tau_src || !m->tau_dst) goto nomem;
+    for (int i = 0; i < nv; i++) m->tau_src[i] = 0;
     for (int k = 0; k < n; k++)
         for (int c = 0; c < m->pb[k].nv; c++) m->tau_src[m->pb[k].dof + c] = m->pb[k].voff + c;
     for (int i = 0, t = m->njdof; i < m->nmb; i++) {
@@ -330,7 +331,14 @@ vt_model *vt_compile(const vt_builder *b, vt_error *err) {
         B->tau_m = t;
         for (int c = 0; c < B->nm; c++) m->tau_src[t++] = B->eta_v + c;
     }
+    for (int i = 0; i < nv; i++) m->tau_dst[i] = -1;
     for (int i = 0; i < nv; i++) m->tau_dst[m->tau_src[i]] = i;
+    for (int i = 0; i < nv; i++) /* every layout coordinate has one pass-order place */
+        if (m->tau_dst[i] < 0 || m->tau_src[m->tau_dst[i]] != i) {
+            vt__fail(err, VT_E_INPUT, "body '%s': velocity coordinate %d has no place in the passes' order "
+                     "(an inconsistent description)", m->body_name[vt__body_of_coord(m, i, 0)], i);
+            goto fail;
+        }
     for (int s = 0; s < m->nsprings; s++) m->springs[s].t = m->tau_dst[m->springs[s].v];
     /* kernel runs */
     m->run_of = malloc((size_t)n * sizeof(int));
