@@ -226,10 +226,9 @@ struct vt_model {
     int default_threads;      /* cores reported by hwloc */
     long l2_bytes;
     int *subtree_size;
-    /* data->tau_eff is in pass order, so that step 2 streams it: the joint coordinates at pb.dof
-     * (0..njdof), then each modal body's at mb.tau_m; tau_src[i] is entry i's index in the layout,
-     * tau_dst its inverse */
-    int njdof;
+    /* data->tau_eff is in pass order, so that step 2 streams it: the joint coordinates at pb.dof,
+     * then each modal body's at mb.tau_m; tau_src[i] is entry i's index in the layout, tau_dst its
+     * inverse */
     int *tau_src, *tau_dst;
     int *seed_number;         /* scene index -> 1-based seed number */
     /* force elements */

@@ -379,11 +379,12 @@ int vt__modal_back(const vt_model *m, vt_data *d, int k, int vel, int grav, int 
     const double *b = d->bias + 6 * k, *tqj = d->tau_eff + P->dof, *tqm = d->tau_eff + B->tau_m - nvj;
     double *apr = w.apr;
     for (int a = 0; a < nt; a++) { /* a'_i = M'^-1 (tau + T^T p - U^T b), Eq. 28 */
-        double x = a < nvj ? tqj[a] : tqm[a];
-        if (a < nvj)
+        double x;
+        if (a < nvj) {
+            x = tqj[a];
             for (int t = 0; t < 6; t++) x += S[6 * a + t] * p[t];
-        else
-            x += p[6 + a - nvj];
+        } else
+            x = tqm[a] + p[6 + a - nvj];
         if (vel)
             for (int t = 0; t < 6; t++) x -= U[a * nb + t] * b[t];
         apr[a] = x;

@@ -224,24 +224,20 @@ VT_INLINE void prefetch_fwd(const vt_data *d, const vt_pbody *P) {
  * kernels per body (pb.ax) only where most of its bodies have them (run.sparse, topology.c); the
  * others run the general kernel with no per-body choice. Steps 1, 2 and 8 read the same flag, so a
  * body's b_i is written and read by the same kind of kernel. */
+#define KIN_BODY(K, AX) kin_body(m, d, pb, K, AX, k, want_vel, want_world, want_grav)
 #define KIN_RUN(K)                                                                                           \
     static __attribute__((noinline)) void kin_run_##K(const vt_model *m, vt_data *d, const vt_pbody *pb, int lo, \
                                                       int hi, int sparse, int want_vel, int want_world, int want_grav) { \
-        if (K != VT_K_REV || !sparse) {                                                                      \
-            for (int k = lo; k < hi; k++) {                                                                  \
-                if (k + VT_AHEAD < hi) prefetch_kin(d, &pb[k + VT_AHEAD]);                                   \
-                kin_body(m, d, pb, K, -1, k, want_vel, want_world, want_grav);                               \
-            }                                                                                                \
-            return;                                                                                          \
-        }                                                                                                    \
         for (int k = lo; k < hi; k++) {                                                                      \
             if (k + VT_AHEAD < hi) prefetch_kin(d, &pb[k + VT_AHEAD]);                                       \
-            switch (pb[k].ax) {                                                                              \
-            case 0: kin_body(m, d, pb, K, 0, k, want_vel, want_world, want_grav); break;                     \
-            case 1: kin_body(m, d, pb, K, 1, k, want_vel, want_world, want_grav); break;                     \
-            case 2: kin_body(m, d, pb, K, 2, k, want_vel, want_world, want_grav); break;                     \
-            default: kin_body(m, d, pb, K, -1, k, want_vel, want_world, want_grav); break;                   \
-            }                                                                                                \
+            if (K != VT_K_REV || !sparse) KIN_BODY(K, -1);                                                   \
+            else                                                                                             \
+                switch (pb[k].ax) {                                                                          \
+                case 0: KIN_BODY(K, 0); break;                                                               \
+                case 1: KIN_BODY(K, 1); break;                                                               \
+                case 2: KIN_BODY(K, 2); break;                                                               \
+                default: KIN_BODY(K, -1); break;                                                             \
+                }                                                                                            \
         }                                                                                                    \
     }
 KIN_RUN(VT_K_FIXED) KIN_RUN(VT_K_REV) KIN_RUN(VT_K_PRI) KIN_RUN(VT_K_MULTI) KIN_RUN(VT_K_SPH) KIN_RUN(VT_K_FREE)
@@ -288,7 +284,6 @@ static vt_status singular(const vt_model *m, const vt_data *d, int k, vt_error *
                     m->joint_name[i], m->body_name[i]);
 }
 
-/* one body of step 2; 0 when M'_i is singular */
 /* what a body hands its parent (Eq. 34's summand R^T M* A, and R^T (p - M* a)), and the stack of
  * them that a run keeps (see BACK_RUN) */
 typedef struct {
@@ -307,6 +302,7 @@ typedef struct {
  * here instead of clearing the stack on every run */
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+/* one body of step 2; 0 when M'_i is singular */
 VT_INLINE int back_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const int kind, const int ax, const int k, const int vel, const int grav,
                         const int app, share_stack *st) {
             const vt_pbody *P = &pb[k];
@@ -651,24 +647,20 @@ VT_INLINE void fwd_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const
 
 /* step 8 over [b, e), parents first: (A'_{i,i-1}, a'_i, v_dot_{i-1}) => v'_dot_i (Eq. 25), v_dot_i (Eq. 7):
  * v'_dot_i = a'_i - M'^-1 U^T (R_{i,i-1} v_dot_{i-1}),  v_dot_i = R_{i,i-1} v_dot_{i-1} + T_ii v'_dot_i + b_i */
+#define FWD_BODY(K, AX) fwd_body(m, d, pb, K, AX, k, vel, loops)
 #define FWD_RUN(K)                                                                                           \
     static __attribute__((noinline)) void fwd_run_##K(const vt_model *m, vt_data *d, const vt_pbody *pb, int lo, \
                                                       int hi, int sparse, int vel, int loops) {              \
-        if (K != VT_K_REV || !sparse) {                                                                      \
-            for (int k = lo; k < hi; k++) {                                                                  \
-                if (k + VT_AHEAD < hi) prefetch_fwd(d, &pb[k + VT_AHEAD]);                                   \
-                fwd_body(m, d, pb, K, -1, k, vel, loops);                                                    \
-            }                                                                                                \
-            return;                                                                                          \
-        }                                                                                                    \
         for (int k = lo; k < hi; k++) {                                                                      \
             if (k + VT_AHEAD < hi) prefetch_fwd(d, &pb[k + VT_AHEAD]);                                       \
-            switch (pb[k].ax) {                                                                              \
-            case 0: fwd_body(m, d, pb, K, 0, k, vel, loops); break;                                          \
-            case 1: fwd_body(m, d, pb, K, 1, k, vel, loops); break;                                          \
-            case 2: fwd_body(m, d, pb, K, 2, k, vel, loops); break;                                          \
-            default: fwd_body(m, d, pb, K, -1, k, vel, loops); break;                                        \
-            }                                                                                                \
+            if (K != VT_K_REV || !sparse) FWD_BODY(K, -1);                                                   \
+            else                                                                                             \
+                switch (pb[k].ax) {                                                                          \
+                case 0: FWD_BODY(K, 0); break;                                                               \
+                case 1: FWD_BODY(K, 1); break;                                                               \
+                case 2: FWD_BODY(K, 2); break;                                                               \
+                default: FWD_BODY(K, -1); break;                                                             \
+                }                                                                                            \
         }                                                                                                    \
     }
 FWD_RUN(VT_K_FIXED) FWD_RUN(VT_K_REV) FWD_RUN(VT_K_PRI) FWD_RUN(VT_K_MULTI) FWD_RUN(VT_K_SPH) FWD_RUN(VT_K_FREE)

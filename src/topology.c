@@ -242,7 +242,6 @@ vt_model *vt_compile(const vt_builder *b, vt_error *err) {
         memcpy(m->com + 3 * k, c, sizeof c);
     }
     m->ndof2 = d2;
-    m->njdof = dof;
     /* subtree sizes (reverse preorder) */
     for (int k = n - 1; k >= 0; k--) {
         m->subtree_size[k] = 1;
@@ -320,21 +319,20 @@ vt_model *vt_compile(const vt_builder *b, vt_error *err) {
     if (e & VT_EFFECT_APPLIED) m->plan |= VT_EFFECT_APPLIED;
     if (!(m->plan & VT_EFFECT_APPLIED)) m->napplied = 0;
     if (vt__modal_compile(m, b, err) != VT_OK) goto fail; /* kinds of modal bodies; flex, springs */
-    m->tau_src = malloc(((size_t)nv + 1) * sizeof(int));
+    m->tau_src = calloc((size_t)nv + 1, sizeof(int));
     m->tau_dst = malloc(((size_t)nv + 1) * sizeof(int));
     if (!m->tau_src || !m->tau_dst) goto nomem;
-    for (int i = 0; i < nv; i++) m->tau_src[i] = 0;
     for (int k = 0; k < n; k++)
         for (int c = 0; c < m->pb[k].nv; c++) m->tau_src[m->pb[k].dof + c] = m->pb[k].voff + c;
-    for (int i = 0, t = m->njdof; i < m->nmb; i++) {
+    for (int i = 0, t = dof; i < m->nmb; i++) { /* after the joint coordinates, 0..dof */
         vt_mbody *B = &m->mb[i];
         B->tau_m = t;
         for (int c = 0; c < B->nm; c++) m->tau_src[t++] = B->eta_v + c;
     }
     for (int i = 0; i < nv; i++) m->tau_dst[i] = -1;
     for (int i = 0; i < nv; i++) m->tau_dst[m->tau_src[i]] = i;
-    for (int i = 0; i < nv; i++) /* every layout coordinate has one pass-order place */
-        if (m->tau_dst[i] < 0 || m->tau_src[m->tau_dst[i]] != i) {
+    for (int i = 0; i < nv; i++) /* every layout coordinate has a pass-order place (so exactly one) */
+        if (m->tau_dst[i] < 0) {
             vt__fail(err, VT_E_INPUT, "body '%s': velocity coordinate %d has no place in the passes' order "
                      "(an inconsistent description)", m->body_name[vt__body_of_coord(m, i, 0)], i);
             goto fail;
