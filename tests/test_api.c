@@ -33,30 +33,10 @@ static vt_model *system12(int loaded, const loads *L) {
     int voff = 0;
     for (int i = 0; i < 12; i++) {
         vt_body_desc d;
-        vt_body_desc_init(&d);
         snprintf(name, sizeof name, "b%d", i);
         snprintf(parent, sizeof parent, "b%d", i <= 2 ? 0 : i - 2);
-        d.name = name;
-        d.parent = i ? parent : "world";
-        d.mass = 1 + 0.1 * i;
-        d.com[0] = 0.05; d.com[1] = 0.01 * i;
-        d.inertia[0] = 0.002; d.inertia[1] = 0.003; d.inertia[2] = 0.004;
-        d.joint = i == 0 ? VT_JOINT_FREE : types[i % 4];
-        d.axis[0] = 0.3; d.axis[1] = 1; d.axis[2] = 0.2;
-        d.axis2[0] = 1; d.axis2[1] = 0; d.axis2[2] = 0.4;
-        d.origin_xyz[0] = i ? 0.1 : 0;
-        d.origin_rpy[2] = 0.2 * i;
-        int nq = vt_joint_type_nq(d.joint, 0), nv = vt_joint_type_nv(d.joint, 0);
-        for (int k = 0; k < nq; k++) d.q[k] = 0.1 * sin(3 * i + k);
-        if (d.joint == VT_JOINT_SPHERICAL) { d.q[0] = 1; d.q[1] = 0.1; d.q[2] = 0; d.q[3] = 0; }
-        if (d.joint == VT_JOINT_FREE) { d.q[3] = 0.9; d.q[4] = 0.1; d.q[5] = 0.2; d.q[6] = 0.3; }
-        double nn = 0;
-        if (d.joint == VT_JOINT_SPHERICAL || d.joint == VT_JOINT_FREE) {
-            double *qt = d.q + (d.joint == VT_JOINT_FREE ? 3 : 0);
-            nn = sqrt(qt[0] * qt[0] + qt[1] * qt[1] + qt[2] * qt[2] + qt[3] * qt[3]);
-            for (int k = 0; k < 4; k++) qt[k] /= nn;
-        }
-        for (int k = 0; k < nv; k++) d.v[k] = 0.3 * cos(i + k);
+        mixed_body(&d, i, i == 0 ? VT_JOINT_FREE : types[i % 4], name, i ? parent : "world");
+        const int nv = vt_joint_type_nv(d.joint, 0);
         if (loaded && i == L->body) { memcpy(d.force, L->F, sizeof d.force); memcpy(d.torque, L->T, sizeof d.torque); }
         if (loaded && L->k >= voff && L->k < voff + nv) d.tau[L->k - voff] = L->tau;
         voff += nv;

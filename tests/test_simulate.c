@@ -295,25 +295,13 @@ static vt_model *two_branches(int interleaved) {
         /* body j: 0 the root, 1..8 branch A, 9..16 branch B */
         int j = !interleaved || t == 0 ? t : (t % 2 ? 1 + t / 2 : 9 + (t - 1) / 2);
         vt_body_desc d;
-        vt_body_desc_init(&d);
         snprintf(name, sizeof name, "b%d", j);
         if (j == 0) snprintf(parent, sizeof parent, "world");
         else snprintf(parent, sizeof parent, "b%d", j == 1 || j == 9 ? 0 : j - 1);
-        d.name = name;
-        d.parent = parent;
-        d.mass = 1 + 0.1 * j;
-        d.com[0] = 0.05; d.com[1] = 0.01 * j;
-        d.inertia[0] = 0.002; d.inertia[1] = 0.003; d.inertia[2] = 0.004;
-        d.joint = types[j % 4];
-        d.axis[0] = 0.3; d.axis[1] = 1; d.axis[2] = 0.2;
-        d.axis2[0] = 1; d.axis2[1] = 0; d.axis2[2] = 0.4;
-        d.origin_xyz[0] = j ? 0.1 : 0;
+        mixed_body(&d, j, types[j % 4], name, parent);
         d.origin_xyz[1] = j >= 9 ? 0.05 : 0;
-        d.origin_rpy[2] = 0.2 * j;
-        int nq = vt_joint_type_nq(d.joint, 0), nv = vt_joint_type_nv(d.joint, 0);
-        for (int k = 0; k < nq; k++) d.q[k] = 0.1 * sin(3 * j + k);
-        if (d.joint == VT_JOINT_SPHERICAL) { d.q[0] = 0.97; d.q[1] = 0.1; d.q[2] = 0.1; d.q[3] = sqrt(1 - 0.97 * 0.97 - 0.02); }
-        for (int k = 0; k < nv; k++) { d.v[k] = 0.3 * cos(j + k); d.tau[k] = 0.05 * sin(2 * j + k); }
+        const int nq = vt_joint_type_nq(d.joint, 0), nv = vt_joint_type_nv(d.joint, 0);
+        for (int k = 0; k < nv; k++) d.tau[k] = 0.05 * sin(2 * j + k);
         if (d.joint != VT_JOINT_SPHERICAL)
             for (int k = 0; k < nq; k++) { d.spring_k[k] = 2 + j; d.spring_d[k] = 0.01 * j; d.spring_qref[k] = 0.05; }
         if (vt_builder_add_body(b, &d, &err) < 0) fail_msg("%s", err.msg);

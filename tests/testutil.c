@@ -130,6 +130,30 @@ void add_random_loops(rng *r, vt_builder *b, int n, int nloops, double rpy, doub
     }
 }
 
+void mixed_body(vt_body_desc *d, int j, vt_joint_type type, const char *name, const char *parent) {
+    vt_body_desc_init(d);
+    d->name = name;
+    d->parent = parent;
+    d->mass = 1 + 0.1 * j;
+    d->com[0] = 0.05; d->com[1] = 0.01 * j;
+    d->inertia[0] = 0.002; d->inertia[1] = 0.003; d->inertia[2] = 0.004;
+    d->joint = type;
+    d->axis[0] = 0.3; d->axis[1] = 1; d->axis[2] = 0.2;
+    d->axis2[0] = 1; d->axis2[1] = 0; d->axis2[2] = 0.4;
+    d->origin_xyz[0] = j ? 0.1 : 0;
+    d->origin_rpy[2] = 0.2 * j;
+    int nq = vt_joint_type_nq(type, 0), nv = vt_joint_type_nv(type, 0);
+    for (int k = 0; k < nq; k++) d->q[k] = 0.1 * sin(3 * j + k);
+    if (type == VT_JOINT_SPHERICAL || type == VT_JOINT_FREE) {
+        double *qt = d->q + (type == VT_JOINT_FREE ? 3 : 0);
+        const double q0[2][4] = {{1, 0.1, 0, 0}, {0.9, 0.1, 0.2, 0.3}};
+        memcpy(qt, q0[type == VT_JOINT_FREE], sizeof q0[0]);
+        double nn = sqrt(qt[0] * qt[0] + qt[1] * qt[1] + qt[2] * qt[2] + qt[3] * qt[3]);
+        for (int k = 0; k < 4; k++) qt[k] /= nn;
+    }
+    for (int k = 0; k < nv; k++) d->v[k] = 0.3 * cos(j + k);
+}
+
 vt_model *compile_ok(vt_builder *b) {
     vt_error err;
     vt_model *m = vt_compile(b, &err);

@@ -26,6 +26,11 @@ typedef struct {
  * springs, applied forces; built through vt_builder_add_body */
 vt_builder *random_tree(rng *r, const rand_opts *o);
 vt_model *compile_ok(vt_builder *b);
+/* body j of the small hand-built test systems (test_api, test_simulate), initialised: mass 1 + 0.1 j,
+ * an off-centre com, a diagonal inertia, tilted axes, origin 0.1 along x (none for j = 0) turned by
+ * 0.2 j about z, q = 0.1 sin(3 j + k) (a quaternion [1, 0.1, 0, 0] or [0.9, 0.1, 0.2, 0.3],
+ * normalised), v = 0.3 cos(j + k). name and parent are kept, not copied. */
+void mixed_body(vt_body_desc *d, int j, vt_joint_type type, const char *name, const char *parent);
 /* nloops cut joints of random types between random bodies "b0".."b{n-1}" (or the world), at random
  * frames: offsets within 0.3, rpy angles within +-rpy; a distance loop's length, or (length < 0)
  * one drawn in [0.2, 1) before the type. Names: prefix and the index. */
