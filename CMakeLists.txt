@@ -15,8 +15,8 @@ option(VTDYN_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitize
 option(VTDYN_TESTS "Build the tests" ON)
 option(VTDYN_BENCH "Build the benchmarks" ON)
 option(VTDYN_MODAL "Compile the modal-body kernels (OFF: rigid bodies only, for measuring what modal support costs)" ON)
-set(VTDYN_SHARED_DIR "${CMAKE_CURRENT_SOURCE_DIR}/../shared" CACHE PATH
-    "The shared/ folder (spec, reference data, URDF models)")
+set(VTDYN_DATA_DIR "${CMAKE_CURRENT_SOURCE_DIR}/data" CACHE PATH
+    "The data the tests and benchmarks read (reference scenes, URDF robots)")
 
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(CJSON REQUIRED IMPORTED_TARGET libcjson)
@@ -38,8 +38,10 @@ if(NOT VTDYN_MODAL)
 endif()
 if(VTDYN_NATIVE)
   add_compile_options(-march=native)
+  add_compile_definitions(VT_NATIVE)
 endif()
 if(VTDYN_SANITIZE)
+  add_compile_definitions(VT_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
 endif()
@@ -68,7 +70,7 @@ set_target_properties(vtdyn PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${PR
 set_target_properties(vtdyn_static PROPERTIES OUTPUT_NAME vtdyn)
 set_target_properties(vtdyn PROPERTIES EXPORT_NAME vtdyn)
 
-add_executable(vtdyn_cli src/cli/main.c src/cli/cli_info.c src/cli/cli_accel.c src/cli/cli_bench.c
+add_executable(vtdyn_cli src/cli/main.c src/cli/cli_options.c src/cli/cli_info.c src/cli/cli_accel.c src/cli/cli_bench.c
                src/cli/cli_generate.c src/cli/cli_util.c src/cli/cli_demo.c src/cli/cli_simulate.c)
 set_target_properties(vtdyn_cli PROPERTIES OUTPUT_NAME vtdyn)
 target_link_libraries(vtdyn_cli PRIVATE vtdyn_static PkgConfig::CJSON PkgConfig::HWLOC PkgConfig::LIBXML2 OpenMP::OpenMP_C ${VTDYN_SUNDIALS_LIBS} ${LAPACKE_LIB} ${OPENBLAS_LIB} ${MATH_LIB})
@@ -80,6 +82,15 @@ install(TARGETS vtdyn EXPORT vtdynTargets
         INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 install(TARGETS vtdyn_static ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(TARGETS vtdyn_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+# the man page comes from the CLI's own option table (vtdyn help --man), so it cannot fall out of date
+add_custom_command(OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/vtdyn.1
+                   COMMAND vtdyn_cli help --man > ${CMAKE_CURRENT_BINARY_DIR}/vtdyn.1
+                   DEPENDS vtdyn_cli COMMENT "Generating the man page vtdyn.1" VERBATIM)
+add_custom_target(vtdyn_man ALL DEPENDS ${CMAKE_CURRENT_BINARY_DIR}/vtdyn.1)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/vtdyn.1 DESTINATION ${CMAKE_INSTALL_MANDIR}/man1)
+install(DIRECTORY docs/ DESTINATION ${CMAKE_INSTALL_DOCDIR})
+install(FILES README.md data/urdf/LICENSE.example-robot-data data/urdf/LICENSE.rbd-benchmarks
+        DESTINATION ${CMAKE_INSTALL_DOCDIR})
 install(DIRECTORY include/vtdyn DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 install(EXPORT vtdynTargets NAMESPACE vtdyn:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/vtdyn)
 configure_package_config_file(cmake/vtdynConfig.cmake.in ${CMAKE_CURRENT_BINARY_DIR}/vtdynConfig.cmake

@@ -25,7 +25,7 @@ static inline void peer_draw(unsigned *s, double *q, double *v) {
 }
 
 /* one_robot(path, seconds) on the URDF files given after the seconds, else on the seven robots of
- * shared/data/urdf */
+ * data/urdf */
 static inline void peer_robots(int argc, char **argv, double sec, void (*one_robot)(const char *, double)) {
     static const char *const def[] = {"double_pendulum", "ur5_robot", "panda", "rbd-iiwa", "rbd-hyq", "solo12", "rbd-atlas"};
     if (argc > 2)
@@ -33,7 +33,7 @@ static inline void peer_robots(int argc, char **argv, double sec, void (*one_rob
     else
         for (int i = 0; i < 7; i++) {
             char p[512];
-            snprintf(p, sizeof p, "%s/data/urdf/%s.urdf", VTDYN_SHARED_DIR, def[i]);
+            snprintf(p, sizeof p, "%s/urdf/%s.urdf", VTDYN_DATA_DIR, def[i]);
             one_robot(p, sec);
         }
 }

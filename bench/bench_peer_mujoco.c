@@ -5,7 +5,7 @@
  * (the two must be the same physics before their times mean anything). CSV on stdout.
  * Built only where MuJoCo is installed. Usage: bench_peer_mujoco [seconds per robot] [URDF ...]; exit status 1 when a robot's
  * qacc differs from vtdyn's qdd by more than 1e-7. (Debian's MuJoCo 2.2.2 differs by up to 4e-8 on the
- * robots whose URDF has products of inertia; at the states of shared/data/reference/urdf it differs by
+ * robots whose URDF has products of inertia; at the states of data/reference/urdf it differs by
  * the same amount from the MuJoCo 2.2.2 results stored there, which vtdyn matches to 1e-15: the
  * difference is that build's, not vtdyn's.) */
 #define _GNU_SOURCE /* mkstemps */

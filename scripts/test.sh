@@ -16,10 +16,10 @@ echo "== built without the modal kernels (-DVTDYN_MODAL=OFF): rigid scenes give 
 cmake -S . -B build-nomodal -DCMAKE_BUILD_TYPE=Release -DVTDYN_MODAL=OFF -DVTDYN_TESTS=OFF -DVTDYN_BENCH=OFF >/dev/null
 cmake --build build-nomodal -j "$JOBS" --target vtdyn_cli >/dev/null
 for s in tree-all-joint-types-n12 tree-free-base-n20 loop-chain8-weld; do
-  cmp <(./build/vtdyn accel ../shared/data/reference/$s.json) <(./build-nomodal/vtdyn accel ../shared/data/reference/$s.json) \
+  cmp <(./build/vtdyn accel data/reference/$s.json) <(./build-nomodal/vtdyn accel data/reference/$s.json) \
     || { echo "VTDYN_MODAL=OFF: $s differs" >&2; exit 1; }
 done
-if ./build-nomodal/vtdyn accel ../shared/data/reference/flex-mixed-n06.json > /dev/null 2>&1; then
+if ./build-nomodal/vtdyn accel data/reference/flex-mixed-n06.json > /dev/null 2>&1; then
   echo "VTDYN_MODAL=OFF: a modal scene was not refused" >&2; exit 1
 fi
 echo "== install, consumers (find_package, pkg-config), exported symbols"
@@ -28,6 +28,6 @@ echo "== valgrind (memcheck: no errors, no definite leaks) on a few programs and
 VG="valgrind --error-exitcode=9 --leak-check=full --errors-for-leak-kinds=definite -q"
 export OMP_WAIT_POLICY=passive
 for t in test_analytic test_reference_scenes test_api test_modal; do $VG ./build/tests/$t > /dev/null 2>&1 || { echo "valgrind: $t failed" >&2; exit 1; }; done
-$VG ./build/vtdyn accel ../shared/data/reference/loop-chain8-weld.json > /dev/null 2>&1 || { echo "valgrind: vtdyn accel failed" >&2; exit 1; }
-$VG ./build/vtdyn accel ../shared/data/urdf/panda.urdf --effect springs=off > /dev/null 2>&1 || { echo "valgrind: vtdyn accel (URDF) failed" >&2; exit 1; }
+$VG ./build/vtdyn accel data/reference/loop-chain8-weld.json > /dev/null 2>&1 || { echo "valgrind: vtdyn accel failed" >&2; exit 1; }
+$VG ./build/vtdyn accel data/urdf/panda.urdf --effect springs=off > /dev/null 2>&1 || { echo "valgrind: vtdyn accel (URDF) failed" >&2; exit 1; }
 echo "valgrind: clean"

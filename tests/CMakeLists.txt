@@ -2,12 +2,13 @@ find_library(CMOCKA_LIB cmocka REQUIRED)
 add_library(vt_testutil STATIC testutil.c)
 target_link_libraries(vt_testutil PUBLIC vtdyn_static ${CMOCKA_LIB} PkgConfig::CJSON PkgConfig::HWLOC PkgConfig::LIBXML2 OpenMP::OpenMP_C ${VTDYN_SUNDIALS_LIBS} ${LAPACKE_LIB} ${OPENBLAS_LIB} ${MATH_LIB})
 target_include_directories(vt_testutil PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_definitions(vt_testutil PRIVATE VTDYN_CLI="$<TARGET_FILE:vtdyn_cli>")
 
 set(VT_TESTS test_random_trees test_analytic test_reference_scenes test_scene_errors test_generate test_parallel test_loops test_urdf test_api test_simulate test_modal)
 foreach(t ${VT_TESTS})
   add_executable(${t} ${t}.c)
   target_link_libraries(${t} PRIVATE vt_testutil)
-  target_compile_definitions(${t} PRIVATE VTDYN_SHARED_DIR="${VTDYN_SHARED_DIR}" VTDYN_CLI="$<TARGET_FILE:vtdyn_cli>")
+  target_compile_definitions(${t} PRIVATE VTDYN_DATA_DIR="${VTDYN_DATA_DIR}" VTDYN_DOCS_DIR="${PROJECT_SOURCE_DIR}/docs" VTDYN_CLI="$<TARGET_FILE:vtdyn_cli>")
   add_test(NAME ${t} COMMAND ${t})
   set_tests_properties(${t} PROPERTIES ENVIRONMENT "OMP_WAIT_POLICY=passive")
   # the thread-count matrix: the whole suite again at several default thread counts, with a tiny
@@ -19,6 +20,13 @@ foreach(t ${VT_TESTS})
   add_test(NAME ${t}_threads1 COMMAND ${t})
   set_tests_properties(${t}_threads1 PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1;VTDYN_GRAIN=4;OMP_WAIT_POLICY=passive")
 endforeach()
+
+# the command line's help, manual page and documentation against its parser: once (no threads involved)
+add_executable(test_cli test_cli.c)
+target_link_libraries(test_cli PRIVATE vt_testutil)
+target_compile_definitions(test_cli PRIVATE VTDYN_DATA_DIR="${VTDYN_DATA_DIR}" VTDYN_DOCS_DIR="${PROJECT_SOURCE_DIR}/docs"
+                           VTDYN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_test(NAME test_cli COMMAND test_cli)
 
 # numerical hard cases (long chains in long double): once, not in the thread matrix, which is about
 # bitwise reproducibility and is covered by the programs above
@@ -39,7 +47,7 @@ foreach(t test_hard)
     add_executable(${t} ${t}.c)
     target_link_libraries(${t} PRIVATE vt_testutil)
   endif()
-  target_compile_definitions(${t} PRIVATE VTDYN_SHARED_DIR="${VTDYN_SHARED_DIR}" VTDYN_CLI="$<TARGET_FILE:vtdyn_cli>")
+  target_compile_definitions(${t} PRIVATE VTDYN_DATA_DIR="${VTDYN_DATA_DIR}" VTDYN_DOCS_DIR="${PROJECT_SOURCE_DIR}/docs" VTDYN_CLI="$<TARGET_FILE:vtdyn_cli>")
   add_test(NAME ${t} COMMAND ${t})
   set_tests_properties(${t} PROPERTIES ENVIRONMENT "OMP_WAIT_POLICY=passive")
 endforeach()

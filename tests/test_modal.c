@@ -746,7 +746,7 @@ static void test_roundtrip_and_errors(void **s) {
 static void test_spec_example(void **s) {
     (void)s;
     char path[512];
-    snprintf(path, sizeof path, "%s/spec/scene.md", VTDYN_SHARED_DIR);
+    snprintf(path, sizeof path, "%s/scene-format.md", VTDYN_DOCS_DIR);
     char *md = slurp(path);
     assert_non_null(md);
     char *a = strstr(md, "```json\n"), *e = a ? strstr(a + 8, "```") : NULL;

@@ -1,4 +1,4 @@
-/* The scenes of shared/data/reference against independent engines (Simbody 3.7, a dense reference
+/* The scenes of data/reference against independent engines (Simbody 3.7, a dense reference
  * of the spec), through the public scene loader: qdd, body_acc, energy to 1e-9 (their README). */
 #include "testutil.h"
 #include <cjson/cJSON.h>
@@ -19,8 +19,8 @@ static int flat(const cJSON *a, double *out, int cap) {
 static void check_scene(const char *name, int expect_supported) {
     (void)expect_supported;
     char path[512], refp[512];
-    snprintf(path, sizeof path, "%s/data/reference/%s.json", VTDYN_SHARED_DIR, name);
-    snprintf(refp, sizeof refp, "%s/data/reference/%s.ref.json", VTDYN_SHARED_DIR, name);
+    snprintf(path, sizeof path, "%s/reference/%s.json", VTDYN_DATA_DIR, name);
+    snprintf(refp, sizeof refp, "%s/reference/%s.ref.json", VTDYN_DATA_DIR, name);
     vt_builder *b;
     vt_error err;
     assert_int_equal(vt_scene_load(path, &b, &err), VT_OK);

@@ -93,22 +93,6 @@ static const bad_case cases[] = {
      "bodies[0].flex.Dee: negative damping eigenvalue", 2},
 };
 
-static int run_cli(const char *args, char *out, size_t cap, char *errbuf, size_t ecap) {
-    char cmd[1024];
-    snprintf(cmd, sizeof cmd, "%s %s 2>/tmp/vt_err_%d.txt", VTDYN_CLI, args, (int)getpid());
-    FILE *p = popen(cmd, "r");
-    size_t n = p ? fread(out, 1, cap - 1, p) : 0;
-    out[n] = 0;
-    int st = p ? pclose(p) : -1;
-    char ep[64];
-    snprintf(ep, sizeof ep, "/tmp/vt_err_%d.txt", (int)getpid());
-    char *e = slurp(ep);
-    snprintf(errbuf, ecap, "%s", e ? e : "");
-    free(e);
-    remove(ep);
-    return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-}
-
 static void test_bad_scenes(void **s) {
     (void)s;
     char path[128], args[256], out[4096], err[4096];
@@ -132,7 +116,7 @@ static void test_bad_usage(void **s) {
     assert_int_equal(run_cli("accel /nonexistent/scene.json", out, sizeof out, err, sizeof err), 2);
     assert_non_null(strstr(err, "/nonexistent/scene.json: cannot open"));
     assert_int_equal(run_cli("frobnicate", out, sizeof out, err, sizeof err), 2);
-    snprintf(args, sizeof args, "accel %s/data/reference/tree-free-base-n20.json --effect gravity=maybe", VTDYN_SHARED_DIR);
+    snprintf(args, sizeof args, "accel %s/reference/tree-free-base-n20.json --effect gravity=maybe", VTDYN_DATA_DIR);
     assert_int_equal(run_cli(args, out, sizeof out, err, sizeof err), 2);
     assert_non_null(strstr(err, "expected on or off"));
     assert_int_equal(run_cli("generate spiral --n 3", out, sizeof out, err, sizeof err), 2);
@@ -143,7 +127,7 @@ static void test_bad_usage(void **s) {
     FILE *f = fopen(sp, "w");
     fputs("{\"q\": [1, 2]}", f);
     fclose(f);
-    snprintf(args, sizeof args, "accel %s/data/reference/tree-free-base-n20.json --state %s", VTDYN_SHARED_DIR, sp);
+    snprintf(args, sizeof args, "accel %s/reference/tree-free-base-n20.json --state %s", VTDYN_DATA_DIR, sp);
     assert_int_equal(run_cli(args, out, sizeof out, err, sizeof err), 2);
     assert_non_null(strstr(err, "q: expected"));
     assert_string_equal(out, "");

@@ -1,4 +1,4 @@
-/* URDF import: the robots of shared/data/urdf against MuJoCo's forward dynamics and the dense
+/* URDF import: the robots of data/urdf against MuJoCo's forward dynamics and the dense
  * reference, and every URDF rule of scene.md (inertial rotation, default axis, continuous,
  * floating base, damping on and off, each warning, each error with its line). */
 #include "testutil.h"
@@ -21,7 +21,7 @@ static void test_robots_vs_mujoco(void **s) {
     const char *robots[] = {"double_pendulum", "ur5_robot", "panda", "solo12", "rbd-iiwa", "rbd-hyq", "rbd-atlas"};
     for (int r = 0; r < 7; r++) {
         char path[512];
-        snprintf(path, sizeof path, "%s/data/urdf/%s.urdf", VTDYN_SHARED_DIR, robots[r]);
+        snprintf(path, sizeof path, "%s/urdf/%s.urdf", VTDYN_DATA_DIR, robots[r]);
         vt_builder *b;
         vt_error err;
         assert_int_equal(vt_urdf_load(path, 0, &b, &err), VT_OK);
@@ -32,8 +32,8 @@ static void test_robots_vs_mujoco(void **s) {
         int nq = vt_model_nq(m), nv = vt_model_nv(m);
         for (int k = 0; k < 3; k++) {
             char sp[512], rp[512];
-            snprintf(sp, sizeof sp, "%s/data/reference/urdf/urdf-%s-%d.state.json", VTDYN_SHARED_DIR, robots[r], k);
-            snprintf(rp, sizeof rp, "%s/data/reference/urdf/urdf-%s-%d.json", VTDYN_SHARED_DIR, robots[r], k);
+            snprintf(sp, sizeof sp, "%s/reference/urdf/urdf-%s-%d.state.json", VTDYN_DATA_DIR, robots[r], k);
+            snprintf(rp, sizeof rp, "%s/reference/urdf/urdf-%s-%d.json", VTDYN_DATA_DIR, robots[r], k);
             char *st = slurp(sp), *rt = slurp(rp);
             cJSON *S = cJSON_Parse(st), *R = cJSON_Parse(rt);
             assert_int_equal(flat(cJSON_GetObjectItem(S, "q"), vt_data_q(d), nq), nq);
@@ -60,7 +60,7 @@ static void test_robots_as_scene_files(void **s) {
     const char *robots[] = {"double_pendulum", "ur5_robot", "panda", "solo12", "rbd-iiwa", "rbd-hyq", "rbd-atlas"};
     for (int r = 0; r < 7; r++) {
         char path[512];
-        snprintf(path, sizeof path, "%s/data/urdf/%s.urdf", VTDYN_SHARED_DIR, robots[r]);
+        snprintf(path, sizeof path, "%s/urdf/%s.urdf", VTDYN_DATA_DIR, robots[r]);
         for (int fb = 0; fb < 2; fb++) {
             vt_builder *b, *b2;
             vt_error err;

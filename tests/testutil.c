@@ -1,4 +1,6 @@
 #include "testutil.h"
+#include <sys/wait.h>
+#include <unistd.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -216,4 +218,23 @@ void four_bar_link(vt_body_desc *d, int i, double len, double origin_x, double q
     d->origin_xyz[0] = origin_x;
     d->q[0] = q;
     d->v[0] = v;
+}
+
+int run_cli(const char *args, char *out, size_t cap, char *errbuf, size_t ecap) {
+    char cmd[2048], ep[64];
+    snprintf(ep, sizeof ep, "/tmp/vt_err_%d.txt", (int)getpid());
+    snprintf(cmd, sizeof cmd, "%s %s 2>%s", VTDYN_CLI, args, ep);
+    FILE *p = popen(cmd, "r");
+    size_t n = p ? fread(out, 1, cap - 1, p) : 0;
+    out[n] = 0;
+    if (p) { /* drain what did not fit, so that the program is not stopped by a full pipe */
+        char sink[4096];
+        while (fread(sink, 1, sizeof sink, p) > 0) {}
+    }
+    int st = p ? pclose(p) : -1;
+    char *e = slurp(ep);
+    snprintf(errbuf, ecap, "%s", e ? e : "");
+    free(e);
+    remove(ep);
+    return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
 }

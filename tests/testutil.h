@@ -49,4 +49,7 @@ void four_bar_link(vt_body_desc *d, int i, double len, double origin_x, double q
 double rel_err(const double *a, const double *b, int n);
 /* read a whole file (malloc'd) */
 char *slurp(const char *path);
+/* runs `vtdyn ARGS` (the built CLI, VTDYN_CLI): its standard output and error into the buffers
+ * (cut at their size), and its exit status (-1 when it did not exit) */
+int run_cli(const char *args, char *out, size_t cap, char *err, size_t ecap);
 #endif
