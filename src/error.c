@@ -28,3 +28,34 @@ const char *vt_version(void) {
 #define VT_STR(x) VT_STR2(x)
     return VT_STR(VTDYN_VERSION_MAJOR) "." VT_STR(VTDYN_VERSION_MINOR) "." VT_STR(VTDYN_VERSION_PATCH);
 }
+
+const char *vt_build_options(void) {
+#ifdef VT_NO_MODAL
+#define VT_OPT_MODAL "modal=off"
+#else
+#define VT_OPT_MODAL "modal=on"
+#endif
+#ifdef VT_NATIVE
+#define VT_OPT_NATIVE " native=on"
+#else
+#define VT_OPT_NATIVE " native=off"
+#endif
+#ifdef VT_SANITIZE
+#define VT_OPT_SANITIZE " sanitize=on"
+#else
+#define VT_OPT_SANITIZE " sanitize=off"
+#endif
+#ifdef _OPENMP
+#define VT_OPT_OMP " openmp=" VT_STR(_OPENMP)
+#else
+#define VT_OPT_OMP " openmp=off"
+#endif
+#if defined(__clang__)
+#define VT_OPT_CC " compiler=clang-" __clang_version__
+#elif defined(__GNUC__)
+#define VT_OPT_CC " compiler=gcc-" VT_STR(__GNUC__) "." VT_STR(__GNUC_MINOR__) "." VT_STR(__GNUC_PATCHLEVEL__)
+#else
+#define VT_OPT_CC ""
+#endif
+    return VT_OPT_MODAL VT_OPT_NATIVE VT_OPT_SANITIZE VT_OPT_OMP VT_OPT_CC;
+}

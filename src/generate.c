@@ -173,7 +173,7 @@ char *vt_generate(const vt_generate_options *o, vt_error *err) {
     int k_chain = !strcmp(kind, "chain"), k_bin = !strcmp(kind, "binary"), k_rand = !strcmp(kind, "random"),
         k_comb = !strcmp(kind, "comb");
     if (!(k_chain || k_bin || k_rand || k_comb)) {
-        vt__fail(err, VT_E_INPUT, "generate: unknown kind '%s' (chain, binary, random, comb)", kind);
+        vt__fail(err, VT_E_INPUT, "unknown kind '%s' (chain, binary, random, comb)", kind);
         return NULL;
     }
     int j_rev = !strcmp(joint, "revolute"), j_sph = !strcmp(joint, "spherical"), j_pri = !strcmp(joint, "prismatic"),

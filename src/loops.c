@@ -848,14 +848,16 @@ const char *vt_data_loop_solver(const vt_data *d) {
 const double *vt_data_loop_lambda(const vt_data *d) { return d->lambda; }
 const double *vt_data_loop_phi(const vt_data *d) { return d->phi; }
 
-void vt_data_loop_wrench(const vt_data *d, int l, double w[6]) {
+void vt_data_loop_wrench(const vt_data *d, int l, double w[6]) { vt_data_loop_wrench_of(d, l, d->lambda, w); }
+
+void vt_data_loop_wrench_of(const vt_data *d, int l, const double *lambda, double w[6]) {
     const vt_model *m = d->m;
     const vt_mloop *L = &m->loops[l];
     int e = L->body[1] >= 0 ? 1 : 0, k = L->body[e];
     const double *C = (e ? d->CB : d->CA) + 6 * L->row;
     double f[6] = {0, 0, 0, 0, 0, 0};
     for (int i = 0; i < L->rows; i++)
-        for (int c = 0; c < 6; c++) f[c] += C[6 * i + c] * d->lambda[L->row + i];
+        for (int c = 0; c < 6; c++) f[c] += C[6 * i + c] * lambda[L->row + i];
     /* f: the generalized force on body k at its origin, body axes; as a wrench at the end frame */
     const double *E = d->Ew + 9 * k, *rho = L->rho[e];
     double t[3], F[3], T[3];

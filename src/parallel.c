@@ -223,6 +223,13 @@ void vt__schedule_build(vt_model *m) {
 }
 
 int vt_model_default_threads(const vt_model *m) { return m->default_threads; }
+
+int vt_default_threads(void) {
+    int cores;
+    long l2;
+    hw_query(&cores, &l2);
+    return getenv("OMP_NUM_THREADS") ? omp_get_max_threads() : cores;
+}
 int vt_model_tasks(const vt_model *m) { return m->ntasks; }
 
 int vt__use_parallel(const vt_model *m, const vt_data *d) { return d->threads > 1 && m->ntasks > 1; }

@@ -50,6 +50,9 @@ typedef struct {
 
 /* "major.minor.patch" of the library actually linked */
 VT_API const char *vt_version(void);
+/* How the linked library was built, as space-separated key=value words: "modal=on native=off
+ * sanitize=off openmp=201511 compiler=gcc-12.2.0" (static storage; never freed) */
+VT_API const char *vt_build_options(void);
 
 /* ---- description ------------------------------------------------------------------------ */
 typedef enum {
@@ -209,6 +212,9 @@ VT_API void vt_data_profile(vt_data *d, double ns[4]);
 VT_API int vt_bind_threads(int threads);
 /* the cores hwloc reports (1 when it cannot tell) */
 VT_API int vt_model_default_threads(const vt_model *m);
+/* the thread count a new model takes as its default: the cores hwloc reports, or the OpenMP
+ * default (omp_get_max_threads) where OMP_NUM_THREADS is set */
+VT_API int vt_default_threads(void);
 /* tasks in the compiled parallel schedule (1: the passes cannot run branch-parallel) */
 VT_API int vt_model_tasks(const vt_model *m);
 /* reset q, v and tau to the description's initial state */
@@ -298,6 +304,9 @@ VT_API double vt_data_loop_condition(const vt_data *d);
  * tolerance: minimum-norm lambda), or "" without loops */
 VT_API const char *vt_data_loop_solver(const vt_data *d);
 VT_API void vt_data_loop_wrench(const vt_data *d, int loop, double wrench[6]);
+/* The same for other multipliers (all rows, e.g. the dense reference's), at the geometry of the
+ * last vt_forward on this data. */
+VT_API void vt_data_loop_wrench_of(const vt_data *d, int loop, const double *lambda, double wrench[6]);
 /* phi and phi_dot = C^Gamma v of every loop row at the data's (q, v) (either may be NULL) */
 VT_API void vt_loop_rates(const vt_model *m, vt_data *d, double *phi, double *phidot);
 /* Conditioning diagnostics after vt_forward: the smallest pivot of any M'_i (Eq. 36; its scene

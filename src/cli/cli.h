@@ -7,6 +7,7 @@
 enum { EXIT_COMPUTE = 1, EXIT_USAGE = 2 };
 
 typedef struct {
+    int cmd;               /* CMD_ bit of the command running (for messages) */
     int threads;           /* 0: default */
     int effect_on, effect_off; /* bits forced on / off by --effect */
     const char *scene;
@@ -17,13 +18,63 @@ typedef struct {
     int output_every;
 } cli_common;
 
-/* Consumes a common option at argv[*i] (advancing *i past its value). 1: consumed, 0: not a common
- * option, -1: bad value (message printed). */
-int cli_common_option(cli_common *c, int argc, char **argv, int *i);
+/* The commands (bits, so that an option can belong to several) */
+enum { CMD_INFO = 1, CMD_ACCEL = 2, CMD_BENCH = 4, CMD_SIMULATE = 8, CMD_GENERATE = 16, CMD_DEMO = 32 };
+#define CLI_NCOMMANDS 6
+typedef struct {
+    int id;
+    const char *name, *operand, *summary;
+} cli_command;
+
+/* Option ids, and what cli_next returns besides them */
+enum {
+    OPT_EXIT = -2,  /* --help or --version was printed: exit 0 */
+    OPT_ERROR = -1, /* message printed: exit 2 */
+    OPT_END = 0,
+    OPT_OPERAND, /* a word that is not an option (a.value) */
+    OPT_THREADS, OPT_EFFECT, OPT_FLOATING_BASE, OPT_JSON, OPT_DIAGNOSTICS, OPT_STATE, OPT_REFERENCE,
+    OPT_CALLS, OPT_MIN_TIME, OPT_OUTPUT, OPT_T_END, OPT_DT, OPT_INTEGRATOR, OPT_RTOL, OPT_ATOL,
+    OPT_STABILIZATION, OPT_PROGRESS, OPT_QUIET, OPT_N, OPT_JOINT, OPT_FREE_BASE, OPT_SEED, OPT_LOOPS,
+    OPT_FLEX, OPT_FLEX_STIFFNESS, OPT_FLEX_DAMPING, OPT_HELP, OPT_VERSION
+};
+typedef struct {
+    int id;
+    const char *name, *alias; /* "--output", "-o" */
+    const char *arg;          /* the value's placeholder, NULL for a flag */
+    const char *def;          /* the default, in words ("" where there is none to say) */
+    const char *help;
+    int commands;             /* CMD_ bits */
+} cli_option;
+extern const cli_command cli_commands[CLI_NCOMMANDS];
+extern const cli_option cli_options[];
+extern const int cli_noptions;
+const cli_command *cli_command_by_name(const char *name);
+
+/* The parser over the table: a = {cmd, argc, argv, 0}; each call moves to the next word and returns
+ * its option id (value in a.value where the option takes one), OPT_OPERAND, OPT_END, OPT_ERROR
+ * (unknown option, missing value: message printed) or OPT_EXIT (help or version printed). */
+typedef struct {
+    int cmd, argc;
+    char **argv;
+    int i;
+    const char *value;
+} cli_args;
+int cli_next(cli_args *a);
+void cli_print_help(FILE *f, int cmd);
+void cli_print_usage(FILE *f);
+void cli_print_man(FILE *f);
+void cli_print_version(FILE *f);
+
+/* Applies a common option (--threads, --effect, --floating-base). 1: it was one, 0: not a common
+ * option, -1: bad value (message printed, naming the command). */
+int cli_common_option(cli_common *c, const cli_args *a, int id);
+/* the operand (SCENE): 0, or -1 with a message when a second one is given */
+int cli_operand(const cli_args *a, const char **slot);
 /* Loads the scene, applies --effect, compiles. Prints the error and returns the exit code on failure. */
 int cli_load_model(cli_common *c, vt_model **out_model);
 /* --state FILE: replaces q, v, tau. Returns 0 or an exit code (message printed). */
 int cli_apply_state(const vt_model *m, vt_data *d, const char *path);
+const char *cli_command_name(int cmd);
 void cli_json_string(FILE *f, const char *s);
 void cli_json_numbers(FILE *f, const double *x, int n);
 int cli_default_threads(void);

@@ -4,18 +4,17 @@
 #include <string.h>
 
 int cmd_accel(int argc, char **argv) {
-    cli_common c = {0};
+    cli_common c = {.cmd = CMD_ACCEL};
     const char *state = NULL;
     int reference = 0;
-    for (int i = 1; i < argc; i++) {
-        int r = cli_common_option(&c, argc, argv, &i);
+    cli_args a = {CMD_ACCEL, argc, argv, 0, NULL};
+    for (int id; (id = cli_next(&a)) != OPT_END;) {
+        if (id == OPT_EXIT) return 0;
+        int r = id == OPT_ERROR ? -1 : cli_common_option(&c, &a, id);
         if (r < 0) return EXIT_USAGE;
         if (r) continue;
-        if (!strcmp(argv[i], "--state") && i + 1 < argc) state = argv[++i];
-        else if (!strcmp(argv[i], "--reference")) reference = 1;
-        else if (!strcmp(argv[i], "--help")) { printf("usage: vtdyn accel SCENE [--state STATE] [--reference]\n"); return 0; }
-        else if (argv[i][0] != '-' && !c.scene) c.scene = argv[i];
-        else { fprintf(stderr, "vtdyn accel: unknown option '%s'\n", argv[i]); return EXIT_USAGE; }
+        if (id == OPT_STATE) state = a.value;
+        else if (id == OPT_REFERENCE) reference = 1;
     }
     vt_model *m;
     int rc = cli_load_model(&c, &m);
@@ -42,7 +41,10 @@ int cmd_accel(int argc, char **argv) {
     double *lambda = malloc(sizeof(double) * (size_t)(vt_model_loop_rows(m) + 1));
     double *wrench = malloc(sizeof(double) * 6 * (size_t)(nloops + 1));
     if (reference) {
-        st = vt_reference_forward(m, d, 0, qdd, acc, &err);
+        /* the loops' wrenches need the constraint rows at this state, which a forward call lays out */
+        st = nloops ? vt_forward(m, d, &err) : VT_OK;
+        if (st == VT_OK) st = vt_reference_forward_loops(m, d, 0, qdd, acc, lambda, &rank, &err);
+        for (int l = 0; l < nloops && st == VT_OK; l++) vt_data_loop_wrench_of(d, l, lambda, wrench + 6 * l);
         for (int i = n - 1; i >= 0 && st == VT_OK; i--) { /* 6 per body -> the layout above */
             vt_layout L;
             vt_model_layout(m, i, &L);

@@ -57,25 +57,30 @@ int bench_run(const vt_model *m, vt_data *d, int reference, double min_time, lon
 }
 
 int cmd_bench(int argc, char **argv) {
-    cli_common c = {0};
+    cli_common c = {.cmd = CMD_BENCH};
     long long calls = 0;
     double min_time = 0.5;
     int reference = 0;
-    for (int i = 1; i < argc; i++) {
-        int r = cli_common_option(&c, argc, argv, &i);
+    cli_args a = {CMD_BENCH, argc, argv, 0, NULL};
+    for (int id; (id = cli_next(&a)) != OPT_END;) {
+        if (id == OPT_EXIT) return 0;
+        int r = id == OPT_ERROR ? -1 : cli_common_option(&c, &a, id);
         if (r < 0) return EXIT_USAGE;
         if (r) continue;
         char *end;
-        if (!strcmp(argv[i], "--calls") && i + 1 < argc) {
-            calls = strtoll(argv[++i], &end, 10);
-            if (*end || calls < 1) { fprintf(stderr, "vtdyn bench: --calls needs a positive integer\n"); return EXIT_USAGE; }
-        } else if (!strcmp(argv[i], "--min-time") && i + 1 < argc) {
-            min_time = strtod(argv[++i], &end);
-            if (*end || !(min_time > 0) || min_time > 3600) { fprintf(stderr, "vtdyn bench: --min-time needs seconds > 0\n"); return EXIT_USAGE; }
-        } else if (!strcmp(argv[i], "--reference")) reference = 1;
-        else if (!strcmp(argv[i], "--help")) { printf("usage: vtdyn bench SCENE [--calls N] [--min-time S] [--threads N] [--reference]\n"); return 0; }
-        else if (argv[i][0] != '-' && !c.scene) c.scene = argv[i];
-        else { fprintf(stderr, "vtdyn bench: unknown option '%s'\n", argv[i]); return EXIT_USAGE; }
+        if (id == OPT_CALLS) {
+            calls = strtoll(a.value, &end, 10);
+            if (!*a.value || *end || calls < 1 || calls > 1000000000000LL) {
+                fprintf(stderr, "vtdyn bench: --calls: expected an integer in 1..1e12, got '%s'\n", a.value);
+                return EXIT_USAGE;
+            }
+        } else if (id == OPT_MIN_TIME) {
+            min_time = strtod(a.value, &end);
+            if (!*a.value || *end || !(min_time > 0) || min_time > 3600) {
+                fprintf(stderr, "vtdyn bench: --min-time: expected seconds in (0, 3600], got '%s'\n", a.value);
+                return EXIT_USAGE;
+            }
+        } else if (id == OPT_REFERENCE) reference = 1;
     }
     vt_model *m;
     int rc = cli_load_model(&c, &m);

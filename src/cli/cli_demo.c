@@ -10,12 +10,22 @@ int bench_run(const vt_model *m, vt_data *d, int reference, double min_time, lon
 
 int cmd_demo(int argc, char **argv) {
     int n = 1000;
-    for (int i = 1; i < argc; i++) {
-        if (!strcmp(argv[i], "--n") && i + 1 < argc) n = atoi(argv[++i]);
-        else if (!strcmp(argv[i], "--help")) { printf("usage: vtdyn demo [--n N]\n"); return 0; }
-        else { fprintf(stderr, "vtdyn demo: unknown option '%s'\n", argv[i]); return EXIT_USAGE; }
+    cli_common c = {.cmd = CMD_DEMO};
+    cli_args a = {CMD_DEMO, argc, argv, 0, NULL};
+    for (int id; (id = cli_next(&a)) != OPT_END;) {
+        if (id == OPT_EXIT) return 0;
+        if (id == OPT_ERROR) return EXIT_USAGE;
+        if (id == OPT_OPERAND) { fprintf(stderr, "vtdyn demo: takes no operand, got '%s'\n", a.value); return EXIT_USAGE; }
+        if (id == OPT_N) {
+            char *end;
+            long v = strtol(a.value, &end, 10);
+            if (!*a.value || *end || v < 1 || v > 100000) {
+                fprintf(stderr, "vtdyn demo: --n: expected an integer in 1..100000, got '%s'\n", a.value);
+                return EXIT_USAGE;
+            }
+            n = (int)v;
+        } else if (cli_common_option(&c, &a, id) < 0) return EXIT_USAGE;
     }
-    if (n < 1 || n > 100000) { fprintf(stderr, "vtdyn demo: --n must be in 1..100000\n"); return EXIT_USAGE; }
     vt_generate_options o = {.kind = "random", .n = n, .joint = "mixed", .free_base = 1, .seed = 7};
     vt_error err;
     char *text = vt_generate(&o, &err);
@@ -30,6 +40,7 @@ int cmd_demo(int argc, char **argv) {
     vt_builder_free(b);
     if (!m) { fprintf(stderr, "vtdyn demo: %s\n", err.msg); return EXIT_COMPUTE; }
     vt_data *d = vt_data_create(m);
+    if (c.threads) vt_data_set_threads(d, c.threads);
     vt_topology_summary T;
     vt_model_topology(m, &T);
     int nv = vt_model_nv(m);

@@ -18,28 +18,31 @@ int cmd_generate(int argc, char **argv) {
     vt_generate_options o = {0};
     o.n = -1;
     long long v;
-    for (int i = 1; i < argc; i++) {
-        const char *a = argv[i];
-        int has = i + 1 < argc;
-        if (!strcmp(a, "--n") && has) { if (int_arg(a, argv[++i], 1, 10000000, &v)) return EXIT_USAGE; o.n = (int)v; }
-        else if (!strcmp(a, "--seed") && has) { if (int_arg(a, argv[++i], 0, 0x7fffffffffffffffLL, &v)) return EXIT_USAGE; o.seed = (unsigned long long)v; }
-        else if (!strcmp(a, "--loops") && has) { if (int_arg(a, argv[++i], 0, 1000000, &v)) return EXIT_USAGE; o.loops = (int)v; }
-        else if (!strcmp(a, "--flex") && has) { if (int_arg(a, argv[++i], 0, 64, &v)) return EXIT_USAGE; o.flex = (int)v; }
-        else if ((!strcmp(a, "--flex-stiffness") || !strcmp(a, "--flex-damping")) && has) {
+    cli_args A = {CMD_GENERATE, argc, argv, 0, NULL};
+    for (int id; (id = cli_next(&A)) != OPT_END;) {
+        const char *a = argv[A.i - 1], *val = A.value;
+        if (id == OPT_EXIT) return 0;
+        if (id == OPT_ERROR) return EXIT_USAGE;
+        if (id == OPT_N) { if (int_arg(a, val, 1, 10000000, &v)) return EXIT_USAGE; o.n = (int)v; }
+        else if (id == OPT_SEED) { if (int_arg(a, val, 0, 0x7fffffffffffffffLL, &v)) return EXIT_USAGE; o.seed = (unsigned long long)v; }
+        else if (id == OPT_LOOPS) { if (int_arg(a, val, 0, 1000000, &v)) return EXIT_USAGE; o.loops = (int)v; }
+        else if (id == OPT_FLEX) { if (int_arg(a, val, 0, 64, &v)) return EXIT_USAGE; o.flex = (int)v; }
+        else if (id == OPT_FLEX_STIFFNESS || id == OPT_FLEX_DAMPING) {
             char *end;
-            double x = strtod(argv[++i], &end);
-            if (*end || !(x >= 0) || x > 1e12) { fprintf(stderr, "vtdyn generate: %s needs a number >= 0\n", a); return EXIT_USAGE; }
-            if (a[7] == 's') o.flex_stiffness = x;
+            double x = strtod(val, &end);
+            if (!*val || *end || !(x >= 0) || x > 1e12) {
+                fprintf(stderr, "vtdyn generate: %s: expected a number in [0, 1e12], got '%s'\n", a, val);
+                return EXIT_USAGE;
+            }
+            if (id == OPT_FLEX_STIFFNESS) o.flex_stiffness = x;
             else o.flex_damping = x;
         }
-        else if (!strcmp(a, "--joint") && has) o.joint = argv[++i];
-        else if (!strcmp(a, "--free-base")) o.free_base = 1;
-        else if (!strcmp(a, "--help")) {
-            printf("usage: vtdyn generate chain|binary|random|comb --n N [--joint revolute|spherical|prismatic|mixed] "
-                   "[--free-base] [--seed S] [--loops K] [--flex M [--flex-stiffness R] [--flex-damping ZETA]]\n");
-            return 0;
-        } else if (a[0] != '-' && !o.kind) o.kind = a;
-        else { fprintf(stderr, "vtdyn generate: unknown option '%s'\n", a); return EXIT_USAGE; }
+        else if (id == OPT_JOINT) o.joint = val;
+        else if (id == OPT_FREE_BASE) o.free_base = 1;
+        else if (id == OPT_OPERAND) {
+            if (o.kind) { fprintf(stderr, "vtdyn generate: one KIND expected, got a second: '%s'\n", val); return EXIT_USAGE; }
+            o.kind = val;
+        }
     }
     if (!o.kind) { fprintf(stderr, "vtdyn generate: KIND missing (chain, binary, random, comb)\n"); return EXIT_USAGE; }
     if (o.n < 0) { fprintf(stderr, "vtdyn generate: --n N is required\n"); return EXIT_USAGE; }

@@ -18,17 +18,16 @@ static int loop_of(const vt_model *m, int l, const char **name, const char **typ
 }
 
 int cmd_info(int argc, char **argv) {
-    cli_common c = {0};
+    cli_common c = {.cmd = CMD_INFO};
     int json = 0, diag = 0;
-    for (int i = 1; i < argc; i++) {
-        int r = cli_common_option(&c, argc, argv, &i);
+    cli_args a = {CMD_INFO, argc, argv, 0, NULL};
+    for (int id; (id = cli_next(&a)) != OPT_END;) {
+        if (id == OPT_EXIT) return 0;
+        int r = id == OPT_ERROR ? -1 : cli_common_option(&c, &a, id);
         if (r < 0) return EXIT_USAGE;
         if (r) continue;
-        if (!strcmp(argv[i], "--json")) json = 1;
-        else if (!strcmp(argv[i], "--diagnostics")) diag = 1;
-        else if (!strcmp(argv[i], "--help")) { printf("usage: vtdyn info SCENE [--json] [--diagnostics]\n"); return 0; }
-        else if (argv[i][0] != '-' && !c.scene) c.scene = argv[i];
-        else { fprintf(stderr, "vtdyn info: unknown option '%s'\n", argv[i]); return EXIT_USAGE; }
+        if (id == OPT_JSON) json = 1;
+        else if (id == OPT_DIAGNOSTICS) diag = 1;
     }
     vt_model *m;
     int rc = cli_load_model(&c, &m);

@@ -17,31 +17,26 @@ static int num_arg(const char *opt, const char *s, double *out) {
 }
 
 int cmd_simulate(int argc, char **argv) {
-    cli_common c = {0};
+    cli_common c = {.cmd = CMD_SIMULATE};
     const char *out = NULL, *integ = NULL, *stab = NULL;
     double t_end = -1, dt = -1, rtol = -1, atol = -1;
     int progress = -1;
-    for (int i = 1; i < argc; i++) {
-        int r = cli_common_option(&c, argc, argv, &i);
+    cli_args a = {CMD_SIMULATE, argc, argv, 0, NULL};
+    for (int id; (id = cli_next(&a)) != OPT_END;) {
+        if (id == OPT_EXIT) return 0;
+        int r = id == OPT_ERROR ? -1 : cli_common_option(&c, &a, id);
         if (r < 0) return EXIT_USAGE;
         if (r) continue;
-        const char *a = argv[i];
-        int has = i + 1 < argc;
-        if ((!strcmp(a, "-o") || !strcmp(a, "--output")) && has) out = argv[++i];
-        else if (!strcmp(a, "--t-end") && has) { if (num_arg(a, argv[++i], &t_end)) return EXIT_USAGE; }
-        else if (!strcmp(a, "--dt") && has) { if (num_arg(a, argv[++i], &dt)) return EXIT_USAGE; }
-        else if (!strcmp(a, "--rtol") && has) { if (num_arg(a, argv[++i], &rtol)) return EXIT_USAGE; }
-        else if (!strcmp(a, "--atol") && has) { if (num_arg(a, argv[++i], &atol)) return EXIT_USAGE; }
-        else if (!strcmp(a, "--integrator") && has) integ = argv[++i];
-        else if (!strcmp(a, "--stabilization") && has) stab = argv[++i];
-        else if (!strcmp(a, "--progress")) progress = 1;
-        else if (!strcmp(a, "--quiet")) progress = 0;
-        else if (!strcmp(a, "--help")) {
-            printf("usage: vtdyn simulate SCENE [-o FILE] [--t-end T] [--dt H] [--integrator euler|symplectic-euler|rk4|dopri5|implicit] "
-                   "[--rtol R] [--atol A] [--stabilization none|baumgarte|projection] [--progress|--quiet]\n");
-            return 0;
-        } else if (a[0] != '-' && !c.scene) c.scene = a;
-        else { fprintf(stderr, "vtdyn simulate: unknown option '%s'\n", a); return EXIT_USAGE; }
+        const char *opt = argv[a.i - 1], *v = a.value;
+        if (id == OPT_OUTPUT) out = v;
+        else if (id == OPT_T_END) { if (num_arg(opt, v, &t_end)) return EXIT_USAGE; }
+        else if (id == OPT_DT) { if (num_arg(opt, v, &dt)) return EXIT_USAGE; }
+        else if (id == OPT_RTOL) { if (num_arg(opt, v, &rtol)) return EXIT_USAGE; }
+        else if (id == OPT_ATOL) { if (num_arg(opt, v, &atol)) return EXIT_USAGE; }
+        else if (id == OPT_INTEGRATOR) integ = v;
+        else if (id == OPT_STABILIZATION) stab = v;
+        else if (id == OPT_PROGRESS) progress = 1;
+        else if (id == OPT_QUIET) progress = 0;
     }
     vt_model *m;
     int rc = cli_load_model(&c, &m);
@@ -78,7 +73,7 @@ int cmd_simulate(int argc, char **argv) {
     vt_data_set_threads(d, c.threads ? c.threads : vt_model_default_threads(m));
     vt_error err;
     vt_sim *s = vt_sim_create(m, d, &o, &err);
-    if (!s) { fprintf(stderr, "vtdyn: %s\n", err.msg); vt_data_free(d); vt_model_free(m); if (out) fclose(f); return EXIT_USAGE; }
+    if (!s) { fprintf(stderr, "vtdyn simulate: %s\n", err.msg); vt_data_free(d); vt_model_free(m); if (out) fclose(f); return EXIT_USAGE; }
     int nq = vt_model_nq(m), nv = vt_model_nv(m), nr = vt_model_loop_rows(m);
     if (o.stabilization == 2 && nr) {
         double dq, dv;
@@ -102,7 +97,7 @@ int cmd_simulate(int argc, char **argv) {
         double t = i == nout ? c.t_end : i * h_out;
         if (i > 0 && vt_sim_advance(s, t, &err) != VT_OK) {
             if (progress) fprintf(stderr, "\n");
-            fprintf(stderr, "vtdyn: %s: %s\n", c.scene, err.msg);
+            fprintf(stderr, "vtdyn simulate: %s: %s\n", c.scene, err.msg);
             free(phi); vt_sim_free(s); vt_data_free(d); vt_model_free(m);
             if (out) fclose(f);
             return EXIT_COMPUTE;

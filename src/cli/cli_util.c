@@ -2,6 +2,7 @@
 #define _POSIX_C_SOURCE 200809L
 #include "cli.h"
 #include <cjson/cJSON.h>
+#include <errno.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -27,39 +28,53 @@ static int parse_int(const char *s, int *out) {
     return 0;
 }
 
-int cli_common_option(cli_common *c, int argc, char **argv, int *i) {
-    const char *a = argv[*i];
-    if (strcmp(a, "--threads") == 0) {
-        if (*i + 1 >= argc || parse_int(argv[*i + 1], &c->threads) || c->threads < 1 || c->threads > 4096) {
-            fprintf(stderr, "vtdyn: --threads needs a positive integer\n");
+const char *cli_command_name(int cmd) {
+    for (int k = 0; k < CLI_NCOMMANDS; k++)
+        if (cli_commands[k].id == cmd) return cli_commands[k].name;
+    return "";
+}
+
+int cli_operand(const cli_args *a, const char **slot) {
+    if (*slot) {
+        fprintf(stderr, "vtdyn %s: one operand expected, got a second: '%s'\n", cli_command_name(a->cmd), a->value);
+        return -1;
+    }
+    *slot = a->value;
+    return 0;
+}
+
+int cli_common_option(cli_common *c, const cli_args *a, int id) {
+    const char *cmd = cli_command_name(a->cmd), *v = a->value;
+    if (id == OPT_THREADS) {
+        if (parse_int(v, &c->threads) || c->threads < 1 || c->threads > 4096) {
+            fprintf(stderr, "vtdyn %s: --threads: expected an integer in 1..4096, got '%s'\n", cmd, v);
             return -1;
         }
-        (*i)++;
         return 1;
     }
-    if (strcmp(a, "--floating-base") == 0) {
+    if (id == OPT_FLOATING_BASE) {
         c->floating_base = 1;
         return 1;
     }
-    if (strcmp(a, "--effect") == 0) {
-        if (*i + 1 >= argc) { fprintf(stderr, "vtdyn: --effect needs NAME=on|off\n"); return -1; }
-        const char *v = argv[++(*i)];
+    if (id == OPT_EFFECT) {
         const char *eq = strchr(v, '=');
         char name[32];
         size_t len = eq ? (size_t)(eq - v) : 0;
-        if (!eq || len >= sizeof name) { fprintf(stderr, "vtdyn: --effect %s: expected NAME=on|off\n", v); return -1; }
+        if (!eq || len >= sizeof name) { fprintf(stderr, "vtdyn %s: --effect %s: expected NAME=on|off\n", cmd, v); return -1; }
         memcpy(name, v, len);
         name[len] = 0;
         int bit = vt_effect_from_name(name);
         if (!bit) {
-            fprintf(stderr, "vtdyn: --effect %s: unknown effect '%s' (gravity, velocity, flex, springs, loops, applied)\n", v, name);
+            fprintf(stderr, "vtdyn %s: --effect %s: unknown effect '%s' (gravity, velocity, flex, springs, loops, applied)\n",
+                    cmd, v, name);
             return -1;
         }
         if (strcmp(eq + 1, "on") == 0) { c->effect_on |= bit; c->effect_off &= ~bit; }
         else if (strcmp(eq + 1, "off") == 0) { c->effect_off |= bit; c->effect_on &= ~bit; }
-        else { fprintf(stderr, "vtdyn: --effect %s: expected on or off\n", v); return -1; }
+        else { fprintf(stderr, "vtdyn %s: --effect %s: expected on or off\n", cmd, v); return -1; }
         return 1;
     }
+    if (id == OPT_OPERAND) return cli_operand(a, &c->scene) ? -1 : 1;
     return 0;
 }
 
@@ -67,11 +82,12 @@ int cli_load_model(cli_common *c, vt_model **out) {
     vt_error err;
     vt_builder *b = NULL;
     *out = NULL;
-    if (!c->scene) { fprintf(stderr, "vtdyn: no scene given\n"); return EXIT_USAGE; }
+    const char *cmd = cli_command_name(c->cmd);
+    if (!c->scene) { fprintf(stderr, "vtdyn %s: no SCENE given (vtdyn %s --help)\n", cmd, cmd); return EXIT_USAGE; }
     size_t len = strlen(c->scene);
     int urdf = len > 5 && strcmp(c->scene + len - 5, ".urdf") == 0;
     if ((urdf ? vt_urdf_load(c->scene, c->floating_base, &b, &err) : vt_scene_load(c->scene, &b, &err)) != VT_OK) {
-        fprintf(stderr, "vtdyn: %s\n", err.msg);
+        fprintf(stderr, "vtdyn %s: %s\n", cmd, err.msg);
         return EXIT_USAGE;
     }
     const char *w = vt_builder_warnings(b);
@@ -79,7 +95,7 @@ int cli_load_model(cli_common *c, vt_model **out) {
         const char *p = w;
         while (*p) {
             const char *e = strchr(p, '\n');
-            fprintf(stderr, "vtdyn: warning: %.*s\n", (int)(e ? e - p : (long)strlen(p)), p);
+            fprintf(stderr, "vtdyn %s: warning: %.*s\n", cmd, (int)(e ? e - p : (long)strlen(p)), p);
             if (!e) break;
             p = e + 1;
         }
@@ -90,7 +106,7 @@ int cli_load_model(cli_common *c, vt_model **out) {
     vt_model *m = vt_compile(b, &err);
     vt_builder_free(b);
     if (!m) {
-        fprintf(stderr, "vtdyn: %s%s%s\n", err.code == VT_E_INPUT ? c->scene : "", err.code == VT_E_INPUT ? ": " : "",
+        fprintf(stderr, "vtdyn %s: %s%s%s\n", cmd, err.code == VT_E_INPUT ? c->scene : "", err.code == VT_E_INPUT ? ": " : "",
                 err.msg);
         return err.code == VT_E_INPUT ? EXIT_USAGE : (err.code == VT_E_UNSUPPORTED ? EXIT_USAGE : EXIT_COMPUTE);
     }
@@ -119,7 +135,7 @@ static int state_vec(const char *path, const cJSON *root, const char *key, doubl
 
 int cli_apply_state(const vt_model *m, vt_data *d, const char *path) {
     FILE *f = fopen(path, "rb");
-    if (!f) { fprintf(stderr, "vtdyn: %s: cannot open\n", path); return EXIT_USAGE; }
+    if (!f) { fprintf(stderr, "vtdyn: %s: cannot open (%s)\n", path, strerror(errno)); return EXIT_USAGE; }
     fseek(f, 0, SEEK_END);
     long len = ftell(f);
     fseek(f, 0, SEEK_SET);

@@ -400,10 +400,10 @@ static int parse_simulate(ctx *c, vt_builder *b, const cJSON *o) {
     if (x) {
         const char *name = NULL;
         if (string_of(c, x, "simulate.integrator", &name)) return -1;
-        static const char *const known[] = {"euler", "rk4", "dopri5", "implicit", "bdf", "sdirk", NULL};
-        int ok = 0;
-        for (const char *const *k = known; *k; k++) ok |= strcmp(*k, name) == 0;
-        if (!ok) return failf(c, "simulate.integrator", "unknown integrator '%s' (euler, rk4, dopri5, implicit)", name);
+        /* the integrators' own table decides, so that a name the scene accepts is one that runs */
+        if (vt_integrator_from_name(name) < 0)
+            return failf(c, "simulate.integrator",
+                         "unknown integrator '%s' (euler, symplectic-euler, rk4, dopri5, implicit or bdf)", name);
         snprintf(s->integrator, sizeof s->integrator, "%s", name);
     }
     if ((x = cJSON_GetObjectItemCaseSensitive(o, "output_every"))) {

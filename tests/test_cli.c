@@ -1,0 +1,203 @@
+/* The command line explains itself: every option the parser accepts is in the help, every option
+ * in the help is accepted, and the manual page and docs/cli.md list them all. Also the messages
+ * (the command named once) and --reference's loop outputs. */
+#include "testutil.h"
+#include <ctype.h>
+#include <dirent.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+static const char *const commands[] = {"info", "accel", "bench", "simulate", "generate", "demo"};
+#define NCMD (int)(sizeof commands / sizeof commands[0])
+enum { BIG = 1 << 16 };
+
+/* the options of a help text: words starting with '-' at the start of its option lines
+ * ("  -o, --output FILE   ..."); returns their count */
+static int help_options(const char *help, char opts[][32], int cap) {
+    int n = 0;
+    const char *p = strstr(help, "\noptions:\n");
+    assert_non_null(p);
+    for (p = strchr(p + 1, '\n'); p && *p; p = strchr(p + 1, '\n')) {
+        const char *l = p + 1;
+        if (strncmp(l, "  -", 3) != 0) continue;
+        l += 2;
+        while (*l == '-') { /* "-o, --output FILE" */
+            int k = 0;
+            while (l[k] && l[k] != ' ' && l[k] != ',' && k < 31) k++;
+            assert_true(n < cap);
+            memcpy(opts[n], l, (size_t)k);
+            opts[n++][k] = 0;
+            l += k;
+            if (*l == ',') l += 2;
+            else break;
+        }
+    }
+    return n;
+}
+
+/* every option in a command's help is accepted by its parser */
+static void test_help_options_accepted(void **s) {
+    (void)s;
+    static char out[BIG], err[BIG];
+    char opts[64][32], args[256];
+    int total = 0;
+    for (int c = 0; c < NCMD; c++) {
+        snprintf(args, sizeof args, "%s --help", commands[c]);
+        assert_int_equal(run_cli(args, out, sizeof out, err, sizeof err), 0);
+        assert_non_null(strstr(out, "usage: vtdyn"));
+        int n = help_options(out, opts, 64);
+        assert_true(n >= 3);
+        for (int k = 0; k < n; k++) {
+            /* the option with a value that is valid for none of them, and no scene: the parser must
+             * take the option (and its value) and fail on something else, or print and exit 0 */
+            snprintf(args, sizeof args, "%s %s 0", commands[c], opts[k]);
+            int st = run_cli(args, out, sizeof out, err, sizeof err);
+            if (strstr(err, "unknown option") || (st != 0 && st != 2 && st != 1))
+                fail_msg("vtdyn %s: %s is in the help but refused: status %d, '%s'", commands[c], opts[k], st, err);
+            total++;
+        }
+    }
+    print_message("%d help entries accepted by their commands\n", total);
+    /* and the parser refuses what is not there */
+    assert_int_equal(run_cli("accel --no-such-option", out, sizeof out, err, sizeof err), 2);
+    assert_non_null(strstr(err, "vtdyn accel: unknown option '--no-such-option'"));
+}
+
+/* every option string in the CLI's sources is in some command's help, and in docs/cli.md and the
+ * manual page: an option cannot be added to the code without its documentation */
+static void test_source_options_documented(void **s) {
+    (void)s;
+    static char out[BIG], err[BIG], helps[8 * BIG], man[4 * BIG];
+    assert_int_equal(run_cli("--help", helps, BIG, err, sizeof err), 0);
+    char args[64];
+    for (int c = 0; c < NCMD; c++) {
+        snprintf(args, sizeof args, "%s --help", commands[c]);
+        assert_int_equal(run_cli(args, out, sizeof out, err, sizeof err), 0);
+        strcat(helps, out);
+    }
+    assert_int_equal(run_cli("help --man", man, sizeof man, err, sizeof err), 0);
+    assert_non_null(strstr(man, ".TH VTDYN 1"));
+    char path[512];
+    snprintf(path, sizeof path, "%s/cli.md", VTDYN_DOCS_DIR);
+    char *doc = slurp(path);
+    assert_non_null(doc);
+    DIR *dir = opendir(VTDYN_SOURCE_DIR "/src/cli");
+    assert_non_null(dir);
+    int found = 0;
+    for (struct dirent *e; (e = readdir(dir));) {
+        size_t len = strlen(e->d_name);
+        if (len < 3 || strcmp(e->d_name + len - 2, ".c")) continue;
+        snprintf(path, sizeof path, "%s/src/cli/%s", VTDYN_SOURCE_DIR, e->d_name);
+        char *src = slurp(path);
+        assert_non_null(src);
+        /* string literals that are options: "--word" or "-x" */
+        for (char *p = src; (p = strstr(p, "\"-")); p++) {
+            int k = 1;
+            while (p[k] == '-') k++;
+            int start = k;
+            if (!isalpha((unsigned char)p[k])) continue;
+            while (isalnum((unsigned char)p[k]) || (p[k] == '-' && k > start)) k++;
+            if (p[k] != '"' || k == start || (k - 1 > 2 && p[2] != '-')) continue; /* "-o" or "--word" */
+            char opt[64], spaced[72], man_opt[128];
+            snprintf(opt, sizeof opt, "%.*s", k - 1, p + 1);
+            snprintf(spaced, sizeof spaced, " %s", opt);
+            /* roff writes '-' as '\-' */
+            int j = 0;
+            for (const char *q = opt; *q && j < 120; q++) {
+                if (*q == '-') man_opt[j++] = '\\';
+                man_opt[j++] = *q;
+            }
+            man_opt[j] = 0;
+            if (!strstr(helps, spaced)) fail_msg("%s: option %s is in no command's --help", e->d_name, opt);
+            if (!strstr(man, man_opt)) fail_msg("%s: option %s is not in the manual page", e->d_name, opt);
+            char ticked[72];
+            snprintf(ticked, sizeof ticked, "`%s", opt);
+            if (!strstr(doc, ticked) && !strstr(doc, spaced)) fail_msg("%s: option %s is not in docs/cli.md", e->d_name, opt);
+            found++;
+        }
+        free(src);
+    }
+    closedir(dir);
+    /* and the other way: every option docs/cli.md names is one that some command offers */
+    int named = 0;
+    for (char *p = doc; (p = strstr(p, "`--")); p++) {
+        int k = 3;
+        while (isalnum((unsigned char)p[k]) || p[k] == '-') k++;
+        char spaced[72];
+        snprintf(spaced, sizeof spaced, " %.*s", k - 1, p + 1);
+        if (!strstr(helps, spaced)) fail_msg("docs/cli.md names%s, which no command's --help lists", spaced);
+        named++;
+    }
+    assert_true(named >= 25);
+    free(doc);
+    print_message("%d option literals in src/cli, each in the help, the manual page and docs/cli.md\n", found);
+    assert_true(found >= 25);
+}
+
+/* each message names the command once; --version names the build */
+static void test_messages(void **s) {
+    (void)s;
+    static char out[BIG], err[BIG];
+    assert_int_equal(run_cli("generate spiral --n 3", out, sizeof out, err, sizeof err), 2);
+    assert_non_null(strstr(err, "vtdyn generate: unknown kind 'spiral'"));
+    assert_null(strstr(err, "generate: generate"));
+    assert_int_equal(run_cli("accel --state", out, sizeof out, err, sizeof err), 2);
+    assert_non_null(strstr(err, "vtdyn accel: --state needs a value"));
+    assert_int_equal(run_cli("bench x.json --threads 65536", out, sizeof out, err, sizeof err), 2);
+    assert_non_null(strstr(err, "--threads: expected an integer in 1..4096, got '65536'"));
+    assert_int_equal(run_cli("info", out, sizeof out, err, sizeof err), 2);
+    assert_non_null(strstr(err, "vtdyn info: no SCENE given"));
+    assert_int_equal(run_cli("--version", out, sizeof out, err, sizeof err), 0);
+    assert_non_null(strstr(out, vt_version()));
+    assert_non_null(strstr(out, "modal="));
+    assert_non_null(strstr(out, "native="));
+    assert_non_null(strstr(out, "openmp="));
+    assert_int_equal(run_cli("simulate --version", out, sizeof out, err, sizeof err), 0);
+    assert_non_null(strstr(out, "build: "));
+    assert_int_equal(run_cli("help frobnicate", out, sizeof out, err, sizeof err), 2);
+}
+
+/* --reference gives the loops' multipliers, rank and wrenches from the dense method too (they were
+ * once printed from memory nobody had written) */
+static void test_reference_loops(void **s) {
+    (void)s;
+    static char out[BIG], out2[BIG], err[BIG];
+    char args[512];
+    snprintf(args, sizeof args, "accel %s/reference/loop-chain6-ball.json --reference", VTDYN_DATA_DIR);
+    assert_int_equal(run_cli(args, out, sizeof out, err, sizeof err), 0);
+    snprintf(args, sizeof args, "accel %s/reference/loop-chain6-ball.json", VTDYN_DATA_DIR);
+    assert_int_equal(run_cli(args, out2, sizeof out2, err, sizeof err), 0);
+    const char *keys[] = {"\"loop_lambda\": [", "\"loop_wrench\": [\n  ["};
+    for (int k = 0; k < 2; k++) {
+        const char *a = strstr(out, keys[k]), *b = strstr(out2, keys[k]);
+        assert_non_null(a);
+        assert_non_null(b);
+        a += strlen(keys[k]);
+        b += strlen(keys[k]);
+        double x[6], y[6];
+        int n = 0;
+        for (char *ea, *eb; n < 6; n++) {
+            x[n] = strtod(a, &ea);
+            y[n] = strtod(b, &eb);
+            if (ea == a || eb == b) break;
+            a = ea + strspn(ea, ", ");
+            b = eb + strspn(eb, ", ");
+        }
+        assert_int_equal(n, k ? 6 : 3);
+        double e = rel_err(x, y, n);
+        print_message("%s dense against O(n): %.2e\n", k ? "loop_wrench" : "loop_lambda", e);
+        assert_true(e <= 1e-9);
+    }
+    assert_non_null(strstr(out, "\"loop_rank\": 3"));
+}
+
+int main(void) {
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_help_options_accepted),
+        cmocka_unit_test(test_source_options_documented),
+        cmocka_unit_test(test_messages),
+        cmocka_unit_test(test_reference_loops),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
