@@ -192,12 +192,35 @@ static void test_reference_loops(void **s) {
     assert_non_null(strstr(out, "\"loop_rank\": 3"));
 }
 
+/* every integrator name the command line takes is one the scene's simulate section takes, with the
+ * same meaning */
+static void test_scene_integrators(void **s) {
+    (void)s;
+    const char *names[] = {"euler", "symplectic-euler", "rk4", "dopri5", "implicit", "bdf"};
+    for (int k = 0; k < 6; k++) {
+        char text[512];
+        snprintf(text, sizeof text,
+                 "{\"bodies\": [{\"name\": \"a\", \"mass\": 1, \"inertia\": [1, 1, 1, 0, 0, 0], \"joint\": "
+                 "{\"type\": \"revolute\", \"parent\": \"world\"}}], \"simulate\": {\"integrator\": \"%s\"}}", names[k]);
+        vt_builder *b;
+        vt_error err;
+        if (vt_scene_parse(text, strlen(text), "integrator", &b, &err) != VT_OK) fail_msg("%s: %s", names[k], err.msg);
+        vt_sim_options o;
+        double t_end;
+        int every;
+        assert_int_equal(vt_builder_sim_options(b, &o, &t_end, &every), 1);
+        assert_int_equal((int)o.method, vt_integrator_from_name(names[k]));
+        vt_builder_free(b);
+    }
+}
+
 int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_help_options_accepted),
         cmocka_unit_test(test_source_options_documented),
         cmocka_unit_test(test_messages),
         cmocka_unit_test(test_reference_loops),
+        cmocka_unit_test(test_scene_integrators),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

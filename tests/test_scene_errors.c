@@ -71,6 +71,8 @@ static const bad_case cases[] = {
     {"{\"bodies\": [" BODY("") "], \"gravity\": [0, 0]}", "gravity: expected 3 numbers", 2},
     {"{\"bodies\": [" BODY("") "], \"simulate\": {\"dt\": -1}}", "simulate.dt: must be > 0", 2},
     {"{\"bodies\": [" BODY("") "], \"simulate\": {\"integrator\": \"leapfrog\"}}", "simulate.integrator: unknown integrator", 2},
+    /* a name the scene accepts must be one that runs (sdirk was accepted, then run as rk4) */
+    {"{\"bodies\": [" BODY("") "], \"simulate\": {\"integrator\": \"sdirk\"}}", "simulate.integrator: unknown integrator 'sdirk'", 2},
     {"{\"bodies\": [{\"name\": \"a\", \"mass\": 1, \"inertia\": [1, 1, 1, 0, 0, 0], \"joint\": {\"type\": \"fixed\", \"parent\": \"world\"},"
      " \"flex\": {\"Pt\": [[0, 0], [0, 0], [1, 1]], \"Pr\": [[0, 0], [0, 0], [0, 0]], \"Mee\": [[1, 0]], \"Kee\": [[1, 0], [0, 1]]}}]}",
      "bodies[0].flex.Mee: expected 2 rows, got 1", 2},
