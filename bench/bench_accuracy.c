@@ -92,7 +92,7 @@ static vt_model *spinner(void) {
 }
 
 typedef struct {
-    const char *name;
+    const char *name, *what; /* what: the scene in words, for the plots */
     vt_model *m;
     double t_end, hang; /* hang: added to q[0] (a chain hanging down, swinging) */
     int stab;           /* loop stabilization: projection for the fixed-step methods */
@@ -154,12 +154,19 @@ static const char *method_name(vt_integrator m) {
 
 static void part1(int quick) {
     problem P[5] = {
-        {"pendulum10", generated("chain", 10, 0, 0, 0), 2.0, M_PI / 2, 0, VT_INT_DOPRI5, 1e-13, 4e-3},
-        {"fourbar", fourbar(), 2.0, 0, 1, VT_INT_RK4, 2.5e-5, 4e-3},
-        {"stiffarm", generated("chain", 2, 2, 1e4, 0.05), 0.2, M_PI / 2, 0, VT_INT_RK4, 2e-6, 1.6e-5},
-        {"spinner", spinner(), 20.0, 0, 0, VT_INT_DOPRI5, 1e-13, 4e-2},
-        {"tree1000", generated("random", 1000, 0, 0, 0), 0.2, 0, 0, VT_INT_DOPRI5, 1e-12, 4e-3},
+        {"pendulum10", "10-link revolute chain swinging from horizontal", generated("chain", 10, 0, 0, 0), 2.0, M_PI / 2,
+         0, VT_INT_DOPRI5, 1e-13, 4e-3},
+        {"fourbar", "spatial four-bar closed by a ball, projection", fourbar(), 2.0, 0, 1, VT_INT_RK4, 2.5e-5, 4e-3},
+        {"stiffarm", "two modal links, modes 1e4 x rigid, 5% damping", generated("chain", 2, 2, 1e4, 0.05), 0.2,
+         M_PI / 2, 0, VT_INT_RK4, 2e-6, 1.6e-5},
+        {"spinner", "free body spinning about its intermediate axis", spinner(), 20.0, 0, 0, VT_INT_DOPRI5, 1e-13, 4e-2},
+        {"tree1000", "1000-body random tree (generate random --n 1000)", generated("random", 1000, 0, 0, 0), 0.2, 0, 0,
+         VT_INT_DOPRI5, 1e-12, 4e-3},
     };
+    /* what the plots name: the machine, and each problem's scene and time span */
+    /* (the value last: it may hold commas) */
+    printf("table,key,t_end,value\nmeta,cpu,,%s\n", cpu_label());
+    for (int p = 0; p < 5; p++) printf("meta,%s,%g,%s\n", P[p].name, P[p].t_end, P[p].what);
     printf("table,problem,method,param,error,energy_drift,constraint_error,evaluations,wall_s\n");
     for (int p = 0; p < 5; p++) {
         const int ny = vt_model_nq(P[p].m) + vt_model_nv(P[p].m);

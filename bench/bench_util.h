@@ -7,6 +7,7 @@
 #include "vtdyn/vtdyn.h"
 #include <stdio.h>
 #include <stdlib.h>
+#include <string.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -14,6 +15,25 @@ static inline double now(void) {
     struct timespec t;
     clock_gettime(CLOCK_MONOTONIC, &t);
     return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
+}
+
+/* "AMD EPYC (family 26), 2 cores": the CPU that figures were measured on, from /proc/cpuinfo
+ * (lscpu's "Model name"), for the CSVs and plots to name */
+static inline const char *cpu_label(void) {
+    static char label[160];
+    char line[256], model[96] = "unknown CPU", family[16] = "?";
+    FILE *f = fopen("/proc/cpuinfo", "r");
+    while (f && fgets(line, sizeof line, f)) {
+        char *colon = strchr(line, ':');
+        if (!colon) continue;
+        char *v = colon + 1 + (colon[1] == ' ');
+        v[strcspn(v, "\n")] = 0;
+        if (!strncmp(line, "model name", 10)) snprintf(model, sizeof model, "%s", v);
+        else if (!strncmp(line, "cpu family", 10)) snprintf(family, sizeof family, "%s", v);
+    }
+    if (f) fclose(f);
+    snprintf(label, sizeof label, "%s (family %s), %ld cores", model, family, sysconf(_SC_NPROCESSORS_ONLN));
+    return label;
 }
 
 static inline int cmp(const void *a, const void *b) {
