@@ -1,5 +1,6 @@
 /* vtdyn: an O(n) forward-dynamics engine for multibody trees, after the velocity-transformation
- * formulation of the seed paper (see README.md). The mechanical model is ../shared/spec/model.md.
+ * formulation of the seed paper. The mechanical model (frames, units, layouts, effects) is docs/model.md
+ * and the guide for host simulators docs/api.md, installed in share/doc/vtdyn.
  *
  * The shape of the API (MuJoCo/Pinocchio style):
  *   vt_builder  a system being described (bodies, joints, effects), validated as it is filled;
