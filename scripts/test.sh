@@ -31,3 +31,17 @@ for t in test_analytic test_reference_scenes test_api test_modal; do $VG ./build
 $VG ./build/vtdyn accel data/reference/loop-chain8-weld.json > /dev/null 2>&1 || { echo "valgrind: vtdyn accel failed" >&2; exit 1; }
 $VG ./build/vtdyn accel data/urdf/panda.urdf --effect springs=off > /dev/null 2>&1 || { echo "valgrind: vtdyn accel (URDF) failed" >&2; exit 1; }
 echo "valgrind: clean"
+echo "== a fresh clone of HEAD in an empty directory, nothing beside it: build, the Release suite, install"
+FRESH=$(mktemp -d)
+trap 'rm -rf "$FRESH"' EXIT
+git clone -q "$(pwd)" "$FRESH/vtdyn"
+(
+  cd "$FRESH/vtdyn"
+  [ "$(ls -A "$FRESH")" = vtdyn ] || { echo "fresh clone: something sits beside it" >&2; exit 1; }
+  cmake -S . -B build -DCMAKE_BUILD_TYPE=Release >/dev/null
+  cmake --build build -j "$JOBS" >/dev/null
+  ctest --test-dir build --output-on-failure -j "$JOBS"
+  cmake --install build --prefix "$FRESH/prefix" >/dev/null
+  test -s "$FRESH/prefix/share/doc/vtdyn/model.md" && test -s "$FRESH/prefix/share/man/man1/vtdyn.1"
+)
+echo "fresh clone: built, tested and installed with nothing outside the repository"

@@ -51,3 +51,6 @@ foreach(t test_hard)
   add_test(NAME ${t} COMMAND ${t})
   set_tests_properties(${t} PROPERTIES ENVIRONMENT "OMP_WAIT_POLICY=passive")
 endforeach()
+
+# what cmake --install lays out: library, CLI, header, docs and the manual page
+add_test(NAME install_tree COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/check_install.sh ${PROJECT_BINARY_DIR})
