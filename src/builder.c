@@ -295,6 +295,8 @@ int vt_builder_add_loop(vt_builder *b, const char *name, const char *type, const
                         const double rpy_a[3], const char *body_b, const double xyz_b[3], const double rpy_b[3],
                         double length, vt_error *err) {
     static const char *const types[] = {"ball", "hinge", "weld", "distance"};
+    char why[96];
+    if (name && vt__check_name(name, why, sizeof why)) { vt__fail(err, VT_E_INPUT, "loop name: %s", why); return -1; }
     vt_loop_desc l;
     memset(&l, 0, sizeof l);
     l.type = -1;

@@ -23,6 +23,34 @@ char *vt__strdup(const char *s) {
     return p;
 }
 
+int vt__check_name(const char *s, char *why, size_t len) {
+    const unsigned char *p = (const unsigned char *)s;
+    size_t i = 0;
+    while (p[i]) {
+        if (i >= VT_MAX_NAME_BYTES) {
+            snprintf(why, len, "longer than %d bytes", VT_MAX_NAME_BYTES);
+            return -1;
+        }
+        unsigned c = p[i];
+        int n = c < 0x80 ? 0 : (c & 0xE0) == 0xC0 ? 1 : (c & 0xF0) == 0xE0 ? 2 : (c & 0xF8) == 0xF0 ? 3 : -1;
+        unsigned cp = n == 0 ? c : n == 1 ? c & 0x1F : n == 2 ? c & 0x0F : c & 0x07;
+        int ok = n >= 0;
+        for (int k = 1; ok && k <= n; k++) {
+            ok = (p[i + k] & 0xC0) == 0x80;
+            cp = (cp << 6) | (p[i + k] & 0x3F);
+        }
+        /* the shortest form only; no UTF-16 surrogates; nothing past U+10FFFF */
+        if (ok && n > 0)
+            ok = cp >= (n == 1 ? 0x80u : n == 2 ? 0x800u : 0x10000u) && !(cp >= 0xD800 && cp <= 0xDFFF) && cp <= 0x10FFFF;
+        if (!ok) {
+            snprintf(why, len, "not valid UTF-8 (byte %zu)", i);
+            return -1;
+        }
+        i += (size_t)n + 1;
+    }
+    return 0;
+}
+
 const char *vt_version(void) {
 #define VT_STR2(x) #x
 #define VT_STR(x) VT_STR2(x)

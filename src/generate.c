@@ -197,8 +197,12 @@ char *vt_generate(const vt_generate_options *o, vt_error *err) {
     unsigned long long seed = o->seed;
     vt_strbuf b = {0};
     const double L = 0.1, mass = 1.0, Iy = mass * L * L / 12;
-    double *Pt = fl, *Pr = fl + 3 * nm, *Mee = fl + 6 * nm, *Kee = fl + 6 * nm + nm * nm;
-    double *Dee = Kee + nm * nm, *Phi = Dee + nm * nm, *Psi = Phi + 3 * nm;
+    /* the invariants' places in fl; none without modes (no offsets added to a NULL pointer) */
+    double *Pt = fl, *Pr = NULL, *Mee = NULL, *Kee = NULL, *Dee = NULL, *Phi = NULL, *Psi = NULL;
+    if (nm) {
+        Pr = fl + 3 * nm; Mee = fl + 6 * nm; Kee = Mee + nm * nm;
+        Dee = Kee + nm * nm; Phi = Dee + nm * nm; Psi = Phi + 3 * nm;
+    }
     /* first clamped-beam frequency: 2000 rad/s, or flex_stiffness times the rigid scale sqrt(g / L) */
     const double w1 = o->flex_stiffness > 0 ? o->flex_stiffness * sqrt(9.81 / L) : 2000;
     if (nm) beam_invariants(nm, mass, L, w1, o->flex_damping, Pt, Pr, Mee, Kee, Dee, Phi, Psi);

@@ -204,8 +204,14 @@ vt_sim *vt_sim_create(const vt_model *m, vt_data *d, const vt_sim_options *o, vt
         vt__fail(err, VT_E_UNSUPPORTED, "simulate: symplectic-euler handles rigid trees without loops");
         return NULL;
     }
-    if (!(o->dt > 0) && (o->method == VT_INT_EULER || o->method == VT_INT_RK4 || o->method == VT_INT_SYMPLECTIC)) {
-        vt__fail(err, VT_E_INPUT, "simulate: dt must be > 0");
+    const int fixed = o->method == VT_INT_EULER || o->method == VT_INT_RK4 || o->method == VT_INT_SYMPLECTIC;
+    if (fixed && !(o->dt > 0 && isfinite(o->dt))) {
+        vt__fail(err, VT_E_INPUT, "simulate: dt must be a finite number > 0 (got %g)", o->dt);
+        return NULL;
+    }
+    if (!fixed && (!(o->rtol > 0 && o->rtol < 1) || !(o->atol > 0 && isfinite(o->atol)) || !(o->dt >= 0 && isfinite(o->dt)))) {
+        vt__fail(err, VT_E_INPUT, "simulate: rtol must be in (0, 1), atol > 0 and the first step dt >= 0 (got rtol %g, atol %g, dt %g)",
+                 o->rtol, o->atol, o->dt);
         return NULL;
     }
     vt_sim *s = calloc(1, sizeof *s);
@@ -369,7 +375,11 @@ vt_status vt_sim_advance(vt_sim *s, double t_out, vt_error *err) {
     char msg[900];
     if (s->o.method == VT_INT_EULER || s->o.method == VT_INT_RK4 || s->o.method == VT_INT_SYMPLECTIC) {
         /* whole steps counted as integers (summing h drifts and leaves slivers), then a partial one */
-        long target = (long)floor(t_out / s->o.dt + 1e-9);
+        const double whole = floor(t_out / s->o.dt + 1e-9);
+        if (!(whole < VT_MAX_STEPS) || !isfinite(t_out))
+            return vt__fail(err, VT_E_INPUT, "simulate: t = %g at dt = %g is %.3g steps (at most %.0e)", t_out, s->o.dt, whole,
+                            VT_MAX_STEPS);
+        long target = (long)whole;
         while (s->steps < target || s->t < t_out - 1e-9 * s->o.dt) {
             double h = s->steps < target ? s->o.dt : t_out - s->t;
             if (s->o.method == VT_INT_SYMPLECTIC) {

@@ -12,6 +12,20 @@
 VT_HIDDEN vt_status vt__fail(vt_error *err, vt_status code, const char *fmt, ...)
     __attribute__((format(printf, 3, 4)));
 VT_HIDDEN char *vt__strdup(const char *s);
+/* a unit vector along a (non-zero, finite): scaled by its largest component first where the plain
+ * sum of squares would under- or overflow ([1e-300, 0, 0], [1e300, 1e300, 0]) */
+VT_HIDDEN void vt__unit3(const double a[3], double u[3]);
+/* The limits on what vtdyn reads (docs/scene-format.md): a scene, URDF or state file, and a name. */
+#define VT_MAX_INPUT_BYTES (1L << 30)
+#define VT_MAX_NAME_BYTES 1024
+/* the most fixed steps one simulation takes (a step count that fits a long, and 10^15 steps is
+ * beyond any run anyway) */
+#define VT_MAX_STEPS 1e15
+/* a whole file, NUL-terminated (malloc'd), refused past VT_MAX_INPUT_BYTES; NULL with err set */
+VT_HIDDEN char *vt__read_file(const char *path, size_t *len, vt_error *err);
+/* 0 when s is valid UTF-8 (no overlong forms, no surrogates, at most U+10FFFF) of at most
+ * VT_MAX_NAME_BYTES bytes; else a message into why (what is wrong, and at which byte) and -1 */
+VT_HIDDEN int vt__check_name(const char *s, char *why, size_t len);
 /* strbuf.c: growable text; oom set (and further writes dropped) when memory runs out */
 typedef struct {
     char *s;
@@ -91,6 +105,10 @@ VT_HIDDEN int vt__builder_find(const vt_builder *b, const char *s);
 VT_HIDDEN int vt__builder_add_loop(vt_builder *b, const vt_loop_desc *l, vt_error *err);
 
 /* Semantic check of one body description; `where` prefixes messages (a JSON path or a body). */
+/* the inertia tensor [Ixx, Iyy, Izz, Ixy, Ixz, Iyz] is physically possible (positive semi-definite,
+ * principal moments obeying the triangle inequalities, to 1e-9 of their sum); else VT_E_INPUT
+ * naming where */
+VT_HIDDEN vt_status vt__check_inertia(const double I[6], const char *where, vt_error *err);
 VT_HIDDEN vt_status vt__validate_body(const vt_body_desc *d, const char *where, int lenient, vt_error *err);
 VT_HIDDEN void vt__builder_warn(vt_builder *b, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
 VT_HIDDEN int vt__builder_add_body_at(vt_builder *b, const vt_body_desc *d, const char *where, vt_error *err);

@@ -54,10 +54,18 @@ int vt_effect_from_name(const char *name) {
     return 0;
 }
 
-static void unit(const double a[3], double u[3]) {
-    double n = sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
-    u[0] = a[0] / n; u[1] = a[1] / n; u[2] = a[2] / n;
+void vt__unit3(const double a[3], double u[3]) {
+    double n2 = a[0] * a[0] + a[1] * a[1] + a[2] * a[2];
+    if (n2 > 1e-290 && n2 < 1e290) { /* the common case, and the same bits as always */
+        double n = sqrt(n2);
+        u[0] = a[0] / n; u[1] = a[1] / n; u[2] = a[2] / n;
+        return;
+    }
+    double s = fmax(fabs(a[0]), fmax(fabs(a[1]), fabs(a[2])));
+    double b[3] = {a[0] / s, a[1] / s, a[2] / s}, n = sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2]);
+    u[0] = b[0] / n; u[1] = b[1] / n; u[2] = b[2] / n;
 }
+#define unit vt__unit3
 
 /* The scalar-coordinate joints as chains of primitives (model.md's pose column), axes normalised. */
 void vt__joint_geometry(const vt_body_desc *d, vt_jgeom *g) {
@@ -131,33 +139,37 @@ static int finite_n(const double *x, int n) {
 
 static int is_zero3(const double a[3]) { return a[0] == 0 && a[1] == 0 && a[2] == 0; }
 
+vt_status vt__check_inertia(const double I[6], const char *where, vt_error *err) {
+    double S[6] = {I[0], I[1], I[2], I[3], I[4], I[5]}, lam[3];
+    vt__sym3_eig(S, lam);
+    double scale = fabs(lam[0]) + fabs(lam[1]) + fabs(lam[2]);
+    double tol = 1e-9 * scale;
+    for (int k = 0; k < 3; k++)
+        if (lam[k] < -tol)
+            return vt__fail(err, VT_E_INPUT, "%s.inertia: not positive semi-definite (principal moment %.6g)", where,
+                            lam[k]);
+    for (int k = 0; k < 3; k++)
+        if (lam[(k + 1) % 3] + lam[(k + 2) % 3] < lam[k] - tol)
+            return vt__fail(err, VT_E_INPUT,
+                            "%s.inertia: principal moments (%.6g, %.6g, %.6g) break the triangle inequality", where,
+                            lam[0], lam[1], lam[2]);
+    return VT_OK;
+}
+
 /* Checks what a single description can tell (scene.md "reported before anything is computed"). */
 vt_status vt__validate_body(const vt_body_desc *d, const char *where, int lenient, vt_error *err) {
     if (!d->name || !d->name[0]) return vt__fail(err, VT_E_INPUT, "%s.name: empty", where);
+    char why[96];
+    if (vt__check_name(d->name, why, sizeof why)) return vt__fail(err, VT_E_INPUT, "%s.name: %s", where, why);
+    if (d->joint_name && vt__check_name(d->joint_name, why, sizeof why))
+        return vt__fail(err, VT_E_INPUT, "%s: joint name: %s", where, why);
     if (strcmp(d->name, "world") == 0)
         return vt__fail(err, VT_E_INPUT, "%s.name: 'world' is reserved for the inertial frame", where);
     if (!isfinite(d->mass)) return vt__fail(err, VT_E_INPUT, "%s.mass: not a finite number", where);
     if (d->mass < 0) return vt__fail(err, VT_E_INPUT, "%s.mass: negative (%g)", where, d->mass);
     if (!finite_n(d->com, 3)) return vt__fail(err, VT_E_INPUT, "%s.com: not finite", where);
     if (!finite_n(d->inertia, 6)) return vt__fail(err, VT_E_INPUT, "%s.inertia: not finite", where);
-    if (!lenient) {
-        const double *I = d->inertia;
-        double S[6] = {I[0], I[1], I[2], I[3], I[4], I[5]}, lam[3];
-        vt__sym3_eig(S, lam);
-        double scale = fabs(lam[0]) + fabs(lam[1]) + fabs(lam[2]);
-        double tol = 1e-9 * scale;
-        for (int k = 0; k < 3; k++)
-            if (lam[k] < -tol)
-                return vt__fail(err, VT_E_INPUT,
-                                "%s.inertia: not positive semi-definite (principal moment %.6g)", where,
-                                lam[k]);
-        for (int k = 0; k < 3; k++)
-            if (lam[(k + 1) % 3] + lam[(k + 2) % 3] < lam[k] - tol)
-                return vt__fail(err, VT_E_INPUT,
-                                "%s.inertia: principal moments (%.6g, %.6g, %.6g) break the triangle "
-                                "inequality",
-                                where, lam[0], lam[1], lam[2]);
-    }
+    if (!lenient && vt__check_inertia(d->inertia, where, err) != VT_OK) return err->code;
     if (d->joint < 0 || d->joint >= VT_JOINT_NTYPES)
         return vt__fail(err, VT_E_INPUT, "%s.joint.type: unknown joint type", where);
     if (!finite_n(d->origin_xyz, 3) || !finite_n(d->origin_rpy, 3))

@@ -27,6 +27,11 @@ target_link_libraries(test_cli PRIVATE vt_testutil)
 target_compile_definitions(test_cli PRIVATE VTDYN_DATA_DIR="${VTDYN_DATA_DIR}" VTDYN_DOCS_DIR="${PROJECT_SOURCE_DIR}/docs"
                            VTDYN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_test(NAME test_cli COMMAND test_cli)
+# hostile inputs (entity expansion, huge files, degenerate axes, names): once, they are about the loaders
+add_executable(test_hostile test_hostile.c)
+target_link_libraries(test_hostile PRIVATE vt_testutil)
+target_compile_definitions(test_hostile PRIVATE VTDYN_DATA_DIR="${VTDYN_DATA_DIR}")
+add_test(NAME test_hostile COMMAND test_hostile)
 
 # numerical hard cases (long chains in long double): once, not in the thread matrix, which is about
 # bitwise reproducibility and is covered by the programs above

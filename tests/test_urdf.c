@@ -199,6 +199,7 @@ static void test_rules(void **s) {
 
 static void test_warnings(void **s) {
     (void)s;
+    char cmd_path[512];
     vt_builder *b;
     urdf_qdd(ARM("\n    <limit lower=\"-1\" upper=\"1\" effort=\"10\" velocity=\"1\"/>\n    <dynamics damping=\"0.1\" friction=\"0.5\"/>\n    <mimic joint=\"j0\"/>",
                  "\n    <visual><geometry><box size=\"1 1 1\"/></geometry></visual>\n    <collision><geometry><box size=\"1 1 1\"/></geometry></collision>"),
@@ -227,6 +228,32 @@ static void test_warnings(void **s) {
     assert_non_null(strstr(w, "ignored transmissions (1: t1)"));
     assert_non_null(strstr(w, "ignored unknown extensions (1: gazebo)"));
     assert_non_null(strstr(w, "ignored sensors (2: cam, gazebo sensor)"));
+    /* written as a scene and read back: the same doubles and the same dynamics, the non-physical
+     * inertia kept (inertia_unchecked) with its warning, as the header promises (issue 20) */
+    char *json = vt_builder_to_json(b);
+    assert_non_null(json);
+    assert_non_null(strstr(json, "\"inertia_unchecked\": true"));
+    vt_builder *b2;
+    if (vt_scene_parse(json, strlen(json), "odd.json", &b2, &err) != VT_OK) fail_msg("%s", err.msg);
+    assert_non_null(strstr(vt_builder_warnings(b2), "inertia_unchecked"));
+    char *json2 = vt_builder_to_json(b2);
+    assert_string_equal(json, json2);
+    vt_model *m1 = compile_ok(b), *m2 = compile_ok(b2);
+    vt_data *d1 = vt_data_create(m1), *d2 = vt_data_create(m2);
+    for (int k = 0; k < vt_model_nq(m1); k++) vt_data_q(d1)[k] = vt_data_q(d2)[k] = 0.3 * (k + 1);
+    assert_int_equal(vt_forward(m1, d1, &err), VT_OK);
+    assert_int_equal(vt_forward(m2, d2, &err), VT_OK);
+    assert_memory_equal(vt_data_qdd(d1), vt_data_qdd(d2), sizeof(double) * (size_t)vt_model_nv(m1));
+    vt_data_free(d1); vt_data_free(d2); vt_model_free(m1); vt_model_free(m2);
+    free(json); free(json2);
+    vt_builder_free(b2);
+    vt_builder_free(b);
+    /* a robot's <limit> and <safety_controller> name its joint once in the warning */
+    snprintf(cmd_path, sizeof cmd_path, "%s/urdf/panda.urdf", VTDYN_DATA_DIR);
+    assert_int_equal(vt_urdf_load(cmd_path, 0, &b, &err), VT_OK);
+    w = vt_builder_warnings(b);
+    assert_non_null(strstr(w, "ignored limits"));
+    assert_null(strstr(w, "panda_joint1, panda_joint1"));
     vt_builder_free(b);
 }
 
@@ -251,6 +278,20 @@ static void test_errors(void **s) {
         {"<robot name=\"x\">\n<link name=\"a\"/><link name=\"b\"/>\n<joint name=\"j\" type=\"helical\"><parent link=\"a\"/><child link=\"b\"/></joint>\n</robot>\n",
          ":3: joint 'j': unknown type 'helical'"},
         {"<model/>\n", "the document is not a <robot>"},
+        /* found by fuzzing (issue 20): each once accepted or misreported */
+        {"<robot name=\"x\">\n<link name=\"a\"/><link name=\"b\"/>\n<joint name=\"j\" type=\"fixed\"><parent link=\"a\"/>"
+         "<child link=\"b\"/></joint>\n<link name=\"c\"/>\n<joint name=\"j\" type=\"fixed\"><parent link=\"b\"/><child link=\"c\"/></joint>\n</robot>\n",
+         ":5: joint 'j' defined twice (also line 3)"},
+        {"<robot name=\"x\">\n<link name=\"a\"/><link name=\"b\"/>\n<joint name=\"j\" type=\"fixed\"><parent link=\"b\"/>"
+         "\n<child link=\"b\"/></joint>\n</robot>\n",
+         ":4: joint 'j': link 'b' is both its parent and its child"},
+        {"<?xml version=\"1.0\"?>\n<!DOCTYPE robot [\n<!ENTITY e \"0 0 1\">\n]>\n<robot name=\"x\"><link name=\"a\"/></robot>\n",
+         ":2: a document type declaration (<!DOCTYPE)"},
+        {"<robot name=\"x\">\n<link name=\"a\"/>\n<link name=\"a\"/>\n</robot>\n", ":3: link 'a' defined twice (also line 2)"},
+        {"<robot name=\"x\">\n<link name=\"a\"/>\n<link name=\"b\"/><link name=\"c\"/>\n"
+         "<joint name=\"j1\" type=\"fixed\"><parent link=\"c\"/><child link=\"b\"/></joint>\n"
+         "<joint name=\"j2\" type=\"fixed\"><parent link=\"b\"/><child link=\"c\"/></joint>\n</robot>\n",
+         "the joints form a cycle through link"},
     };
     for (size_t k = 0; k < sizeof cases / sizeof cases[0]; k++) {
         vt_builder *b = NULL;

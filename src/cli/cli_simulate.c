@@ -1,5 +1,6 @@
 /* vtdyn simulate SCENE: integrate from the scene's state, CSV out (cli.md). */
 #include "cli.h"
+#include <errno.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -67,8 +68,20 @@ int cmd_simulate(int argc, char **argv) {
             return EXIT_USAGE;
         }
     }
+    const int fixed_step = o.method != VT_INT_DOPRI5 && o.method != VT_INT_BDF;
+    double h_out = o.dt * c.output_every;
+    if (o.method == VT_INT_DOPRI5 || o.method == VT_INT_BDF) h_out = fmax(h_out, 1e-12);
+    /* output rows counted before anything is written: a count past what a long holds (--dt 1e-300,
+     * --t-end 1e308) is refused rather than converted */
+    const double rows = ceil(c.t_end / h_out - 1e-9), steps = fixed_step ? c.t_end / o.dt : 0;
+    if (!(rows <= 1e9) || !(steps <= 1e15)) {
+        fprintf(stderr, "vtdyn simulate: --t-end %g with --dt %g and output every %d step%s: %.3g rows and %.3g steps "
+                "(at most 1e9 rows and 1e15 steps)\n", c.t_end, o.dt, c.output_every, c.output_every == 1 ? "" : "s", rows, steps);
+        vt_model_free(m);
+        return EXIT_USAGE;
+    }
     FILE *f = out ? fopen(out, "w") : stdout;
-    if (!f) { fprintf(stderr, "vtdyn simulate: %s: cannot write\n", out); vt_model_free(m); return EXIT_USAGE; }
+    if (!f) { fprintf(stderr, "vtdyn simulate: %s: cannot write (%s)\n", out, strerror(errno)); vt_model_free(m); return EXIT_USAGE; }
     vt_data *d = vt_data_create(m);
     vt_data_set_threads(d, c.threads ? c.threads : vt_model_default_threads(m));
     vt_error err;
@@ -88,9 +101,8 @@ int cmd_simulate(int argc, char **argv) {
     double ke, pe;
     vt_energy(m, d, &ke, &pe);
     const double e0 = ke + pe, scale = fmax(1, fabs(e0));
-    double h_out = o.dt * c.output_every, drift = 0;
-    if (o.method == VT_INT_DOPRI5 || o.method == VT_INT_BDF) h_out = fmax(h_out, 1e-12);
-    long nout = (long)ceil(c.t_end / h_out - 1e-9);
+    long nout = (long)rows;
+    double drift = 0;
     if (progress < 0) progress = isatty(2);
     double wall0 = cli_now();
     for (long i = 0; i <= nout; i++) {

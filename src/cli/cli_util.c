@@ -139,6 +139,11 @@ int cli_apply_state(const vt_model *m, vt_data *d, const char *path) {
     fseek(f, 0, SEEK_END);
     long len = ftell(f);
     fseek(f, 0, SEEK_SET);
+    if (len > (1L << 30)) { /* the loaders' limit */
+        fclose(f);
+        fprintf(stderr, "vtdyn: %s: larger than 1024 MiB (the limit for an input file)\n", path);
+        return EXIT_USAGE;
+    }
     char *buf = malloc((size_t)(len > 0 ? len : 0) + 1);
     size_t got = buf ? fread(buf, 1, (size_t)(len > 0 ? len : 0), f) : 0;
     fclose(f);
@@ -181,13 +186,32 @@ int cli_apply_state(const vt_model *m, vt_data *d, const char *path) {
     return bad ? EXIT_USAGE : 0;
 }
 
+/* bytes of the well-formed UTF-8 sequence at s, or 0 */
+static int utf8_len(const unsigned char *s) {
+    unsigned c = s[0];
+    int n = c < 0x80 ? 1 : (c & 0xE0) == 0xC0 ? 2 : (c & 0xF0) == 0xE0 ? 3 : (c & 0xF8) == 0xF0 ? 4 : 0;
+    unsigned cp = n == 1 ? c : n == 2 ? c & 0x1F : n == 3 ? c & 0x0F : c & 0x07;
+    for (int k = 1; k < n; k++) {
+        if ((s[k] & 0xC0) != 0x80) return 0;
+        cp = (cp << 6) | (s[k] & 0x3F);
+    }
+    if (n > 1 && (cp < (n == 2 ? 0x80u : n == 3 ? 0x800u : 0x10000u) || (cp >= 0xD800 && cp <= 0xDFFF) || cp > 0x10FFFF))
+        return 0;
+    return n;
+}
+
 void cli_json_string(FILE *f, const char *s) {
+    /* the loaders refuse names that are not UTF-8; a name set from code is not checked, so a byte
+     * that is not UTF-8 is written as U+FFFD and the output stays valid JSON */
     fputc('"', f);
-    for (; *s; s++) {
-        unsigned char ch = (unsigned char)*s;
+    for (const unsigned char *p = (const unsigned char *)s; *p;) {
+        unsigned char ch = *p;
+        int n = utf8_len(p);
         if (ch == '"' || ch == '\\') fprintf(f, "\\%c", ch);
         else if (ch < 0x20) fprintf(f, "\\u%04x", ch);
-        else fputc(ch, f);
+        else if (n == 0) fputs("\\ufffd", f);
+        else fwrite(p, 1, (size_t)n, f);
+        p += n ? n : 1;
     }
     fputc('"', f);
 }

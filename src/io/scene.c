@@ -8,6 +8,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 
 
 typedef struct {
@@ -96,6 +97,9 @@ static int opt_vec(ctx *c, const cJSON *obj, const char *path, const char *key, 
 
 static int string_of(ctx *c, const cJSON *x, const char *path, const char **out) {
     if (!cJSON_IsString(x)) return failf(c, path, "expected a string, got %s", type_name(x));
+    /* cJSON passes bytes through: what is not UTF-8 would reach the JSON that vtdyn writes */
+    char why[96];
+    if (vt__check_name(x->valuestring, why, sizeof why)) return failf(c, path, "%s", why);
     *out = x->valuestring;
     return 0;
 }
@@ -272,7 +276,8 @@ static int parse_joint(ctx *c, const cJSON *j, const char *path, vt_body_desc *d
 static int parse_body(ctx *c, vt_builder *b, const cJSON *o, int i, int *node_modes) {
     char path[PATH_MAX_], sub[PATH_MAX_];
     snprintf(path, sizeof path, "bodies[%d]", i);
-    static const char *const keys[] = {"name", "mass", "com", "inertia", "joint", "flex", "force", "torque", NULL};
+    static const char *const keys[] = {"name", "mass", "com", "inertia", "inertia_unchecked", "joint", "flex", "force",
+                                       "torque", NULL};
     if (check_keys(c, o, path, keys)) return -1;
     vt_body_desc d;
     vt_body_desc_init(&d);
@@ -300,8 +305,20 @@ static int parse_body(ctx *c, vt_builder *b, const cJSON *o, int i, int *node_mo
         subpath(sub, path, "flex");
         if (parse_flex(c, x, sub, &nm, &flex)) return -1;
     }
+    /* an extension: a body that keeps an inertia which is not physically possible (a URDF's, written
+     * back as a scene) is loaded as the URDF was, with a warning */
+    int unchecked = 0;
+    if ((x = cJSON_GetObjectItemCaseSensitive(o, "inertia_unchecked"))) {
+        subpath(sub, path, "inertia_unchecked");
+        if (!cJSON_IsBool(x)) return failf(c, sub, "expected a boolean, got %s", type_name(x));
+        unchecked = cJSON_IsTrue(x);
+    }
     vt_error e2;
+    if (unchecked && vt__check_inertia(d.inertia, path, &e2) != VT_OK)
+        vt__builder_warn(b, "%s: %s: %s: kept as given (inertia_unchecked)", c->src, path, e2.msg);
+    b->lenient = unchecked;
     int k = vt__builder_add_body_at(b, &d, path, &e2);
+    b->lenient = 0;
     if (k >= 0 && nm > 0) {
         int m = nm;
         if (vt__builder_set_flex_at(b, k, m, flex + VT_FLEX_PT(m), flex + VT_FLEX_PR(m), flex + VT_FLEX_MEE(m),
@@ -439,9 +456,37 @@ static void line_col(const char *text, size_t off, int *line, int *col) {
     }
 }
 
+/* the offset of an escaped NUL (\u0000) in the text, or -1: cJSON would decode it and cut the
+ * string short there, silently. Outside strings a backslash is malformed JSON anyway. */
+static long escaped_nul(const char *text, size_t len) {
+    for (size_t k = 0; k + 6 <= len; k++) {
+        if (text[k] != '\\') continue;
+        size_t run = 0;
+        while (k + run < len && text[k + run] == '\\') run++;
+        size_t u = k + run - 1; /* the last backslash of the run escapes what follows */
+        k += run - 1;
+        if (run % 2 == 0 || u + 6 > len) continue;
+        if ((text[u + 1] == 'u' || text[u + 1] == 'U') && text[u + 2] == '0' && text[u + 3] == '0' && text[u + 4] == '0' &&
+            text[u + 5] == '0')
+            return (long)u;
+    }
+    return -1;
+}
+
 vt_status vt_scene_parse(const char *text, size_t len, const char *source, vt_builder **out, vt_error *err) {
+    vt_error local;
+    if (!err) err = &local;
     *out = NULL;
     ctx c = {source ? source : "<scene>", err, VT_OK};
+    if (len > (size_t)VT_MAX_INPUT_BYTES)
+        return vt__fail(err, VT_E_INPUT, "%s: larger than %ld MiB (the limit for a scene)", c.src, VT_MAX_INPUT_BYTES >> 20);
+    long nul = escaped_nul(text, len);
+    if (nul >= 0) {
+        int line, col;
+        line_col(text, (size_t)nul, &line, &col);
+        return vt__fail(err, VT_E_INPUT, "%s: line %d, column %d: \\u0000 in a string (names and strings cannot hold NUL)",
+                        c.src, line, col);
+    }
     const char *end = NULL;
     cJSON *root = cJSON_ParseWithLengthOpts(text, len, &end, 0);
     if (!root) {
@@ -545,25 +590,65 @@ vt_status vt_scene_parse(const char *text, size_t len, const char *source, vt_bu
     return VT_OK;
 }
 
-vt_status vt_scene_load(const char *path, vt_builder **out, vt_error *err) {
-    *out = NULL;
+char *vt__read_file(const char *path, size_t *out_len, vt_error *err) {
     FILE *f = fopen(path, "rb");
-    if (!f) return vt__fail(err, VT_E_IO, "%s: cannot open: %s", path, strerror(errno));
+    if (!f) { vt__fail(err, VT_E_IO, "%s: cannot open: %s", path, strerror(errno)); return NULL; }
+    /* a regular file's size is known: refused at once past the limit; a device (/dev/zero) is no
+     * scene; a pipe is read, up to the limit */
+    struct stat sb;
+    if (fstat(fileno(f), &sb) == 0) {
+        const char *bad = S_ISDIR(sb.st_mode) ? "a directory" : S_ISCHR(sb.st_mode) || S_ISBLK(sb.st_mode) ? "a device" : NULL;
+        if (bad) {
+            fclose(f);
+            vt__fail(err, VT_E_INPUT, "%s: %s, not a file", path, bad);
+            return NULL;
+        }
+        if (S_ISREG(sb.st_mode) && sb.st_size > VT_MAX_INPUT_BYTES) {
+            fclose(f);
+            vt__fail(err, VT_E_INPUT, "%s: %lld MiB, larger than %ld MiB (the limit for an input file)", path,
+                     (long long)(sb.st_size >> 20), VT_MAX_INPUT_BYTES >> 20);
+            return NULL;
+        }
+    }
+    /* grown as it comes (a pipe or a device has no size to ask for), and refused past the limit
+     * rather than read until memory runs out (/dev/zero) */
     size_t cap = 1 << 16, len = 0;
     char *buf = malloc(cap);
+    int too_big = 0;
+    const size_t limit = (size_t)VT_MAX_INPUT_BYTES;
     while (buf) {
-        size_t r = fread(buf + len, 1, cap - len - 1, f);
+        size_t want = cap - len - 1; /* never more than one byte past the limit */
+        if (want > limit + 1 - len) want = limit + 1 - len;
+        size_t r = fread(buf + len, 1, want, f);
         len += r;
-        if (len < cap - 1) break;
-        char *nb = realloc(buf, cap *= 2);
+        if (len > limit) { too_big = 1; break; }
+        if (r < want) break; /* the end of the file */
+        cap = 2 * cap < limit + 2 ? 2 * cap : limit + 2;
+        char *nb = realloc(buf, cap);
         if (!nb) { free(buf); buf = NULL; }
         else buf = nb;
     }
     int rerr = ferror(f);
     fclose(f);
-    if (!buf) return vt__fail(err, VT_E_NOMEM, "%s: out of memory", path);
-    if (rerr) { free(buf); return vt__fail(err, VT_E_IO, "%s: read error", path); }
+    if (!buf) { vt__fail(err, VT_E_NOMEM, "%s: out of memory", path); return NULL; }
+    if (too_big) {
+        free(buf);
+        vt__fail(err, VT_E_INPUT, "%s: larger than %ld MiB (the limit for an input file)", path, VT_MAX_INPUT_BYTES >> 20);
+        return NULL;
+    }
+    if (rerr) { free(buf); vt__fail(err, VT_E_IO, "%s: read error: %s", path, strerror(errno)); return NULL; }
     buf[len] = 0;
+    *out_len = len;
+    return buf;
+}
+
+vt_status vt_scene_load(const char *path, vt_builder **out, vt_error *err) {
+    vt_error local;
+    if (!err) err = &local;
+    *out = NULL;
+    size_t len = 0;
+    char *buf = vt__read_file(path, &len, err);
+    if (!buf) return err->code;
     if (strlen(buf) != len) { free(buf); return vt__fail(err, VT_E_INPUT, "%s: contains a NUL byte (not a JSON text)", path); }
     vt_status st = vt_scene_parse(buf, len, path, out, err);
     free(buf);
@@ -602,6 +687,8 @@ char *vt_builder_to_json(const vt_builder *bl) {
         vt__sputv(&b, d->com, 3);
         vt__sput(&b, ", \"inertia\": ");
         vt__sputv(&b, d->inertia, 6);
+        vt_error e;
+        if (vt__check_inertia(d->inertia, "", &e) != VT_OK) vt__sput(&b, ", \"inertia_unchecked\": true");
         vt__sput(&b, ", \"force\": ");
         vt__sputv(&b, d->force, 3);
         vt__sput(&b, ", \"torque\": ");

@@ -3,6 +3,7 @@
 #include "../internal.h"
 #include <libxml/parser.h>
 #include <libxml/tree.h>
+#include <limits.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -15,6 +16,7 @@ typedef struct {
     /* ignored kinds: count and the first names */
     int nign[8];
     char ign_names[8][200];
+    char ign_last[8][64]; /* the last name added: a joint's <limit> and <safety_controller> name it once */
 } uctx;
 
 enum { IGN_FRICTION, IGN_LIMIT, IGN_MIMIC, IGN_TRANSMISSION, IGN_VISUAL, IGN_COLLISION, IGN_SENSOR, IGN_OTHER };
@@ -22,6 +24,8 @@ static const char *const ign_kind[8] = {"friction", "limits", "mimic", "transmis
                                         "sensors", "unknown extensions"};
 
 static void ignore(uctx *c, int kind, const char *what) {
+    if (!strncmp(c->ign_last[kind], what, sizeof c->ign_last[kind] - 1)) return;
+    snprintf(c->ign_last[kind], sizeof c->ign_last[kind], "%s", what);
     c->nign[kind]++;
     size_t len = strlen(c->ign_names[kind]);
     if (len < sizeof c->ign_names[kind] - 40)
@@ -89,10 +93,9 @@ typedef struct {
     int parent_joint; /* index of the joint whose child it is, -1 */
 } ulink;
 
-static int find_link(ulink *L, int n, const char *name) {
-    for (int i = 0; i < n; i++)
-        if (strcmp(L[i].name, name) == 0) return i;
-    return -1;
+/* links by name in O(1): a 10^5-link file loads in linear time */
+static int find_link(const vt_name_map *mp, const ulink *L, const char *name) {
+    return vt__map_find(mp, (const char *const *)&L[0].name, sizeof *L, name);
 }
 
 /* the link's inertial data in link axes; 0 when it has none */
@@ -146,18 +149,29 @@ static vt_status build(uctx *c, xmlNode *robot, int floating_base) {
     }
     if (nl == 0) return fail_at(c, robot, "<robot> has no <link>");
     ulink *L = calloc((size_t)nl, sizeof *L);
+    vt_name_map links = {0, 0, NULL}, joints = {0, 0, NULL};
+    char **jname = calloc((size_t)nj + 1, sizeof *jname);
     const xmlNode **J = calloc((size_t)nj + 1, sizeof *J);
     int *jparent = calloc((size_t)nj + 1, sizeof(int)), *jchild = calloc((size_t)nj + 1, sizeof(int));
     vt_status st = VT_OK;
-    if (!L || !J || !jparent || !jchild) { st = vt__fail(c->err, VT_E_NOMEM, "out of memory"); goto done; }
+    if (!L || !J || !jparent || !jchild || !jname) { st = vt__fail(c->err, VT_E_NOMEM, "out of memory"); goto done; }
     int il = 0, ij = 0;
     for (xmlNode *x = robot->children; x && st == VT_OK; x = x->next) {
         if (x->type != XML_ELEMENT_NODE) continue;
         if (is(x, "link")) {
             char *nm = attr(x, "name");
             if (!nm || !nm[0]) { xmlFree(nm); st = fail_at(c, x, "<link> without a name"); break; }
-            if (find_link(L, il, nm) >= 0) { st = fail_at(c, x, "link '%s' defined twice", nm); xmlFree(nm); break; }
+            int twice = find_link(&links, L, nm);
+            if (twice >= 0) {
+                st = fail_at(c, x, "link '%s' defined twice (also line %ld)", nm, xmlGetLineNo(L[twice].node));
+                xmlFree(nm);
+                break;
+            }
             L[il].name = nm;
+            if (vt__map_add(&links, (const char *const *)&L[0].name, sizeof *L, il)) {
+                st = vt__fail(c->err, VT_E_NOMEM, "out of memory");
+                break;
+            }
             L[il].node = x;
             L[il].parent_joint = -1;
             for (const xmlNode *y = x->children; y; y = y->next) {
@@ -189,17 +203,25 @@ static vt_status build(uctx *c, xmlNode *robot, int floating_base) {
     for (int j = 0; j < nj && st == VT_OK; j++) {
         char *nm = attr(J[j], "name"), *pl = NULL, *cl = NULL;
         const xmlNode *p = child(J[j], "parent"), *ch = child(J[j], "child");
+        int twice = nm && nm[0] ? vt__map_find(&joints, (const char *const *)jname, sizeof *jname, nm) : -1;
         if (!nm || !nm[0]) st = fail_at(c, J[j], "<joint> without a name");
+        else if (twice >= 0) st = fail_at(c, J[j], "joint '%s' defined twice (also line %ld)", nm, xmlGetLineNo(J[twice]));
         else if (!p || !(pl = attr(p, "link"))) st = fail_at(c, J[j], "joint '%s': missing <parent link=...>", nm);
         else if (!ch || !(cl = attr(ch, "link"))) st = fail_at(c, J[j], "joint '%s': missing <child link=...>", nm);
-        else if ((jparent[j] = find_link(L, nl, pl)) < 0) st = fail_at(c, p, "joint '%s': parent link '%s' does not exist", nm, pl);
-        else if ((jchild[j] = find_link(L, nl, cl)) < 0) st = fail_at(c, ch, "joint '%s': child link '%s' does not exist", nm, cl);
+        else if ((jparent[j] = find_link(&links, L, pl)) < 0) st = fail_at(c, p, "joint '%s': parent link '%s' does not exist", nm, pl);
+        else if ((jchild[j] = find_link(&links, L, cl)) < 0) st = fail_at(c, ch, "joint '%s': child link '%s' does not exist", nm, cl);
+        else if (jchild[j] == jparent[j]) st = fail_at(c, ch, "joint '%s': link '%s' is both its parent and its child", nm, cl);
         else if (L[jchild[j]].parent_joint >= 0) {
             char *other = attr(J[L[jchild[j]].parent_joint], "name");
             st = fail_at(c, ch, "joint '%s': link '%s' already has a parent (joint '%s'): a link with two parents", nm, cl,
                          other ? other : "?");
             xmlFree(other);
         } else L[jchild[j]].parent_joint = j;
+        if (st == VT_OK) {
+            jname[j] = nm;
+            nm = NULL;
+            if (vt__map_add(&joints, (const char *const *)jname, sizeof *jname, j)) st = vt__fail(c->err, VT_E_NOMEM, "out of memory");
+        }
         xmlFree(nm); xmlFree(pl); xmlFree(cl);
     }
     if (st != VT_OK) goto done;
@@ -211,11 +233,21 @@ static vt_status build(uctx *c, xmlNode *robot, int floating_base) {
         root = i;
     }
     if (st == VT_OK && root < 0) st = fail_at(c, robot, "no root link: the joints form a cycle");
+    /* each link's path to the root walked once (linear time): 0 not seen, 1 on the path being
+     * walked, 2 known to reach the root */
+    unsigned char *seen = st == VT_OK ? calloc((size_t)nl, 1) : NULL;
+    if (st == VT_OK && !seen) st = vt__fail(c->err, VT_E_NOMEM, "out of memory");
     for (int i = 0; i < nl && st == VT_OK; i++) {
-        int k = i, steps = 0;
-        while (L[k].parent_joint >= 0 && steps <= nl) { k = jparent[L[k].parent_joint]; steps++; }
-        if (steps > nl) st = fail_at(c, J[L[i].parent_joint], "the joints form a cycle through link '%s'", L[i].name);
+        int k = i;
+        while (!seen[k] && L[k].parent_joint >= 0) { seen[k] = 1; k = jparent[L[k].parent_joint]; }
+        if (seen[k] == 1) st = fail_at(c, J[L[k].parent_joint], "the joints form a cycle through link '%s'", L[k].name);
+        for (int r = i; st == VT_OK && seen[r] != 2;) { /* the walked path reaches the root */
+            seen[r] = 2;
+            if (L[r].parent_joint < 0) break;
+            r = jparent[L[r].parent_joint];
+        }
     }
+    free(seen);
     if (st != VT_OK) goto done;
     /* A root link named "world" is the world frame itself (the ROS convention): its children hang
      * from the world. With a floating base its one child becomes the floating root, the free joint
@@ -269,8 +301,8 @@ static vt_status build(uctx *c, xmlNode *robot, int floating_base) {
             goto next;
         }
         if (d.joint == VT_JOINT_COMPOUND) { /* planar about the axis: two translations across it, a rotation about it */
-            double n = sqrt(d.axis[0] * d.axis[0] + d.axis[1] * d.axis[1] + d.axis[2] * d.axis[2]);
-            double a[3] = {d.axis[0] / n, d.axis[1] / n, d.axis[2] / n}, e[3] = {1, 0, 0}, u[3], w[3];
+            double a[3], e[3] = {1, 0, 0}, u[3], w[3];
+            vt__unit3(d.axis, a);
             if (fabs(a[0]) > 0.9) { e[0] = 0; e[1] = 1; }
             v3_cross(a, e, u);
             double un = sqrt(v3_dot(u, u));
@@ -322,7 +354,10 @@ static vt_status build(uctx *c, xmlNode *robot, int floating_base) {
 done:
     if (L)
         for (int i = 0; i < nl; i++) xmlFree(L[i].name);
-    free(L); free(J); free(jparent); free(jchild);
+    if (jname)
+        for (int j = 0; j < nj; j++) xmlFree(jname[j]);
+    free(L); free(J); free(jparent); free(jchild); free(jname);
+    free(links.slot); free(joints.slot);
     return st;
 }
 
@@ -346,18 +381,41 @@ vt_status vt_urdf_load(const char *path, int floating_base, vt_builder **out, vt
     vt_error local;
     if (!err) err = &local;
     *out = NULL;
+    size_t len = 0;
+    char *text = vt__read_file(path, &len, err);
+    if (!text) return err->code;
+    /* No DTD at all: URDF has none, and an entity declared in one and repeated inside an attribute
+     * makes reading that attribute quadratic in libxml2 (a 22 KB file took 38 s). Looked for in the
+     * text first, to name the line; a document in an encoding this scan cannot read is caught after
+     * parsing, by its internal subset. */
+    for (const char *p = text; (p = memchr(p, '<', len - (size_t)(p - text))); p++) {
+        if (strncmp(p, "<!DOCTYPE", 9) && strncmp(p, "<!ENTITY", 8)) continue;
+        long line = 1;
+        for (const char *q = text; q < p; q++) line += *q == '\n';
+        vt_status st = vt__fail(err, VT_E_INPUT, "%s:%ld: a document type declaration (%.9s): URDF files have none, "
+                                "and vtdyn reads no DTD or entity", path, line, p);
+        free(text);
+        return st;
+    }
     xmlParserCtxtPtr ctx = xmlNewParserCtxt();
-    if (!ctx) return vt__fail(err, VT_E_NOMEM, "out of memory");
+    if (!ctx) { free(text); return vt__fail(err, VT_E_NOMEM, "out of memory"); }
     /* libxml2's error handlers are per thread: capture the first error, then restore */
     first_error fe = {0, 0, ""};
     xmlSetStructuredErrorFunc(&fe, keep_first);
-    xmlDocPtr doc = xmlCtxtReadFile(ctx, path, NULL, XML_PARSE_NONET | XML_PARSE_NOERROR | XML_PARSE_NOWARNING);
+    xmlDocPtr doc = len > (size_t)INT_MAX ? NULL
+                  : xmlCtxtReadMemory(ctx, text, (int)len, path, NULL, XML_PARSE_NONET | XML_PARSE_NOERROR | XML_PARSE_NOWARNING);
     xmlSetStructuredErrorFunc(NULL, NULL);
+    free(text);
+    if (doc && (doc->intSubset || doc->extSubset)) {
+        xmlFreeDoc(doc);
+        xmlFreeParserCtxt(ctx);
+        return vt__fail(err, VT_E_INPUT, "%s: a document type declaration: URDF files have none, and vtdyn reads no DTD or entity",
+                        path);
+    }
     if (!doc) {
         const xmlError *e = xmlCtxtGetLastError(ctx);
         vt_status st;
-        if (e && e->code == XML_IO_LOAD_ERROR) st = vt__fail(err, VT_E_IO, "%s: cannot open", path);
-        else if (fe.have) st = vt__fail(err, VT_E_INPUT, "%s:%d: malformed XML: %s", path, fe.line, fe.msg);
+        if (fe.have) st = vt__fail(err, VT_E_INPUT, "%s:%d: malformed XML: %s", path, fe.line, fe.msg);
         else st = vt__fail(err, VT_E_INPUT, "%s:%d: malformed XML", path, e ? e->line : 0);
         xmlFreeParserCtxt(ctx);
         return st;
