@@ -368,6 +368,16 @@ VT_API vt_status vt_scene_parse(const char *text, size_t len, const char *source
  * into link axes, <dynamics damping> as joint dampers. Ignored elements and non-physical inertias
  * give warnings (vt_builder_warnings); malformed files an error with file and line. */
 VT_API vt_status vt_urdf_load(const char *path, int floating_base, vt_builder **out, vt_error *err);
+/* The same from text in memory (len bytes, no NUL needed); `source` names it in messages. A
+ * document type declaration (<!DOCTYPE, <!ENTITY) is refused; nothing is fetched. */
+VT_API vt_status vt_urdf_parse(const char *text, size_t len, const char *source, int floating_base, vt_builder **out,
+                               vt_error *err);
+/* A state file (`vtdyn accel --state`): {"q": [...], "v": [...], "tau": [...]}, each optional, in
+ * the layout's order, replacing the data's. Quaternions within 1e-6 of unit norm are normalised,
+ * others refused. All or nothing: on an error (naming the field and index) the data is unchanged. */
+VT_API vt_status vt_state_parse(const vt_model *m, vt_data *d, const char *text, size_t len, const char *source,
+                                vt_error *err);
+VT_API vt_status vt_state_load(const vt_model *m, vt_data *d, const char *path, vt_error *err);
 /* warnings collected while building (one per line; "" when none) */
 VT_API const char *vt_builder_warnings(const vt_builder *b);
 

@@ -1,9 +1,7 @@
 /* Options shared by the subcommands, scene loading, and JSON output helpers. */
 #define _POSIX_C_SOURCE 200809L
 #include "cli.h"
-#include <cjson/cJSON.h>
 #include <errno.h>
-#include <math.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
@@ -114,76 +112,11 @@ int cli_load_model(cli_common *c, vt_model **out) {
     return 0;
 }
 
-static int state_vec(const char *path, const cJSON *root, const char *key, double *dst, int n) {
-    const cJSON *x = cJSON_GetObjectItemCaseSensitive(root, key);
-    if (!x) return 0;
-    if (!cJSON_IsArray(x)) { fprintf(stderr, "vtdyn: %s: %s: expected an array of numbers\n", path, key); return -1; }
-    if (cJSON_GetArraySize(x) != n) {
-        fprintf(stderr, "vtdyn: %s: %s: expected %d numbers (the layout's), got %d\n", path, key, n, cJSON_GetArraySize(x));
-        return -1;
-    }
-    int k = 0;
-    for (const cJSON *it = x->child; it; it = it->next, k++) {
-        if (!cJSON_IsNumber(it) || !isfinite(it->valuedouble)) {
-            fprintf(stderr, "vtdyn: %s: %s[%d]: expected a finite number\n", path, key, k);
-            return -1;
-        }
-        dst[k] = it->valuedouble;
-    }
-    return 0;
-}
-
 int cli_apply_state(const vt_model *m, vt_data *d, const char *path) {
-    FILE *f = fopen(path, "rb");
-    if (!f) { fprintf(stderr, "vtdyn: %s: cannot open (%s)\n", path, strerror(errno)); return EXIT_USAGE; }
-    fseek(f, 0, SEEK_END);
-    long len = ftell(f);
-    fseek(f, 0, SEEK_SET);
-    if (len > (1L << 30)) { /* the loaders' limit */
-        fclose(f);
-        fprintf(stderr, "vtdyn: %s: larger than 1024 MiB (the limit for an input file)\n", path);
-        return EXIT_USAGE;
-    }
-    char *buf = malloc((size_t)(len > 0 ? len : 0) + 1);
-    size_t got = buf ? fread(buf, 1, (size_t)(len > 0 ? len : 0), f) : 0;
-    fclose(f);
-    if (!buf) return EXIT_COMPUTE;
-    buf[got] = 0;
-    cJSON *root = cJSON_ParseWithLength(buf, got);
-    free(buf);
-    if (!root || !cJSON_IsObject(root)) {
-        fprintf(stderr, "vtdyn: %s: malformed state (a JSON object {\"q\", \"v\", \"tau\"} expected)\n", path);
-        cJSON_Delete(root);
-        return EXIT_USAGE;
-    }
-    for (const cJSON *it = root->child; it; it = it->next)
-        if (strcmp(it->string, "q") && strcmp(it->string, "v") && strcmp(it->string, "tau")) {
-            fprintf(stderr, "vtdyn: %s: %s: unknown field (q, v, tau)\n", path, it->string);
-            cJSON_Delete(root);
-            return EXIT_USAGE;
-        }
-    int nq = vt_model_nq(m), nv = vt_model_nv(m);
-    double *q = malloc(sizeof(double) * (size_t)(nq + 1));
-    memcpy(q, vt_data_q(d), sizeof(double) * (size_t)nq);
-    int bad = state_vec(path, root, "q", q, nq) || state_vec(path, root, "v", vt_data_v(d), nv) ||
-              state_vec(path, root, "tau", vt_data_tau(d), nv);
-    cJSON_Delete(root);
-    for (int i = 0; !bad && i < vt_model_nbodies(m); i++) {
-        vt_layout L;
-        vt_model_layout(m, i, &L);
-        if (L.type != VT_JOINT_SPHERICAL && L.type != VT_JOINT_FREE) continue;
-        double *qt = q + L.q_offset + (L.type == VT_JOINT_FREE ? 3 : 0);
-        double s = sqrt(qt[0] * qt[0] + qt[1] * qt[1] + qt[2] * qt[2] + qt[3] * qt[3]);
-        if (fabs(s - 1) > 1e-6) {
-            fprintf(stderr, "vtdyn: %s: q[%d]: quaternion of joint '%s' has norm %.9g (not within 1e-6 of 1)\n", path,
-                    (int)(qt - q), L.joint, s);
-            bad = 1;
-        }
-        for (int k = 0; k < 4; k++) qt[k] /= s;
-    }
-    if (!bad) memcpy(vt_data_q(d), q, sizeof(double) * (size_t)nq);
-    free(q);
-    return bad ? EXIT_USAGE : 0;
+    vt_error err;
+    if (vt_state_load(m, d, path, &err) == VT_OK) return 0;
+    fprintf(stderr, "vtdyn: %s\n", err.msg);
+    return err.code == VT_E_NOMEM ? EXIT_COMPUTE : EXIT_USAGE;
 }
 
 /* bytes of the well-formed UTF-8 sequence at s, or 0 */

@@ -790,3 +790,78 @@ char *vt_builder_to_json(const vt_builder *bl) {
     if (b.oom) { free(b.s); return NULL; }
     return b.s;
 }
+
+/* ---- state files (`vtdyn accel --state`): {"q": [...], "v": [...], "tau": [...]}, each optional,
+ * in the layout's order. All or nothing: the data changes only when the whole file is valid. ---- */
+static int state_vec(ctx *c, const cJSON *root, const char *key, double *dst, int n) {
+    const cJSON *x = cJSON_GetObjectItemCaseSensitive(root, key);
+    if (!x) return 0;
+    if (!cJSON_IsArray(x)) return failf(c, key, "expected an array of numbers, got %s", type_name(x));
+    int len = cJSON_GetArraySize(x);
+    if (len != n) return failf(c, key, "expected %d numbers (the layout's), got %d", n, len);
+    int k = 0;
+    for (const cJSON *it = x->child; it; it = it->next, k++) {
+        char sub[PATH_MAX_];
+        snprintf(sub, sizeof sub, "%s[%d]", key, k);
+        if (num(c, it, sub, &dst[k])) return -1;
+    }
+    return 0;
+}
+
+vt_status vt_state_parse(const vt_model *m, vt_data *d, const char *text, size_t len, const char *source, vt_error *err) {
+    vt_error local;
+    if (!err) err = &local;
+    if (!m || !d || !text) return vt__fail(err, VT_E_INPUT, "vt_state_parse: NULL %s", !m ? "model" : !d ? "data" : "text");
+    ctx c = {source ? source : "<state>", err, VT_OK};
+    if (len > (size_t)VT_MAX_INPUT_BYTES) return vt__fail(err, VT_E_INPUT, "%s: larger than the input limit", c.src);
+    const char *end = NULL;
+    cJSON *root = cJSON_ParseWithLengthOpts(text, len, &end, 0);
+    if (!root || !cJSON_IsObject(root)) {
+        cJSON_Delete(root);
+        return vt__fail(err, VT_E_INPUT, "%s: malformed state (a JSON object {\"q\", \"v\", \"tau\"} expected)", c.src);
+    }
+    static const char *const keys[] = {"q", "v", "tau", NULL};
+    const int nq = m->nq, nv = m->nv;
+    double *q = malloc(sizeof(double) * (size_t)(nq + 2 * nv + 1));
+    if (!q) { cJSON_Delete(root); return vt__fail(err, VT_E_NOMEM, "out of memory"); }
+    double *v = q + nq, *tau = v + nv;
+    memcpy(q, d->q, sizeof(double) * (size_t)nq);
+    memcpy(v, d->v, sizeof(double) * (size_t)nv);
+    memcpy(tau, d->tau, sizeof(double) * (size_t)nv);
+    int bad = check_keys(&c, root, "", keys) || state_vec(&c, root, "q", q, nq) || state_vec(&c, root, "v", v, nv) ||
+              state_vec(&c, root, "tau", tau, nv);
+    cJSON_Delete(root);
+    /* quaternions: within 1e-6 of unit norm, then normalised (as in a scene) */
+    for (int i = 0; !bad && i < m->n; i++) {
+        vt_layout L;
+        vt_model_layout(m, i, &L);
+        if (L.type != VT_JOINT_SPHERICAL && L.type != VT_JOINT_FREE) continue;
+        double *qt = q + L.q_offset + (L.type == VT_JOINT_FREE ? 3 : 0);
+        double s = sqrt(qt[0] * qt[0] + qt[1] * qt[1] + qt[2] * qt[2] + qt[3] * qt[3]);
+        if (!(fabs(s - 1) <= 1e-6)) {
+            vt__fail(err, VT_E_INPUT, "%s: q[%d]: quaternion of joint '%s' has norm %.9g (not within 1e-6 of 1)", c.src,
+                     (int)(qt - q), L.joint, s);
+            bad = 1;
+        }
+        for (int k = 0; k < 4; k++) qt[k] /= s;
+    }
+    if (!bad) {
+        memcpy(d->q, q, sizeof(double) * (size_t)nq);
+        memcpy(d->v, v, sizeof(double) * (size_t)nv);
+        memcpy(d->tau, tau, sizeof(double) * (size_t)nv);
+    }
+    free(q);
+    return bad ? err->code : VT_OK;
+}
+
+vt_status vt_state_load(const vt_model *m, vt_data *d, const char *path, vt_error *err) {
+    vt_error local;
+    if (!err) err = &local;
+    if (!path) return vt__fail(err, VT_E_INPUT, "vt_state_load: NULL path");
+    size_t len = 0;
+    char *text = vt__read_file(path, &len, err);
+    if (!text) return err->code;
+    vt_status st = vt_state_parse(m, d, text, len, path, err);
+    free(text);
+    return st;
+}

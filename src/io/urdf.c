@@ -380,32 +380,45 @@ static void keep_first(void *user, xmlErrorPtr e) {
 vt_status vt_urdf_load(const char *path, int floating_base, vt_builder **out, vt_error *err) {
     vt_error local;
     if (!err) err = &local;
-    *out = NULL;
+    if (out) *out = NULL;
+    if (!path || !out) return vt__fail(err, VT_E_INPUT, "vt_urdf_load: NULL %s", path ? "out" : "path");
     size_t len = 0;
     char *text = vt__read_file(path, &len, err);
     if (!text) return err->code;
+    vt_status st = vt_urdf_parse(text, len, path, floating_base, out, err);
+    free(text);
+    return st;
+}
+
+vt_status vt_urdf_parse(const char *text, size_t len, const char *source, int floating_base, vt_builder **out,
+                        vt_error *err) {
+    vt_error local;
+    if (!err) err = &local;
+    if (out) *out = NULL;
+    if (!text || !out) return vt__fail(err, VT_E_INPUT, "vt_urdf_parse: NULL %s", text ? "out" : "text");
+    const char *path = source ? source : "<urdf>";
+    if (len > (size_t)VT_MAX_INPUT_BYTES)
+        return vt__fail(err, VT_E_INPUT, "%s: larger than %ld MiB (the limit for an input file)", path, VT_MAX_INPUT_BYTES >> 20);
     /* No DTD at all: URDF has none, and an entity declared in one and repeated inside an attribute
      * makes reading that attribute quadratic in libxml2 (a 22 KB file took 38 s). Looked for in the
      * text first, to name the line; a document in an encoding this scan cannot read is caught after
      * parsing, by its internal subset. */
     for (const char *p = text; (p = memchr(p, '<', len - (size_t)(p - text))); p++) {
-        if (strncmp(p, "<!DOCTYPE", 9) && strncmp(p, "<!ENTITY", 8)) continue;
+        const size_t left = len - (size_t)(p - text);
+        if (!(left >= 9 && !memcmp(p, "<!DOCTYPE", 9)) && !(left >= 8 && !memcmp(p, "<!ENTITY", 8))) continue;
         long line = 1;
         for (const char *q = text; q < p; q++) line += *q == '\n';
-        vt_status st = vt__fail(err, VT_E_INPUT, "%s:%ld: a document type declaration (%.9s): URDF files have none, "
-                                "and vtdyn reads no DTD or entity", path, line, p);
-        free(text);
-        return st;
+        return vt__fail(err, VT_E_INPUT, "%s:%ld: a document type declaration (%.*s): URDF files have none, "
+                        "and vtdyn reads no DTD or entity", path, line, p[2] == 'D' ? 9 : 8, p);
     }
     xmlParserCtxtPtr ctx = xmlNewParserCtxt();
-    if (!ctx) { free(text); return vt__fail(err, VT_E_NOMEM, "out of memory"); }
+    if (!ctx) return vt__fail(err, VT_E_NOMEM, "out of memory");
     /* libxml2's error handlers are per thread: capture the first error, then restore */
     first_error fe = {0, 0, ""};
     xmlSetStructuredErrorFunc(&fe, keep_first);
     xmlDocPtr doc = len > (size_t)INT_MAX ? NULL
                   : xmlCtxtReadMemory(ctx, text, (int)len, path, NULL, XML_PARSE_NONET | XML_PARSE_NOERROR | XML_PARSE_NOWARNING);
     xmlSetStructuredErrorFunc(NULL, NULL);
-    free(text);
     if (doc && (doc->intSubset || doc->extSubset)) {
         xmlFreeDoc(doc);
         xmlFreeParserCtxt(ctx);
