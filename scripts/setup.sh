@@ -1,17 +1,23 @@
 #!/usr/bin/env bash
 # Installs the Debian packages vtdyn needs (only those missing), then configures and builds
-# build/ (Release, portable flags). Usage: scripts/setup.sh [--peers] [extra cmake arguments]
+# build/ (Release, portable flags). Usage: scripts/setup.sh [--peers] [--fuzz] [extra cmake arguments]
 # --peers also installs MuJoCo, Bullet and Simbody (Debian's libmujoco-dev, libbullet-dev,
 # libsimbody-dev), which only the peer benchmarks (bench/bench_peer_*) use.
+# --fuzz also installs clang, its runtime (libFuzzer, sanitizers) and LLVM's OpenMP, which the fuzz
+# targets (scripts/fuzz.sh) and scripts/tsan.sh use.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 PKGS="gcc make cmake pkg-config libhwloc-dev libopenblas-dev liblapacke-dev libcmocka-dev libcjson-dev
       libsundials-dev libxml2-dev gnuplot-nox valgrind"
-if [ "${1:-}" = "--peers" ]; then
-  PKGS="$PKGS g++ libmujoco-dev libbullet-dev libsimbody-dev"
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --peers) PKGS="$PKGS g++ libmujoco-dev libbullet-dev libsimbody-dev" ;;
+    --fuzz) PKGS="$PKGS clang libclang-rt-14-dev libomp-14-dev" ;;
+    *) break ;;
+  esac
   shift
-fi
+done
 missing=""
 for p in $PKGS; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing="$missing $p"

@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
-# The whole test suite: set-up and Release build, every test under ctest, then the same suite
-# built with AddressSanitizer + UndefinedBehaviorSanitizer.
+# The whole test suite: set-up and Release build, every test under ctest (with the thread-count
+# matrix), the same suite under AddressSanitizer + UndefinedBehaviorSanitizer, a build without modal
+# kernels, the installed consumers, valgrind, a fuzzing smoke run, and a fresh clone on its own.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash scripts/setup.sh
+bash scripts/setup.sh --fuzz
 JOBS=$(nproc 2>/dev/null || echo 2)
 echo "== tests (Release)"
 ctest --test-dir build --output-on-failure -j "$JOBS"
@@ -31,6 +32,8 @@ for t in test_analytic test_reference_scenes test_api test_modal; do $VG ./build
 $VG ./build/vtdyn accel data/reference/loop-chain8-weld.json > /dev/null 2>&1 || { echo "valgrind: vtdyn accel failed" >&2; exit 1; }
 $VG ./build/vtdyn accel data/urdf/panda.urdf --effect springs=off > /dev/null 2>&1 || { echo "valgrind: vtdyn accel (URDF) failed" >&2; exit 1; }
 echo "valgrind: clean"
+echo "== fuzzing smoke run: the regression inputs replayed, then each libFuzzer target for 60 s"
+bash scripts/fuzz.sh --smoke 60
 echo "== a fresh clone of HEAD in an empty directory, nothing beside it: build, the Release suite, install"
 FRESH=$(mktemp -d)
 trap 'rm -rf "$FRESH"' EXIT

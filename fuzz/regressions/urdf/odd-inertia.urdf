@@ -1,0 +1,1 @@
+<robot name="odd"><link name="base"/><link name="bad"><inertial><mass value="1"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="3"/></inertial></link><joint name="a" type="revolute"><parent link="base"/><child link="bad"/><axis xyz="0 0 1"/></joint></robot>

@@ -1,0 +1,1 @@
+<robot name="p"><link name="a"/><link name="b"><inertial><mass value="1"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial></link><joint name="j" type="planar"><parent link="a"/><child link="b"/><axis xyz="1e300 1e300 0"/></joint></robot>
