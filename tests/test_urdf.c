@@ -288,6 +288,8 @@ static void test_errors(void **s) {
         {"<?xml version=\"1.0\"?>\n<!DOCTYPE robot [\n<!ENTITY e \"0 0 1\">\n]>\n<robot name=\"x\"><link name=\"a\"/></robot>\n",
          ":2: a document type declaration (<!DOCTYPE)"},
         {"<robot name=\"x\">\n<link name=\"a\"/>\n<link name=\"a\"/>\n</robot>\n", ":3: link 'a' defined twice (also line 2)"},
+        /* found by fuzz_urdf: one link and no joint gave a builder without bodies, whose scene did not read back */
+        {"<robot name=\"x\">\n<link name=\"a\"/>\n</robot>\n", ":1: the robot has no joint: nothing moves"},
         {"<robot name=\"x\">\n<link name=\"a\"/>\n<link name=\"b\"/><link name=\"c\"/>\n"
          "<joint name=\"j1\" type=\"fixed\"><parent link=\"c\"/><child link=\"b\"/></joint>\n"
          "<joint name=\"j2\" type=\"fixed\"><parent link=\"b\"/><child link=\"c\"/></joint>\n</robot>\n",

@@ -345,6 +345,10 @@ static vt_status build(uctx *c, xmlNode *robot, int floating_base) {
         xmlFree(nm);
         xmlFree(type);
     }
+    /* a scene has at least one body (scene-format.md): a lone fixed root link moves nothing */
+    if (st == VT_OK && c->b->nbodies == 0)
+        st = fail_at(c, robot, "the robot has no joint: nothing moves (--floating-base makes the root link '%s' free)",
+                     L[root].name);
     if (nmassless)
         vt__builder_warn(c->b, "%s: %d massless moving link%s (%s): accepted; forward dynamics needs mass in their subtrees",
                          c->path, nmassless, nmassless == 1 ? "" : "s", massless);

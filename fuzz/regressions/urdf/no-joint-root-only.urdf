@@ -1,0 +1,1 @@
+<robot name="x">~<link name="a"/>0link namez="b"/>int>eeeeeeeeeeeeeeeeeeeeeeeeeeeee</robot>
