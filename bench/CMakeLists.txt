@@ -50,3 +50,6 @@ if(SIMBODY_LIB AND SIMBODY_MATH_LIB AND SIMBODY_COMMON_LIB AND SIMBODY_INCLUDE A
   add_test(NAME peer_simbody_agrees COMMAND bench_peer_simbody 0)
   set_tests_properties(peer_simbody_agrees PROPERTIES ENVIRONMENT "OMP_WAIT_POLICY=passive")
 endif()
+# the soak: a looped modal scene with projection for 10^6 steps (issue 20)
+add_executable(bench_soak bench_soak.c)
+target_link_libraries(bench_soak PRIVATE vtdyn_static PkgConfig::CJSON PkgConfig::HWLOC PkgConfig::LIBXML2 OpenMP::OpenMP_C ${VTDYN_SUNDIALS_LIBS} ${LAPACKE_LIB} ${OPENBLAS_LIB} ${MATH_LIB})
