@@ -68,6 +68,11 @@ void cli_print_version(FILE *f);
 /* Applies a common option (--threads, --effect, --floating-base). 1: it was one, 0: not a common
  * option, -1: bad value (message printed, naming the command). */
 int cli_common_option(cli_common *c, const cli_args *a, int id);
+/* cli_next, with the common options and the operand applied to c: returns the next option of the
+ * command's own (> OPT_END), OPT_END, or OPT_EXIT / OPT_ERROR (printed). The commands' loops:
+ *   int id; while ((id = cli_next_own(&c, &a)) > OPT_END) { ... }
+ *   if (id != OPT_END) return id == OPT_EXIT ? 0 : EXIT_USAGE; */
+int cli_next_own(cli_common *c, cli_args *a);
 /* the operand (SCENE): 0, or -1 with a message when a second one is given */
 int cli_operand(const cli_args *a, const char **slot);
 /* Loads the scene, applies --effect, compiles. Prints the error and returns the exit code on failure. */

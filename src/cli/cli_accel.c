@@ -8,14 +8,12 @@ int cmd_accel(int argc, char **argv) {
     const char *state = NULL;
     int reference = 0;
     cli_args a = {CMD_ACCEL, argc, argv, 0, NULL};
-    for (int id; (id = cli_next(&a)) != OPT_END;) {
-        if (id == OPT_EXIT) return 0;
-        int r = id == OPT_ERROR ? -1 : cli_common_option(&c, &a, id);
-        if (r < 0) return EXIT_USAGE;
-        if (r) continue;
+    int id;
+    while ((id = cli_next_own(&c, &a)) > OPT_END) {
         if (id == OPT_STATE) state = a.value;
         else if (id == OPT_REFERENCE) reference = 1;
     }
+    if (id != OPT_END) return id == OPT_EXIT ? 0 : EXIT_USAGE;
     vt_model *m;
     int rc = cli_load_model(&c, &m);
     if (rc) return rc;

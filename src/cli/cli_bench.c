@@ -62,11 +62,8 @@ int cmd_bench(int argc, char **argv) {
     double min_time = 0.5;
     int reference = 0;
     cli_args a = {CMD_BENCH, argc, argv, 0, NULL};
-    for (int id; (id = cli_next(&a)) != OPT_END;) {
-        if (id == OPT_EXIT) return 0;
-        int r = id == OPT_ERROR ? -1 : cli_common_option(&c, &a, id);
-        if (r < 0) return EXIT_USAGE;
-        if (r) continue;
+    int id;
+    while ((id = cli_next_own(&c, &a)) > OPT_END) {
         char *end;
         if (id == OPT_CALLS) {
             calls = strtoll(a.value, &end, 10);
@@ -82,6 +79,7 @@ int cmd_bench(int argc, char **argv) {
             }
         } else if (id == OPT_REFERENCE) reference = 1;
     }
+    if (id != OPT_END) return id == OPT_EXIT ? 0 : EXIT_USAGE;
     vt_model *m;
     int rc = cli_load_model(&c, &m);
     if (rc) return rc;

@@ -12,10 +12,8 @@ int cmd_demo(int argc, char **argv) {
     int n = 1000;
     cli_common c = {.cmd = CMD_DEMO};
     cli_args a = {CMD_DEMO, argc, argv, 0, NULL};
-    for (int id; (id = cli_next(&a)) != OPT_END;) {
-        if (id == OPT_EXIT) return 0;
-        if (id == OPT_ERROR) return EXIT_USAGE;
-        if (id == OPT_OPERAND) { fprintf(stderr, "vtdyn demo: takes no operand, got '%s'\n", a.value); return EXIT_USAGE; }
+    int id;
+    while ((id = cli_next_own(&c, &a)) > OPT_END) {
         if (id == OPT_N) {
             char *end;
             long v = strtol(a.value, &end, 10);
@@ -24,8 +22,10 @@ int cmd_demo(int argc, char **argv) {
                 return EXIT_USAGE;
             }
             n = (int)v;
-        } else if (cli_common_option(&c, &a, id) < 0) return EXIT_USAGE;
+        }
     }
+    if (id != OPT_END) return id == OPT_EXIT ? 0 : EXIT_USAGE;
+    if (c.scene) { fprintf(stderr, "vtdyn demo: takes no operand, got '%s'\n", c.scene); return EXIT_USAGE; }
     vt_generate_options o = {.kind = "random", .n = n, .joint = "mixed", .free_base = 1, .seed = 7};
     vt_error err;
     char *text = vt_generate(&o, &err);

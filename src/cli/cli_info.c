@@ -21,14 +21,12 @@ int cmd_info(int argc, char **argv) {
     cli_common c = {.cmd = CMD_INFO};
     int json = 0, diag = 0;
     cli_args a = {CMD_INFO, argc, argv, 0, NULL};
-    for (int id; (id = cli_next(&a)) != OPT_END;) {
-        if (id == OPT_EXIT) return 0;
-        int r = id == OPT_ERROR ? -1 : cli_common_option(&c, &a, id);
-        if (r < 0) return EXIT_USAGE;
-        if (r) continue;
+    int id;
+    while ((id = cli_next_own(&c, &a)) > OPT_END) {
         if (id == OPT_JSON) json = 1;
         else if (id == OPT_DIAGNOSTICS) diag = 1;
     }
+    if (id != OPT_END) return id == OPT_EXIT ? 0 : EXIT_USAGE;
     vt_model *m;
     int rc = cli_load_model(&c, &m);
     if (rc) return rc;

@@ -23,11 +23,8 @@ int cmd_simulate(int argc, char **argv) {
     double t_end = -1, dt = -1, rtol = -1, atol = -1;
     int progress = -1;
     cli_args a = {CMD_SIMULATE, argc, argv, 0, NULL};
-    for (int id; (id = cli_next(&a)) != OPT_END;) {
-        if (id == OPT_EXIT) return 0;
-        int r = id == OPT_ERROR ? -1 : cli_common_option(&c, &a, id);
-        if (r < 0) return EXIT_USAGE;
-        if (r) continue;
+    int id;
+    while ((id = cli_next_own(&c, &a)) > OPT_END) {
         const char *opt = argv[a.i - 1], *v = a.value;
         if (id == OPT_OUTPUT) out = v;
         else if (id == OPT_T_END) { if (num_arg(opt, v, &t_end)) return EXIT_USAGE; }
@@ -39,6 +36,7 @@ int cmd_simulate(int argc, char **argv) {
         else if (id == OPT_PROGRESS) progress = 1;
         else if (id == OPT_QUIET) progress = 0;
     }
+    if (id != OPT_END) return id == OPT_EXIT ? 0 : EXIT_USAGE;
     vt_model *m;
     int rc = cli_load_model(&c, &m);
     if (rc) return rc;

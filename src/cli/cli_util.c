@@ -41,6 +41,16 @@ int cli_operand(const cli_args *a, const char **slot) {
     return 0;
 }
 
+int cli_next_own(cli_common *c, cli_args *a) {
+    for (;;) {
+        int id = cli_next(a);
+        if (id <= OPT_END) return id;
+        int r = cli_common_option(c, a, id);
+        if (r < 0) return OPT_ERROR;
+        if (!r) return id;
+    }
+}
+
 int cli_common_option(cli_common *c, const cli_args *a, int id) {
     const char *cmd = cli_command_name(a->cmd), *v = a->value;
     if (id == OPT_THREADS) {
