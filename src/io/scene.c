@@ -793,21 +793,6 @@ char *vt_builder_to_json(const vt_builder *bl) {
 
 /* ---- state files (`vtdyn accel --state`): {"q": [...], "v": [...], "tau": [...]}, each optional,
  * in the layout's order. All or nothing: the data changes only when the whole file is valid. ---- */
-static int state_vec(ctx *c, const cJSON *root, const char *key, double *dst, int n) {
-    const cJSON *x = cJSON_GetObjectItemCaseSensitive(root, key);
-    if (!x) return 0;
-    if (!cJSON_IsArray(x)) return failf(c, key, "expected an array of numbers, got %s", type_name(x));
-    int len = cJSON_GetArraySize(x);
-    if (len != n) return failf(c, key, "expected %d numbers (the layout's), got %d", n, len);
-    int k = 0;
-    for (const cJSON *it = x->child; it; it = it->next, k++) {
-        char sub[PATH_MAX_];
-        snprintf(sub, sizeof sub, "%s[%d]", key, k);
-        if (num(c, it, sub, &dst[k])) return -1;
-    }
-    return 0;
-}
-
 vt_status vt_state_parse(const vt_model *m, vt_data *d, const char *text, size_t len, const char *source, vt_error *err) {
     vt_error local;
     if (!err) err = &local;
@@ -828,8 +813,9 @@ vt_status vt_state_parse(const vt_model *m, vt_data *d, const char *text, size_t
     memcpy(q, d->q, sizeof(double) * (size_t)nq);
     memcpy(v, d->v, sizeof(double) * (size_t)nv);
     memcpy(tau, d->tau, sizeof(double) * (size_t)nv);
-    int bad = check_keys(&c, root, "", keys) || state_vec(&c, root, "q", q, nq) || state_vec(&c, root, "v", v, nv) ||
-              state_vec(&c, root, "tau", tau, nv);
+    /* the scene's own vectors: exactly the layout's length, every number finite */
+    int bad = check_keys(&c, root, "", keys) || opt_vec(&c, root, "", "q", nq, q) || opt_vec(&c, root, "", "v", nv, v) ||
+              opt_vec(&c, root, "", "tau", nv, tau);
     cJSON_Delete(root);
     /* quaternions: within 1e-6 of unit norm, then normalised (as in a scene) */
     for (int i = 0; !bad && i < m->n; i++) {
