@@ -8,7 +8,8 @@ set(VT_TESTS test_random_trees test_analytic test_reference_scenes test_scene_er
 foreach(t ${VT_TESTS})
   add_executable(${t} ${t}.c)
   target_link_libraries(${t} PRIVATE vt_testutil)
-  target_compile_definitions(${t} PRIVATE VTDYN_DATA_DIR="${VTDYN_DATA_DIR}" VTDYN_DOCS_DIR="${PROJECT_SOURCE_DIR}/docs" VTDYN_CLI="$<TARGET_FILE:vtdyn_cli>")
+  target_compile_definitions(${t} PRIVATE VTDYN_DATA_DIR="${VTDYN_DATA_DIR}" VTDYN_DOCS_DIR="${PROJECT_SOURCE_DIR}/docs" VTDYN_CLI="$<TARGET_FILE:vtdyn_cli>"
+                             VTDYN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   add_test(NAME ${t} COMMAND ${t})
   set_tests_properties(${t} PROPERTIES ENVIRONMENT "OMP_WAIT_POLICY=passive")
   # the thread-count matrix: the whole suite again at several default thread counts, with a tiny
