@@ -4,6 +4,8 @@
 #include "testutil.h"
 #include <ctype.h>
 #include <dirent.h>
+#include <regex.h>
+#include <unistd.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -214,6 +216,169 @@ static void test_scene_integrators(void **s) {
     }
 }
 
+/* ---- every message of the command line has its case: one table of invocations (exit status and
+ * message), and a check that each fprintf(stderr, ...) format in src/cli/ matches the message of some
+ * case, so that a message cannot be added without its test. {S}: a tree scene, {L}: a looped one,
+ * {U}: a URDF robot, {M}: a massless leaf, {C}: a joint cycle, {B}: a bad state file. ---- */
+static const struct { const char *args, *expect; int status; } cli_cases[] = {
+    {"frobnicate", "vtdyn: unknown command 'frobnicate'", 2},
+    {"help frobnicate", "vtdyn help: unknown command 'frobnicate'", 2},
+    {"accel --bogus", "vtdyn accel: unknown option '--bogus' (vtdyn accel --help lists them)", 2},
+    {"accel --state", "vtdyn accel: --state needs a value (FILE)", 2},
+    {"accel {S} --threads 0", "vtdyn accel: --threads: expected an integer in 1..4096, got '0'", 2},
+    {"accel {S} --effect gravity", "vtdyn accel: --effect gravity: expected NAME=on|off", 2},
+    {"accel {S} --effect gravity=maybe", "vtdyn accel: --effect gravity=maybe: expected on or off", 2},
+    {"accel {S} --effect magic=on", "vtdyn accel: --effect magic=on: unknown effect 'magic'", 2},
+    {"info", "vtdyn info: no SCENE given (vtdyn info --help)", 2},
+    {"accel {S} {S}", "vtdyn accel: one operand expected, got a second", 2},
+    {"accel /nonexistent/scene.json", "vtdyn accel: /nonexistent/scene.json: cannot open: No such file", 2},
+    {"accel {C}", "vtdyn accel: ", 2}, /* the file, then the compile error (a cycle) */
+    {"accel {M}", "vtdyn: ", 1},       /* the file, then "joint 'leaf'" */
+    {"accel {S} --state {B}", "vtdyn: ", 2},
+    {"accel {U} --effect springs=off", "vtdyn accel: warning: ", 0},
+    {"accel {S} >/dev/full", "vtdyn: cannot write the output", 1},
+    {"bench {S} --calls 0", "vtdyn bench: --calls: expected an integer in 1..1e12, got '0'", 2},
+    {"bench {S} --min-time 0", "vtdyn bench: --min-time: expected seconds in (0, 3600], got '0'", 2},
+    {"demo --n 0", "vtdyn demo: --n: expected an integer in 1..100000, got '0'", 2},
+    {"demo x", "vtdyn demo: takes no operand, got 'x'", 2},
+    {"generate chain --n 3 --flex-damping -1", "vtdyn generate: --flex-damping: expected a number in [0, 1e12], got '-1'", 2},
+    {"generate chain --n 0", "vtdyn generate: --n: expected an integer in [1, 10000000], got '0'", 2},
+    {"generate spiral --n 3", "vtdyn generate: unknown kind 'spiral'", 2},
+    {"generate chain", "vtdyn generate: --n N is required", 2},
+    {"generate --n 3", "vtdyn generate: KIND missing (chain, binary, random, comb)", 2},
+    {"generate chain binary --n 3", "vtdyn generate: one KIND expected, got a second: 'binary'", 2},
+    {"simulate {S} --dt 0", "vtdyn simulate: --dt: expected a number > 0, got '0'", 2},
+    {"simulate {S} --integrator leapfrog", "vtdyn simulate: --integrator: unknown 'leapfrog'", 2},
+    {"simulate {S} --stabilization magic", "vtdyn simulate: --stabilization: unknown 'magic'", 2},
+    {"simulate {S} --dt 1e-300", "rows and 1e+300 steps (at most 1e9 rows and 1e15 steps)", 2},
+    {"simulate {S} -o /nonexistent/dir/out.csv", "vtdyn simulate: /nonexistent/dir/out.csv: cannot write (No such file", 2},
+    {"simulate {L} --integrator symplectic-euler", "vtdyn simulate: simulate: symplectic-euler handles rigid trees without loops", 2},
+    {"simulate {M} --t-end 0.01", "vtdyn simulate: ", 1}, /* the file, then the singular joint */
+    {"simulate {S} --t-end 0.002 --dt 1e-3 >/dev/full", "vtdyn simulate: cannot write the output", 1},
+    {"simulate {L} --t-end 0.002 --stabilization projection --progress", "simulate: initial state projected onto the constraints", 0},
+};
+static const struct { const char *format, *why; } cli_unreachable[] = {
+    {"\n", "the end of the progress bar"},
+    {"vtdyn: out of memory\n", "allocation failures"},
+    {"vtdyn demo: %s\n", "the built-in scene failing to generate, parse or compile"},
+    {"vtdyn generate: %s\n", "the library's refusal, covered by 'unknown kind' (the generic format)"},
+};
+
+static void expand(const char *args, char *out, size_t cap, const char *const subst[6]) {
+    static const char keys[] = "SLUMCB";
+    size_t k = 0;
+    for (const char *p = args; *p && k + 1 < cap; p++) {
+        const char *key = p[0] == '{' && p[1] && p[2] == '}' ? strchr(keys, p[1]) : NULL;
+        if (key) {
+            k += (size_t)snprintf(out + k, cap - k, "%s", subst[key - keys]);
+            p += 2;
+        } else out[k++] = *p;
+    }
+    out[k < cap ? k : cap - 1] = 0;
+}
+
+static void format_regex(const char *f, char *re, size_t cap) {
+    size_t k = 0;
+    for (; *f && k + 16 < cap; f++) {
+        if (*f == '%' && f[1] == '%') { re[k++] = '%'; f++; continue; }
+        if (*f == '%') {
+            f++;
+            while (strchr("-+ #0123456789.*", *f)) f++;
+            while (strchr("hlzjt", *f)) f++;
+            const char *r = strchr("diu", *f) ? "-?[0-9]+" : strchr("geEf", *f) ? "[-+0-9.eEinfa]+" : *f == 'c' ? "." : ".*";
+            k += (size_t)snprintf(re + k, cap - k, "%s", r);
+            continue;
+        }
+        if (*f == '\n') continue; /* messages are matched line by line */
+        if (strchr(".[]()*+?{}|^$\\", *f)) re[k++] = '\\';
+        re[k++] = *f;
+    }
+    re[k] = 0;
+}
+
+static void test_every_message_has_a_case(void **s) {
+    (void)s;
+    const char *dir = "/tmp";
+    char m[128], c[128], b[128], lp[512], sp[512], up[512];
+    snprintf(m, sizeof m, "%s/vt_cli_massless_%d.json", dir, (int)getpid());
+    snprintf(c, sizeof c, "%s/vt_cli_cycle_%d.json", dir, (int)getpid());
+    snprintf(b, sizeof b, "%s/vt_cli_state_%d.json", dir, (int)getpid());
+    snprintf(sp, sizeof sp, "%s/reference/tree-free-base-n20.json", VTDYN_DATA_DIR);
+    snprintf(lp, sizeof lp, "%s/reference/loop-chain6-ball.json", VTDYN_DATA_DIR);
+    snprintf(up, sizeof up, "%s/urdf/panda.urdf", VTDYN_DATA_DIR);
+    FILE *f = fopen(m, "w");
+    fputs("{\"bodies\": [{\"name\": \"a\", \"mass\": 1, \"inertia\": [1, 1, 1, 0, 0, 0], \"joint\": {\"type\": \"revolute\", "
+          "\"parent\": \"world\"}}, {\"name\": \"leaf\", \"mass\": 0, \"inertia\": [0, 0, 0, 0, 0, 0], \"joint\": {\"type\": "
+          "\"revolute\", \"parent\": \"a\", \"origin\": {\"xyz\": [1, 0, 0]}}}]}", f);
+    fclose(f);
+    f = fopen(c, "w");
+    fputs("{\"bodies\": [{\"name\": \"a\", \"mass\": 1, \"inertia\": [1, 1, 1, 0, 0, 0], \"joint\": {\"type\": \"fixed\", "
+          "\"parent\": \"b\"}}, {\"name\": \"b\", \"mass\": 1, \"inertia\": [1, 1, 1, 0, 0, 0], \"joint\": {\"type\": \"fixed\", "
+          "\"parent\": \"a\"}}]}", f);
+    fclose(f);
+    f = fopen(b, "w");
+    fputs("{\"q\": [1, 2]}", f);
+    fclose(f);
+    const char *subst[6] = {sp, lp, up, m, c, b};
+    enum { NC = sizeof cli_cases / sizeof cli_cases[0] };
+    static char out[BIG], err[NC][4096];
+    for (int k = 0; k < NC; k++) {
+        char args[2048];
+        expand(cli_cases[k].args, args, sizeof args, subst);
+        int st = run_cli(args, out, sizeof out, err[k], sizeof err[k]);
+        if (st != cli_cases[k].status || !strstr(err[k], cli_cases[k].expect))
+            fail_msg("vtdyn %s: status %d, '%s'; expected %d and '%s'", args, st, err[k], cli_cases[k].status, cli_cases[k].expect);
+        /* a failure prints no result; simulate keeps the rows it wrote before a step failed (cli.md) */
+        if (st && out[0] && !strstr(args, "/dev/full") && !(st == 1 && !strncmp(args, "simulate", 8)))
+            fail_msg("vtdyn %s failed (%d) but printed to stdout: '%.200s'", args, st, out);
+    }
+    remove(m); remove(c); remove(b);
+    /* every fprintf(stderr, ...) format of src/cli matches a line of some case's messages */
+    DIR *d = opendir(VTDYN_SOURCE_DIR "/src/cli");
+    assert_non_null(d);
+    int nf = 0, missing = 0;
+    for (struct dirent *e; (e = readdir(d));) {
+        size_t len = strlen(e->d_name);
+        if (len < 3 || strcmp(e->d_name + len - 2, ".c")) continue;
+        char path[512];
+        snprintf(path, sizeof path, "%s/src/cli/%s", VTDYN_SOURCE_DIR, e->d_name);
+        char *src = slurp(path);
+        for (char *p = src; (p = strstr(p, "fprintf(stderr, \"")); p++) {
+            char fmt[512];
+            size_t k = 0;
+            /* the joined literals of the format */
+            for (char *q = p + 16; *q == '"' && k < sizeof fmt - 1;) {
+                for (q++; *q && *q != '"' && k < sizeof fmt - 1; q++) {
+                    if (*q == '\\') { q++; fmt[k++] = *q == 'n' ? '\n' : *q == 'r' ? '\r' : *q; }
+                    else fmt[k++] = *q;
+                }
+                q++;
+                while (*q == ' ' || *q == '\n') q++;
+            }
+            fmt[k] = 0;
+            if (fmt[0] == '\r' || !strncmp(fmt, "simulate: %ld steps", 19)) continue; /* progress and the summary */
+            int skip = 0;
+            for (size_t u = 0; u < sizeof cli_unreachable / sizeof cli_unreachable[0]; u++)
+                skip |= !strcmp(fmt, cli_unreachable[u].format);
+            nf++;
+            if (skip) continue;
+            char re[1024];
+            format_regex(fmt, re, sizeof re);
+            regex_t rx;
+            if (regcomp(&rx, re, REG_EXTENDED | REG_NOSUB | REG_NEWLINE)) fail_msg("%s: cannot compile '%s'", e->d_name, re);
+            int hit = 0;
+            for (int j = 0; j < NC && !hit; j++) hit = regexec(&rx, err[j], 0, NULL, 0) == 0;
+            regfree(&rx);
+            if (!hit) { print_message("%s: no case prints \"%s\"\n", e->d_name, fmt); missing++; }
+        }
+        free(src);
+    }
+    closedir(d);
+    print_message("%d invocations; %d stderr formats in src/cli, %d without a case\n", NC, nf, missing);
+    assert_true(nf >= 30);
+    assert_int_equal(missing, 0);
+}
+
 int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_help_options_accepted),
@@ -221,6 +386,7 @@ int main(void) {
         cmocka_unit_test(test_messages),
         cmocka_unit_test(test_reference_loops),
         cmocka_unit_test(test_scene_integrators),
+        cmocka_unit_test(test_every_message_has_a_case),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
