@@ -33,6 +33,7 @@ run() { # TARGET SECONDS [options]
   local t=$1 sec=$2
   shift 2
   mkdir -p build-fuzz/corpus/$t build-fuzz/artifacts
+  local start=$SECONDS
   local quiet=""
   [ "$t" != cli ] || quiet=-close_fd_mask=3 # the help and messages the parser prints
   build-fuzz/fuzz/fuzz_$t -max_total_time="$sec" -timeout=1 -rss_limit_mb=2048 -max_len=65536 -print_final_stats=1 \
@@ -40,7 +41,7 @@ run() { # TARGET SECONDS [options]
     build-fuzz/corpus/$t fuzz/corpus/$t fuzz/regressions/$t > build-fuzz/fuzz-$t.log 2>&1 \
     || { tail -n 40 build-fuzz/fuzz-$t.log >&2; echo "fuzz: $t found a failure (build-fuzz/artifacts/)" >&2; exit 1; }
   local execs=$(awk '/stat::number_of_executed_units/ {print $2}' build-fuzz/fuzz-$t.log)
-  echo "fuzz: $t: $execs executions in $sec s, no crash, leak, timeout or sanitizer report"
+  echo "fuzz: $t: $execs executions in $((SECONDS - start)) s, no crash, leak, timeout or sanitizer report"
 }
 case "${1:-}" in
   --replay) replay ;;
