@@ -277,24 +277,6 @@ static void expand(const char *args, char *out, size_t cap, const char *const su
     out[k < cap ? k : cap - 1] = 0;
 }
 
-static void format_regex(const char *f, char *re, size_t cap) {
-    size_t k = 0;
-    for (; *f && k + 16 < cap; f++) {
-        if (*f == '%' && f[1] == '%') { re[k++] = '%'; f++; continue; }
-        if (*f == '%') {
-            f++;
-            while (strchr("-+ #0123456789.*", *f)) f++;
-            while (strchr("hlzjt", *f)) f++;
-            const char *r = strchr("diu", *f) ? "-?[0-9]+" : strchr("geEf", *f) ? "[-+0-9.eEinfa]+" : *f == 'c' ? "." : ".*";
-            k += (size_t)snprintf(re + k, cap - k, "%s", r);
-            continue;
-        }
-        if (*f == '\n') continue; /* messages are matched line by line */
-        if (strchr(".[]()*+?{}|^$\\", *f)) re[k++] = '\\';
-        re[k++] = *f;
-    }
-    re[k] = 0;
-}
 
 static void test_every_message_has_a_case(void **s) {
     (void)s;
@@ -363,7 +345,7 @@ static void test_every_message_has_a_case(void **s) {
             nf++;
             if (skip) continue;
             char re[1024];
-            format_regex(fmt, re, sizeof re);
+            printf_format_regex(fmt, re, sizeof re);
             regex_t rx;
             if (regcomp(&rx, re, REG_EXTENDED | REG_NOSUB | REG_NEWLINE)) fail_msg("%s: cannot compile '%s'", e->d_name, re);
             int hit = 0;

@@ -295,24 +295,6 @@ static int formats_in(const char *text, const char *fn, int argi, char out[][256
     return n;
 }
 
-/* a printf format as a regular expression */
-static void format_regex(const char *f, char *re, size_t cap) {
-    size_t k = 0;
-    for (; *f && k + 16 < cap; f++) {
-        if (*f == '%' && f[1] == '%') { re[k++] = '%'; f++; continue; }
-        if (*f == '%') {
-            f++;
-            while (strchr("-+ #0123456789.*", *f)) f++;
-            while (strchr("hlzjt", *f)) f++;
-            const char *r = strchr("diu", *f) ? "-?[0-9]+" : strchr("geEf", *f) ? "[-+0-9.eEinfa]+" : *f == 'c' ? "." : ".*";
-            k += (size_t)snprintf(re + k, cap - k, "%s", r);
-            continue;
-        }
-        if (strchr(".[]()*+?{}|^$\\", *f)) re[k++] = '\\';
-        re[k++] = *f;
-    }
-    re[k] = 0;
-}
 
 static void test_every_check_has_a_case(void **s) {
     (void)s;
@@ -348,7 +330,7 @@ static void test_every_check_has_a_case(void **s) {
         for (size_t u = 0; u < sizeof unreachable / sizeof unreachable[0]; u++) skip |= !strcmp(formats[i], unreachable[u].format);
         if (skip) { exempt++; continue; }
         char re[1024];
-        format_regex(formats[i], re, sizeof re);
+        printf_format_regex(formats[i], re, sizeof re);
         regex_t rx;
         assert_int_equal(regcomp(&rx, re, REG_EXTENDED | REG_NOSUB), 0);
         int hit = 0;

@@ -238,3 +238,22 @@ int run_cli(const char *args, char *out, size_t cap, char *errbuf, size_t ecap) 
     remove(ep);
     return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
 }
+
+void printf_format_regex(const char *f, char *re, size_t cap) {
+    size_t k = 0;
+    for (; *f && k + 16 < cap; f++) {
+        if (*f == '%' && f[1] == '%') { re[k++] = '%'; f++; continue; }
+        if (*f == '%') {
+            f++;
+            while (strchr("-+ #0123456789.*", *f)) f++;
+            while (strchr("hlzjt", *f)) f++;
+            const char *r = strchr("diu", *f) ? "-?[0-9]+" : strchr("geEf", *f) ? "[-+0-9.eEinfa]+" : *f == 'c' ? "." : ".*";
+            k += (size_t)snprintf(re + k, cap - k, "%s", r);
+            continue;
+        }
+        if (*f == '\n') continue; /* messages are matched line by line */
+        if (strchr(".[]()*+?{}|^$\\", *f)) re[k++] = '\\';
+        re[k++] = *f;
+    }
+    re[k] = 0;
+}

@@ -52,4 +52,8 @@ char *slurp(const char *path);
 /* runs `vtdyn ARGS` (the built CLI, VTDYN_CLI): its standard output and error into the buffers
  * (cut at their size), and its exit status (-1 when it did not exit) */
 int run_cli(const char *args, char *out, size_t cap, char *err, size_t ecap);
+/* a printf format as an extended regular expression: conversions become patterns of what they
+ * print, newlines are dropped (messages are matched line by line); for the tests that find every
+ * error format of the sources in some case's message */
+void printf_format_regex(const char *f, char *re, size_t cap);
 #endif
