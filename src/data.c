@@ -234,11 +234,22 @@ void vt_data_add_body_force(vt_data *d, int body, const double force[3], const d
     if (torque) m3t_mulv(E, torque, t);
     v3_cross(c, f, x);
     double *o = d->fext + 6 * k;
-    for (int i = 0; i < 3; i++) { o[i] += f[i]; o[3 + i] += t[i] + x[i]; }
+    const double *vel = d->vel + 6 * k, w[6] = {f[0], f[1], f[2], t[0] + x[0], t[1] + x[1], t[2] + x[2]};
+    for (int i = 0; i < 6; i++) {
+        o[i] += w[i];
+        d->cb_power += w[i] * vel[i]; /* the wrench at the origin against the origin's velocity: its power */
+    }
 }
 
 void vt_data_add_joint_force(vt_data *d, int k, double tau) {
-    if (k >= 0 && k < d->m->nv) d->tau_eff[d->m->tau_dst[k]] += tau;
+    if (!d || k < 0 || k >= d->m->nv) return;
+    d->tau_eff[d->m->tau_dst[k]] += tau;
+    d->cb_power += tau * d->v[k];
+}
+
+double vt_data_time(const vt_data *d) { return d ? d->time : 0; }
+void vt_data_set_time(vt_data *d, double t) {
+    if (d) d->time = t;
 }
 
 void vt_data_set_baumgarte(vt_data *d, double alpha, double beta) {

@@ -27,6 +27,10 @@ struct vt_sim {
     double dq0, dv0; /* the initial projection's corrections (max norms) */
     int failed;
     long steps_base;  /* steps taken before the last restart of the adaptive integrator */
+    double t0;        /* fixed steps: the time the step grid starts from (0, or vt_sim_set_time's) */
+    long kstep;       /* fixed steps: whole steps since t0 */
+    long restarts;    /* restarts after the host changed the state or the time */
+    double *qv_out;   /* the q and v this sim last wrote into the data: a change is the host's edit */
     double *y_int, t_int; /* DOPRI: its last accepted (internal) state and time */
     double *hs, *pp, *pm, *vs, *qs; /* symplectic Euler: subtree momenta, momenta, v*, a shifted q */
     SUNContext ctx;
@@ -136,6 +140,7 @@ static double power(const vt_model *m, vt_data *d) {
     }
     if (m->plan & VT_EFFECT_SPRINGS)
         for (int s = 0; s < m->nsprings; s++) P -= m->springs[s].d * d->v[m->springs[s].v] * d->v[m->springs[s].v];
+    P += d->cb_power; /* the host's callback forces (zero when there is none) */
     for (int i = 0; i < m->nmb; i++) { /* modal bodies: Dee's dissipation; locked ones do not move */
         const vt_mbody *B = &m->mb[i];
         const double *ed = d->v + B->eta_v;
@@ -151,10 +156,11 @@ static double power(const vt_model *m, vt_data *d) {
     return P;
 }
 
-/* ydot = f(y); 0 or an error */
-static vt_status rhs(vt_sim *s, const double *y, double *yd, vt_error *err) {
+/* ydot = f(t, y); 0 or an error */
+static vt_status rhs(vt_sim *s, double t, const double *y, double *yd, vt_error *err) {
     const vt_model *m = s->m;
     vt_data *d = s->d;
+    d->time = t;
     memcpy(d->q, y, sizeof(double) * (size_t)m->nq);
     memcpy(d->v, y + m->nq, sizeof(double) * (size_t)m->nv);
     vt_status st = vt_forward(m, d, err);
@@ -173,9 +179,8 @@ static void sun_quiet(int code, const char *module, const char *function, char *
 }
 
 static int sun_rhs(sunrealtype t, N_Vector y, N_Vector yd, void *user) {
-    (void)t;
     vt_sim *s = user;
-    vt_status st = rhs(s, N_VGetArrayPointer(y), N_VGetArrayPointer(yd), &s->last);
+    vt_status st = rhs(s, t, N_VGetArrayPointer(y), N_VGetArrayPointer(yd), &s->last);
     if (st == VT_OK) return 0;
     s->failed = 1;
     /* a trial stage outside where the model holds (a modal mass no longer positive definite, a
@@ -194,7 +199,7 @@ void vt_sim_free(vt_sim *s) {
     if (s->A) SUNMatDestroy(s->A);
     if (s->nv) N_VDestroy(s->nv);
     if (s->ctx) SUNContext_Free(&s->ctx);
-    free(s->y); free(s->k1); free(s->k2); free(s->k3); free(s->k4); free(s->tmp); free(s->y_int);
+    free(s->y); free(s->k1); free(s->k2); free(s->k3); free(s->k4); free(s->tmp); free(s->y_int); free(s->qv_out);
     free(s->hs); free(s->pp); free(s->pm); free(s->vs); free(s->qs);
     free(s);
 }
@@ -224,6 +229,7 @@ vt_sim *vt_sim_create(const vt_model *m, vt_data *d, const vt_sim_options *o, vt
     s->y = calloc(n, sizeof(double)); s->k1 = calloc(n, sizeof(double)); s->k2 = calloc(n, sizeof(double));
     s->k3 = calloc(n, sizeof(double)); s->k4 = calloc(n, sizeof(double)); s->tmp = calloc(n, sizeof(double));
     s->y_int = calloc(n, sizeof(double));
+    s->qv_out = calloc(n, sizeof(double));
     if (o->method == VT_INT_SYMPLECTIC) {
         s->hs = calloc(6 * (size_t)m->n + 1, sizeof(double));
         s->pp = calloc((size_t)m->nv + 1, sizeof(double));
@@ -232,13 +238,14 @@ vt_sim *vt_sim_create(const vt_model *m, vt_data *d, const vt_sim_options *o, vt
         s->qs = calloc((size_t)m->nq + 1, sizeof(double));
         if (!s->hs || !s->pp || !s->pm || !s->vs || !s->qs) { vt_sim_free(s); vt__fail(err, VT_E_NOMEM, "out of memory"); return NULL; }
     }
-    if (!s->y || !s->k1 || !s->k2 || !s->k3 || !s->k4 || !s->tmp || !s->y_int) { vt_sim_free(s); vt__fail(err, VT_E_NOMEM, "out of memory"); return NULL; }
+    if (!s->y || !s->k1 || !s->k2 || !s->k3 || !s->k4 || !s->tmp || !s->y_int || !s->qv_out) { vt_sim_free(s); vt__fail(err, VT_E_NOMEM, "out of memory"); return NULL; }
     vt_data_set_baumgarte(d, o->stabilization == 1 ? o->alpha : 0, o->stabilization == 1 ? o->beta : 0);
     if (o->stabilization == 2 && m->nloops) { /* the initial state onto the manifold first */
         if (project(m, d, &s->dq0, &s->dv0, err) != VT_OK) { vt_sim_free(s); return NULL; }
     }
     memcpy(s->y, d->q, sizeof(double) * (size_t)m->nq);
     memcpy(s->y + m->nq, d->v, sizeof(double) * (size_t)m->nv);
+    memcpy(s->qv_out, s->y, sizeof(double) * (size_t)(m->nq + m->nv));
     if (o->method == VT_INT_DOPRI5 || o->method == VT_INT_BDF) {
         if (SUNContext_Create(NULL, &s->ctx) != 0 || !(s->nv = N_VNew_Serial(s->ny, s->ctx))) {
             vt_sim_free(s);
@@ -311,6 +318,7 @@ static void momentum(const vt_model *m, vt_data *d, double *hs, double *p) {
 static vt_status symplectic_step(vt_sim *s, double h, vt_error *err) {
     const vt_model *m = s->m;
     vt_data *d = s->d;
+    d->time = s->t;
     const int nq = m->nq, nv = m->nv;
     double *q = s->y, *v = s->y + nq, *vs = s->vs;
     memcpy(vs, v, sizeof(double) * (size_t)nv);
@@ -368,24 +376,72 @@ static vt_status diverged(vt_sim *s, vt_error *err) {
     return VT_OK;
 }
 
+static int fixed_step(const vt_sim *s) {
+    return s->o.method == VT_INT_EULER || s->o.method == VT_INT_RK4 || s->o.method == VT_INT_SYMPLECTIC;
+}
+
+/* the adaptive integrator starts again from s->y at s->t (its history, step size and order are
+ * dropped; the step count carries on) */
+static void restart_adaptive(vt_sim *s) {
+    if (fixed_step(s)) return;
+    memcpy(N_VGetArrayPointer(s->nv), s->y, sizeof(double) * (size_t)s->ny);
+    s->steps_base = s->steps;
+    if (s->o.method == VT_INT_DOPRI5) {
+        ERKStepReInit(s->mem, sun_rhs, s->t, s->nv);
+        memcpy(s->y_int, s->y, sizeof(double) * (size_t)s->ny);
+        s->t_int = s->t;
+    } else CVodeReInit(s->mem, s->t, s->nv);
+}
+
+/* The host may change q and v between calls (a teleport, a reset, an impulse): what the data holds
+ * now, where it differs from what this sim wrote, is the state to go on from. */
+static void adopt_edits(vt_sim *s) {
+    const int n = s->m->nq + s->m->nv;
+    if (!memcmp(s->qv_out, s->d->q, sizeof(double) * (size_t)s->m->nq) &&
+        !memcmp(s->qv_out + s->m->nq, s->d->v, sizeof(double) * (size_t)s->m->nv))
+        return;
+    memcpy(s->y, s->d->q, sizeof(double) * (size_t)s->m->nq);
+    memcpy(s->y + s->m->nq, s->d->v, sizeof(double) * (size_t)s->m->nv);
+    (void)n;
+    s->restarts++;
+    restart_adaptive(s);
+}
+
+/* the data holds the state at s->t, and the sim remembers what it wrote */
+static void write_back(vt_sim *s) {
+    const int nq = s->m->nq, nv = s->m->nv;
+    memcpy(s->d->q, s->y, sizeof(double) * (size_t)nq);
+    vt__normalise_quaternions(s->m, s->d->q);
+    memcpy(s->d->v, s->y + nq, sizeof(double) * (size_t)nv);
+    memcpy(s->qv_out, s->d->q, sizeof(double) * (size_t)nq);
+    memcpy(s->qv_out + nq, s->d->v, sizeof(double) * (size_t)nv);
+}
+
 vt_status vt_sim_advance(vt_sim *s, double t_out, vt_error *err) {
+    if (!s) return vt__fail(err, VT_E_INPUT, "vt_sim_advance: NULL sim");
     const vt_model *m = s->m;
     const int ny = s->ny, nq = m->nq, nv = m->nv;
     vt_status st = VT_OK;
     char msg[900];
-    if (s->o.method == VT_INT_EULER || s->o.method == VT_INT_RK4 || s->o.method == VT_INT_SYMPLECTIC) {
-        /* whole steps counted as integers (summing h drifts and leaves slivers), then a partial one */
-        const double whole = floor(t_out / s->o.dt + 1e-9);
+    adopt_edits(s);
+    if (fixed_step(s)) {
+        /* whole steps since t0 counted as integers (summing h drifts and leaves slivers), then a
+         * partial one */
+        const double whole = floor((t_out - s->t0) / s->o.dt + 1e-9);
         if (!(whole < VT_MAX_STEPS) || !isfinite(t_out))
             return vt__fail(err, VT_E_INPUT, "simulate: t = %g at dt = %g is %.3g steps (at most %.0e)", t_out, s->o.dt, whole,
                             VT_MAX_STEPS);
         long target = (long)whole;
-        while (s->steps < target || s->t < t_out - 1e-9 * s->o.dt) {
-            double h = s->steps < target ? s->o.dt : t_out - s->t;
+        while (s->kstep < target || s->t < t_out - 1e-9 * s->o.dt) {
+            /* a whole step to the next point of the grid (from an earlier partial step: the rest of
+             * it), or the partial step to t_out */
+            const int whole_step = s->kstep < target;
+            const double grid = s->t0 + (double)s->kstep * s->o.dt;
+            double h = !whole_step ? t_out - s->t : s->t == grid ? s->o.dt : grid + s->o.dt - s->t;
             if (s->o.method == VT_INT_SYMPLECTIC) {
                 if ((st = symplectic_step(s, h, err)) != VT_OK) break;
             } else if (s->o.method == VT_INT_EULER) { /* v_{n+1} = v_n + h a(q_n, v_n); q_{n+1} = q_n (+) h v_{n+1} */
-                if ((st = rhs(s, s->y, s->k1, err)) != VT_OK) break;
+                if ((st = rhs(s, s->t, s->y, s->k1, err)) != VT_OK) break;
                 for (int k = 0; k < nv; k++) s->y[nq + k] += h * s->k1[nq + k];
                 vt_integrate_q(m, s->y, s->y + nq, h);
                 s->W += h * s->k1[nq + nv];
@@ -394,7 +450,7 @@ vt_status vt_sim_advance(vt_sim *s, double t_out, vt_error *err) {
                 const double c[4] = {0, 0.5, 0.5, 1};
                 for (int i = 0; i < 4 && st == VT_OK; i++) {
                     for (int j = 0; j < ny; j++) s->tmp[j] = s->y[j] + (i ? c[i] * h * k[i - 1][j] : 0);
-                    st = rhs(s, s->tmp, k[i], err);
+                    st = rhs(s, s->t + c[i] * h, s->tmp, k[i], err);
                 }
                 if (st != VT_OK) break;
                 for (int j = 0; j < ny; j++) s->y[j] += h / 6 * (k[0][j] + 2 * k[1][j] + 2 * k[2][j] + k[3][j]);
@@ -402,7 +458,8 @@ vt_status vt_sim_advance(vt_sim *s, double t_out, vt_error *err) {
                 vt__normalise_quaternions(m, s->y);
             }
             s->steps++;
-            s->t = s->steps <= target ? (double)s->steps * s->o.dt : t_out;
+            if (whole_step) s->kstep++;
+            s->t = whole_step ? s->t0 + (double)s->kstep * s->o.dt : t_out;
             if (s->o.stabilization == 2 && m->nloops) { /* onto the manifold after every step */
                 memcpy(s->d->q, s->y, sizeof(double) * (size_t)nq);
                 memcpy(s->d->v, s->y + nq, sizeof(double) * (size_t)nv);
@@ -462,7 +519,7 @@ vt_status vt_sim_advance(vt_sim *s, double t_out, vt_error *err) {
             flag = CVode(s->mem, t_out, s->nv, &tr, CV_NORMAL);
             long ns = 0;
             CVodeGetNumSteps(s->mem, &ns);
-            s->steps = ns;
+            s->steps = s->steps_base + ns;
         }
         memcpy(s->y, N_VGetArrayPointer(s->nv), sizeof(double) * (size_t)ny);
         s->W = s->y[nq + nv];
@@ -480,21 +537,89 @@ vt_status vt_sim_advance(vt_sim *s, double t_out, vt_error *err) {
                 if ((st = project(m, s->d, NULL, NULL, err)) == VT_OK) {
                     memcpy(s->y, s->d->q, sizeof(double) * (size_t)nq);
                     memcpy(s->y + nq, s->d->v, sizeof(double) * (size_t)nv);
-                    memcpy(N_VGetArrayPointer(s->nv), s->y, sizeof(double) * (size_t)ny);
-                    if (s->o.method == VT_INT_DOPRI5) {
-                        ERKStepReInit(s->mem, sun_rhs, s->t, s->nv);
-                        memcpy(s->y_int, s->y, sizeof(double) * (size_t)ny);
-                        s->t_int = s->t;
-                    } else CVodeReInit(s->mem, s->t, s->nv);
+                    restart_adaptive(s);
                 }
             }
         }
     }
-    /* the data holds the state at s->t */
-    memcpy(s->d->q, s->y, sizeof(double) * (size_t)nq);
-    vt__normalise_quaternions(m, s->d->q);
-    memcpy(s->d->v, s->y + nq, sizeof(double) * (size_t)nv);
+    write_back(s);
     return st;
+}
+
+vt_status vt_sim_step(vt_sim *s, vt_error *err) {
+    if (!s) return vt__fail(err, VT_E_INPUT, "vt_sim_step: NULL sim");
+    if (fixed_step(s)) { /* to the next point of the step grid */
+        adopt_edits(s);
+        return vt_sim_advance(s, s->t0 + (double)(s->kstep + 1) * s->o.dt, err);
+    }
+    /* one internal step of the adaptive method, from its own last state */
+    adopt_edits(s);
+    const vt_model *m = s->m;
+    const int ny = s->ny;
+    double tr = s->t;
+    int flag;
+    s->failed = 0;
+    s->last.code = VT_OK;
+    if (s->o.method == VT_INT_DOPRI5) {
+        memcpy(N_VGetArrayPointer(s->nv), s->y_int, sizeof(double) * (size_t)ny);
+        flag = ERKStepEvolve(s->mem, s->t_int + 1e9, s->nv, &tr, ARK_ONE_STEP);
+        long ns = 0;
+        ERKStepGetNumSteps(s->mem, &ns);
+        s->steps = s->steps_base + ns;
+        if (flag >= 0) {
+            memcpy(s->y_int, N_VGetArrayPointer(s->nv), sizeof(double) * (size_t)ny);
+            s->t_int = tr;
+        }
+    } else {
+        flag = CVode(s->mem, s->t + 1e9, s->nv, &tr, CV_ONE_STEP);
+        long ns = 0;
+        CVodeGetNumSteps(s->mem, &ns);
+        s->steps = s->steps_base + ns;
+    }
+    vt_status st = VT_OK;
+    if (flag < 0) {
+        if (s->failed && s->last.code != VT_OK) st = vt__fail(err, s->last.code, "simulate: the step at t = %.9g failed: %s", s->t, s->last.msg);
+        else st = vt__fail(err, VT_E_NUMERIC, "simulate: the integrator failed at t = %.9g (SUNDIALS flag %d)", s->t, flag);
+        return st; /* the data keeps the last state reached */
+    }
+    memcpy(s->y, N_VGetArrayPointer(s->nv), sizeof(double) * (size_t)ny);
+    s->W = s->y[m->nq + m->nv];
+    s->t = tr;
+    st = diverged(s, err);
+    if (st == VT_OK && s->o.stabilization == 2 && m->nloops) {
+        write_back(s);
+        if ((st = project(m, s->d, NULL, NULL, err)) == VT_OK) {
+            memcpy(s->y, s->d->q, sizeof(double) * (size_t)m->nq);
+            memcpy(s->y + m->nq, s->d->v, sizeof(double) * (size_t)m->nv);
+            restart_adaptive(s);
+        }
+    }
+    write_back(s);
+    return st;
+}
+
+vt_status vt_sim_set_time(vt_sim *s, double t, vt_error *err) {
+    if (!s) return vt__fail(err, VT_E_INPUT, "vt_sim_set_time: NULL sim");
+    if (!isfinite(t)) return vt__fail(err, VT_E_INPUT, "vt_sim_set_time: t must be finite (got %g)", t);
+    adopt_edits(s);
+    s->t = s->t0 = t;
+    s->kstep = 0;
+    s->restarts++;
+    restart_adaptive(s);
+    return VT_OK;
+}
+
+long vt_sim_restarts(const vt_sim *s) { return s ? s->restarts : 0; }
+
+void vt_sim_options_init(vt_sim_options *o) {
+    if (!o) return;
+    memset(o, 0, sizeof *o);
+    o->method = VT_INT_RK4;
+    o->dt = 1e-3;
+    o->rtol = 1e-8;
+    o->atol = 1e-10;
+    o->stabilization = 0;
+    o->alpha = o->beta = 10;
 }
 
 double vt_sim_time(const vt_sim *s) { return s->t; }

@@ -331,6 +331,8 @@ struct vt_data {
     vt_force_callback cb;
     void *cb_user;
     int in_cb;
+    double time;         /* the time of the evaluation (integrators set it; vt_data_time) */
+    double cb_power;     /* the power of the forces the callback added, this evaluation (vt_sim_work) */
     int threads;         /* 1: serial */
     int *task_bad;       /* per task: largest singular body it met, -1 */
 };

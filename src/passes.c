@@ -739,6 +739,7 @@ vt_status vt__forward_impl(const vt_model *m, vt_data *d, int allow_parallel, vt
         vt__kin_range(m, d, 0, m->n, vel || cb, m->napplied > 0 || loops || cb, grav);
         if (cb) memset(d->fext, 0, sizeof(double) * 6 * (size_t)m->n);
         if (m->napplied) vt__applied_loads(m, d);
+        d->cb_power = 0;
         if (cb) { /* the host's forces, into fext and tau_eff */
             d->have_world_pos = 1;
             d->in_cb = 1;

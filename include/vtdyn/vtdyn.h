@@ -237,6 +237,11 @@ VT_API vt_status vt_forward_batch(const vt_model *m, vt_data *const *datas, int 
  * vt_data_add_joint_force adds a generalized force to velocity coordinate k. They count as the
  * `applied` effect. NULL removes the callback. Never runs branch-parallel (it may touch any body). */
 typedef void (*vt_force_callback)(const vt_model *m, vt_data *d, void *user);
+/* The time of the evaluation in progress: an integrator sets it before each right-hand side (the
+ * stage's time); a host calling vt_forward itself sets it with vt_data_set_time (default 0). A
+ * callback reads it for time-dependent forces. */
+VT_API double vt_data_time(const vt_data *d);
+VT_API void vt_data_set_time(vt_data *d, double t);
 VT_API void vt_data_set_force_callback(vt_data *d, vt_force_callback cb, void *user);
 VT_API void vt_data_add_body_force(vt_data *d, int body, const double force[3], const double torque[3]);
 VT_API void vt_data_add_joint_force(vt_data *d, int k, double tau);
@@ -262,15 +267,31 @@ typedef struct {
     double alpha, beta;
 } vt_sim_options;
 typedef struct vt_sim vt_sim;
+/* The defaults: rk4, dt 1e-3, rtol 1e-8, atol 1e-10, no stabilisation (alpha = beta = 10 for when
+ * Baumgarte is chosen). Start from these and set what differs. */
+VT_API void vt_sim_options_init(vt_sim_options *o);
 /* Integrates the data's state (q, v) from t = 0; the data keeps the state at the last time reached.
- * q_dot = G(q) v (vt_qdot), v_dot from vt_forward; quaternions are renormalised after each step. */
+ * q_dot = G(q) v (vt_qdot), v_dot from vt_forward; quaternions are renormalised after each step.
+ * Bad options (dt <= 0 for fixed steps, rtol outside (0, 1), atol <= 0) are refused here, named. */
 VT_API vt_sim *vt_sim_create(const vt_model *m, vt_data *d, const vt_sim_options *o, vt_error *err);
-/* advance to time t; an error (with the time and the reason) when a step fails or the state diverges */
+/* Advance to time t; an error (with the time and the reason) when a step fails or the state
+ * diverges. Both this and vt_sim_step start from whatever q and v the data holds when called: a host
+ * may change q, v, tau or the callback's loads between calls (a teleport, a reset, an impulse). A
+ * changed q or v restarts an adaptive method's history (step size, BDF order) at the current time;
+ * vt_sim_restarts counts such restarts. Fixed-step methods keep their step grid from t0. */
 VT_API vt_status vt_sim_advance(vt_sim *s, double t, vt_error *err);
+/* One step: fixed-step methods to the next point of their grid (t0 + k dt), adaptive ones one
+ * internal step of their own choosing. */
+VT_API vt_status vt_sim_step(vt_sim *s, vt_error *err);
+/* Sets the current time (the fixed-step grid starts again there) and restarts an adaptive method. */
+VT_API vt_status vt_sim_set_time(vt_sim *s, double t, vt_error *err);
+VT_API long vt_sim_restarts(const vt_sim *s);
 VT_API double vt_sim_time(const vt_sim *s);
 VT_API long vt_sim_steps(const vt_sim *s);
 VT_API long vt_sim_evaluations(const vt_sim *s);
-/* work done so far by applied forces minus the energy the dampers took (for the energy balance) */
+/* work done so far by applied forces (the scene's tau and body loads, and the forces a callback adds)
+ * minus the energy the dampers took: total energy - initial energy - work stays 0 for an exact
+ * integration (the energy balance) */
 VT_API double vt_sim_work(const vt_sim *s);
 VT_API void vt_sim_free(vt_sim *s);
 /* with projection: the largest corrections made to q and v when the initial state was projected */
