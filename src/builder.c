@@ -160,9 +160,15 @@ int vt__builder_add_body_at(vt_builder *b, const vt_body_desc *d, const char *wh
 }
 
 int vt_builder_add_body(vt_builder *b, const vt_body_desc *d, vt_error *err) {
+    if (!b || !d) { vt__fail(err, VT_E_INPUT, "vt_builder_add_body: NULL %s", b ? "description" : "builder"); return -1; }
     char where[160];
     snprintf(where, sizeof where, "body '%.100s'", d->name ? d->name : "");
-    return vt__builder_add_body_at(b, d, where, err);
+    /* vt_body_desc_init leaves q zero whatever the joint: from code, an all-zero quaternion is the
+     * identity (a scene's must be given, scene-format.md) */
+    vt_body_desc dd = *d;
+    double *qt = dd.joint == VT_JOINT_SPHERICAL ? dd.q : dd.joint == VT_JOINT_FREE ? dd.q + 3 : NULL;
+    if (qt && qt[0] == 0 && qt[1] == 0 && qt[2] == 0 && qt[3] == 0) qt[0] = 1;
+    return vt__builder_add_body_at(b, &dd, where, err);
 }
 
 /* smallest eigenvalue of a symmetric n x n matrix and its relative asymmetry; 0 on success */

@@ -5,6 +5,7 @@
 #include <string.h>
 
 vt_data *vt_data_create(const vt_model *m) {
+    if (!m) return NULL;
     vt_data *d = calloc(1, sizeof *d);
     if (!d) return NULL;
     size_t n = (size_t)m->n, nv = (size_t)m->nv + 1, nq = (size_t)m->nq + 1;
@@ -88,7 +89,11 @@ double *vt_data_q(vt_data *d) { return d->q; }
 double *vt_data_v(vt_data *d) { return d->v; }
 double *vt_data_tau(vt_data *d) { return d->tau; }
 const double *vt_data_qdd(const vt_data *d) { return d->qdd; }
+/* a body index the data's model has (the accessors answer NULL, zeros or NaN otherwise) */
+static int has_body(const vt_data *d, int body) { return d && body >= 0 && body < d->m->n; }
+
 const double *vt_data_body_acc(const vt_data *d, int body) {
+    if (!has_body(d, body)) return NULL;
     const vt_model *m = d->m;
     const int k = m->pass_of_scene[body];
     const vt_layout *L = &m->layout[body];
@@ -98,7 +103,9 @@ const double *vt_data_body_acc(const vt_data *d, int body) {
     memcpy(d->acc_out + 6, d->qdd + L->v_offset + L->nv, sizeof(double) * (size_t)L->nm);
     return d->acc_out;
 }
-const double *vt_data_body_vel(const vt_data *d, int body) { return d->vel + 6 * d->m->pass_of_scene[body]; }
+const double *vt_data_body_vel(const vt_data *d, int body) {
+    return has_body(d, body) ? d->vel + 6 * d->m->pass_of_scene[body] : NULL;
+}
 
 /* (q) => world poses of every body frame */
 void vt_kinematics(const vt_model *m, vt_data *d) {
@@ -116,6 +123,11 @@ void vt_kinematics(const vt_model *m, vt_data *d) {
 }
 
 void vt_data_body_pose(const vt_data *d, int body, double r[3], double E[9]) {
+    if (!has_body(d, body)) { /* zeros: no pose to give */
+        if (r) memset(r, 0, 3 * sizeof(double));
+        if (E) memset(E, 0, 9 * sizeof(double));
+        return;
+    }
     int k = d->m->pass_of_scene[body];
     if (r) memcpy(r, d->rw + 3 * k, 3 * sizeof(double));
     if (E) memcpy(E, d->Ew + 9 * k, 9 * sizeof(double));
@@ -225,8 +237,8 @@ void vt_data_set_force_callback(vt_data *d, vt_force_callback cb, void *user) {
 
 /* a force at the centre of mass and a torque, world axes: into body coordinates at the origin */
 void vt_data_add_body_force(vt_data *d, int body, const double force[3], const double torque[3]) {
+    if (!has_body(d, body)) return;
     const vt_model *m = d->m;
-    if (body < 0 || body >= m->n) return;
     int k = m->pass_of_scene[body];
     const double *E = d->Ew + 9 * k, *c = m->com + 3 * k;
     double f[3] = {0, 0, 0}, t[3] = {0, 0, 0}, x[3];
@@ -258,6 +270,7 @@ void vt_data_set_baumgarte(vt_data *d, double alpha, double beta) {
 }
 
 double vt_data_body_pivot(const vt_data *d, int body) {
+    if (!has_body(d, body)) return NAN;
     const vt_model *m = d->m;
     const int k = m->pass_of_scene[body];
     const vt_pbody *P = &m->pb[k];

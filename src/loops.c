@@ -848,9 +848,11 @@ const char *vt_data_loop_solver(const vt_data *d) {
 const double *vt_data_loop_lambda(const vt_data *d) { return d->lambda; }
 const double *vt_data_loop_phi(const vt_data *d) { return d->phi; }
 
-void vt_data_loop_wrench(const vt_data *d, int l, double w[6]) { vt_data_loop_wrench_of(d, l, d->lambda, w); }
+void vt_data_loop_wrench(const vt_data *d, int l, double w[6]) { vt_data_loop_wrench_of(d, l, d ? d->lambda : NULL, w); }
 
 void vt_data_loop_wrench_of(const vt_data *d, int l, const double *lambda, double w[6]) {
+    if (!w) return;
+    if (!d || !lambda || l < 0 || l >= d->m->nloops) { memset(w, 0, 6 * sizeof(double)); return; }
     const vt_model *m = d->m;
     const vt_mloop *L = &m->loops[l];
     int e = L->body[1] >= 0 ? 1 : 0, k = L->body[e];
@@ -907,6 +909,14 @@ void vt_loop_rates(const vt_model *m, vt_data *d, double *phi, double *phidot) {
 
 void vt_model_loop(const vt_model *m, int l, const char **name, const char **type, int *rows, int *body_a, int *body_b) {
     static const char *const types[] = {"ball", "hinge", "weld", "distance"};
+    if (!m || l < 0 || l >= m->nloops) { /* no such loop */
+        if (name) *name = "";
+        if (type) *type = "";
+        if (rows) *rows = 0;
+        if (body_a) *body_a = -2;
+        if (body_b) *body_b = -2;
+        return;
+    }
     const vt_mloop *L = &m->loops[l];
     if (name) *name = m->loop_name[l];
     if (type) *type = types[L->type];

@@ -763,7 +763,11 @@ vt_status vt__forward_impl(const vt_model *m, vt_data *d, int allow_parallel, vt
     return st;
 }
 
-vt_status vt_forward(const vt_model *m, vt_data *d, vt_error *err) { return vt__forward_impl(m, d, 1, err); }
+vt_status vt_forward(const vt_model *m, vt_data *d, vt_error *err) {
+    if (!m || !d) return vt__fail(err, VT_E_INPUT, "vt_forward: NULL %s", m ? "data" : "model");
+    if (d->m != m) return vt__fail(err, VT_E_INPUT, "vt_forward: the data was made for another model");
+    return vt__forward_impl(m, d, 1, err);
+}
 
 /* ---- the operators of one body that steps 3-7 need (loops.c); not in the hot path ---------- */
 

@@ -380,15 +380,29 @@ int vt_model_nq(const vt_model *m) { return m->nq; }
 int vt_model_nv(const vt_model *m) { return m->nv; }
 int vt_model_effects(const vt_model *m) { return m->plan; }
 const char *vt_model_name(const vt_model *m) { return m->name; }
-void vt_model_layout(const vt_model *m, int body, vt_layout *out) { *out = m->layout[body]; }
+void vt_model_layout(const vt_model *m, int body, vt_layout *out) {
+    if (!out) return;
+    if (m && body >= 0 && body < m->n) *out = m->layout[body];
+    else { /* no such body: an empty layout, parent -2 */
+        memset(out, 0, sizeof *out);
+        out->body = out->joint = "";
+        out->parent = -2;
+    }
+}
 int vt_model_body_index(const vt_model *m, const char *name) {
-    return vt__map_find(&m->names, (const char *const *)m->body_name, sizeof(char *), name);
+    return m && name ? vt__map_find(&m->names, (const char *const *)m->body_name, sizeof(char *), name) : -1;
 }
 void vt_model_topology(const vt_model *m, vt_topology_summary *out) { *out = m->topo; }
 void vt_model_branch(const vt_model *m, int k, int *first, int *len, int *subtree) {
+    if (!m || k < 0 || k >= m->topo.nbranches) {
+        if (first) *first = -1;
+        if (len) *len = 0;
+        if (subtree) *subtree = 0;
+        return;
+    }
     int f = m->branch_first[k];
     if (first) *first = m->scene_of_pass[f];
     if (len) *len = m->branch_len[k];
     if (subtree) *subtree = m->subtree_size[f];
 }
-int vt_model_seed_number(const vt_model *m, int body) { return m->seed_number[body]; }
+int vt_model_seed_number(const vt_model *m, int body) { return m && body >= 0 && body < m->n ? m->seed_number[body] : -1; }

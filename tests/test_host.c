@@ -210,6 +210,75 @@ static void test_options_init(void **st) {
     vt_model_free(m);
 }
 
+/* every call that takes an index or a pointer checks it (CI runs this under ASan): no read out of
+ * bounds, the documented answer instead */
+static void test_bad_indices(void **st) {
+    (void)st;
+    vt_model *m = tree();
+    vt_data *d = vt_data_create(m);
+    vt_error err;
+    const int n = vt_model_nbodies(m);
+    assert_int_equal(vt_forward(m, d, &err), VT_OK);
+    const int bad[] = {-1, n, 99, -1000000};
+    for (int k = 0; k < 4; k++) {
+        double r[3] = {7, 7, 7}, E[9] = {7}, w[6] = {7};
+        vt_data_body_pose(d, bad[k], r, E);
+        assert_true(r[0] == 0 && r[2] == 0 && E[0] == 0 && E[8] == 0);
+        assert_null(vt_data_body_vel(d, bad[k]));
+        assert_null(vt_data_body_acc(d, bad[k]));
+        assert_true(isnan(vt_data_body_pivot(d, bad[k])));
+        vt_layout L;
+        vt_model_layout(m, bad[k], &L);
+        assert_int_equal(L.parent, -2);
+        assert_string_equal(L.body, "");
+        assert_int_equal(vt_model_seed_number(m, bad[k]), -1);
+        int f, len, sub;
+        vt_model_branch(m, bad[k], &f, &len, &sub);
+        assert_int_equal(f, -1);
+        const char *nm, *ty;
+        int rows, a, b;
+        vt_model_loop(m, bad[k], &nm, &ty, &rows, &a, &b);
+        assert_int_equal(rows, 0);
+        vt_data_loop_wrench(d, bad[k], w);
+        assert_true(w[0] == 0);
+        const double f3[3] = {1, 2, 3};
+        vt_data_add_body_force(d, bad[k], f3, f3); /* ignored */
+        vt_data_add_joint_force(d, bad[k] < 0 ? bad[k] : vt_model_nv(m) + bad[k], 1.0);
+    }
+    assert_null(vt_data_create(NULL));
+    assert_int_equal(vt_forward(NULL, d, &err), VT_E_INPUT);
+    assert_non_null(strstr(err.msg, "NULL model"));
+    assert_int_equal(vt_forward(m, NULL, &err), VT_E_INPUT);
+    assert_int_equal(vt_model_body_index(m, NULL), -1);
+    assert_int_equal(vt_model_body_index(NULL, "b0"), -1);
+    assert_int_equal(vt_sim_step(NULL, &err), VT_E_INPUT);
+    assert_int_equal(vt_sim_advance(NULL, 1, &err), VT_E_INPUT);
+    assert_int_equal(vt_builder_add_body(NULL, NULL, &err), -1);
+    vt_model *m2 = tree();
+    assert_int_equal(vt_forward(m2, d, &err), VT_E_INPUT); /* a data of another model */
+    assert_non_null(strstr(err.msg, "another model"));
+    vt_model_free(m2);
+    vt_data_free(d);
+    vt_model_free(m);
+    /* a free body described with vt_body_desc_init alone: its zero quaternion is the identity */
+    vt_builder *b = vt_builder_create();
+    vt_body_desc bd;
+    vt_body_desc_init(&bd);
+    bd.name = "floater";
+    bd.mass = 1;
+    bd.inertia[0] = bd.inertia[1] = bd.inertia[2] = 0.1;
+    bd.joint = VT_JOINT_FREE;
+    if (vt_builder_add_body(b, &bd, &err) < 0) fail_msg("%s", err.msg);
+    vt_model *mf = compile_ok(b);
+    vt_builder_free(b);
+    vt_data *df = vt_data_create(mf);
+    assert_true(vt_data_q(df)[3] == 1 && vt_data_q(df)[4] == 0);
+    assert_int_equal(vt_forward(mf, df, &err), VT_OK);
+    assert_true(fabs(vt_data_qdd(df)[2] + 9.81) < 1e-12); /* free fall: linear acceleration along z */
+    vt_data_free(df);
+    vt_model_free(mf);
+}
+
 int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_state_edits),
@@ -217,6 +286,7 @@ int main(void) {
         cmocka_unit_test(test_callback_time),
         cmocka_unit_test(test_callback_work),
         cmocka_unit_test(test_options_init),
+        cmocka_unit_test(test_bad_indices),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -92,8 +92,9 @@ VT_API int vt_joint_type_from_name(const char *name);
 VT_API int vt_joint_type_nq(vt_joint_type t, int nprim);
 VT_API int vt_joint_type_nv(vt_joint_type t, int nprim);
 
-/* One body and the joint to its parent. vt_body_desc_init() fills the defaults of scene.md
- * (unit quaternions, z axes, zero state); set what differs. */
+/* One body and the joint to its parent. vt_body_desc_init() fills the defaults of the scene format
+ * (z axes, zero state); set what differs. q stays all zero whatever the joint type: for a spherical
+ * or free joint vt_builder_add_body reads an all-zero quaternion as the identity. */
 typedef struct {
     const char *name;        /* unique, non-empty, not "world" */
     const char *joint_name;  /* NULL: the body's name */
@@ -123,7 +124,8 @@ VT_API void vt_body_desc_init(vt_body_desc *d);
 VT_API vt_builder *vt_builder_create(void);
 VT_API void vt_builder_free(vt_builder *b);
 /* Validates the description (field by field; the message names the body and the field) and
- * appends it. Returns the body's index in scene order, or -1. */
+ * appends it. Returns the body's index in scene order, or -1 (also for a NULL builder or
+ * description). */
 VT_API int vt_builder_add_body(vt_builder *b, const vt_body_desc *d, vt_error *err);
 VT_API void vt_builder_set_name(vt_builder *b, const char *name);
 VT_API void vt_builder_set_gravity(vt_builder *b, const double g[3]);
@@ -194,6 +196,9 @@ VT_API void vt_model_branch(const vt_model *m, int k, int *first_body, int *leng
 VT_API int vt_model_seed_number(const vt_model *m, int body);
 
 /* ---- one instance ------------------------------------------------------------------------ */
+/* NULL for a NULL model or when out of memory. The accessors below that take a body or loop index
+ * answer NULL (pointers), zeros (filled arrays), NaN (numbers) or an empty layout with parent -2 for
+ * an index the model does not have, and never read out of bounds. */
 VT_API vt_data *vt_data_create(const vt_model *m);
 VT_API void vt_data_free(vt_data *d);
 /* the state in the layout order: q (nq), v (nv), tau (nv, applied generalized forces). Writable. */
