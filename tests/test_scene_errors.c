@@ -239,6 +239,7 @@ static const struct { const char *format, *why; } unreachable[] = {
     {"%s: q[%d]: quaternion of joint '%s' has norm %.9g (not within 1e-6 of 1)", "state files: the fuzz regression"},
     {"expected an array of rows, got %s", ""},
     {"%s: no body %d", "API misuse: a body index the scene loader never passes"},
+    {"vt_builder_add_body: NULL %s", "API misuse: NULL arguments (test_host test_bad_indices)"},
     {"%s: %d modes", "API: vt_builder_set_node with a bad mode count (the scene checks it first)"},
     {"%s: %d modes (1 to %d are supported)", "API: the scene reader refuses past 64 columns first"},
     {"%s: Pt, Pr and Kee are required", "API: the scene reader checks the fields first"},
