@@ -396,13 +396,11 @@ static void restart_adaptive(vt_sim *s) {
 /* The host may change q and v between calls (a teleport, a reset, an impulse): what the data holds
  * now, where it differs from what this sim wrote, is the state to go on from. */
 static void adopt_edits(vt_sim *s) {
-    const int n = s->m->nq + s->m->nv;
     if (!memcmp(s->qv_out, s->d->q, sizeof(double) * (size_t)s->m->nq) &&
         !memcmp(s->qv_out + s->m->nq, s->d->v, sizeof(double) * (size_t)s->m->nv))
         return;
     memcpy(s->y, s->d->q, sizeof(double) * (size_t)s->m->nq);
     memcpy(s->y + s->m->nq, s->d->v, sizeof(double) * (size_t)s->m->nv);
-    (void)n;
     s->restarts++;
     restart_adaptive(s);
 }
