@@ -13,5 +13,5 @@ CC=clang cmake -S . -B build-tsan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DVTDYN_BENC
 cmake --build build-tsan -j "$(nproc)" --target test_parallel >/dev/null
 OMP_TOOL_LIBRARIES=/usr/lib/llvm-14/lib/libarcher.so TSAN_OPTIONS="ignore_noninstrumented_modules=1" \
   OMP_WAIT_POLICY=passive ./build-tsan/tests/test_parallel 2>&1 | tee build-tsan/tsan.log | tail -3
-echo "reports by location (the engine's own data would show passes.c lines):"
+echo "reports by location (the engine's own data would show the stage files' lines (kinematics.c, articulated.c, loops.c)):"
 grep -A1 "^  Write\|^  Previous\|^  Read" build-tsan/tsan.log | grep "#0" | sed 's/(test_parallel.*//' | sort | uniq -c

@@ -32,45 +32,6 @@ static void free_rec(vt_body_rec *r) {
     free((char *)r->d.parent);
 }
 
-unsigned long vt__hash_str(const char *s) {
-    unsigned long h = 1469598103934665603UL;
-    while (*s) h = (h ^ (unsigned char)*s++) * 1099511628211UL;
-    return h;
-}
-static const char *name_at(const char *const *names, size_t stride, int i) {
-    return *(const char *const *)((const char *)names + stride * (size_t)i);
-}
-int vt__map_find(const vt_name_map *mp, const char *const *names, size_t stride, const char *s) {
-    if (!mp->cap) return -1;
-    unsigned long h = vt__hash_str(s) & (unsigned long)(mp->cap - 1);
-    while (mp->slot[h] >= 0) {
-        if (strcmp(name_at(names, stride, mp->slot[h]), s) == 0) return mp->slot[h];
-        h = (h + 1) & (unsigned long)(mp->cap - 1);
-    }
-    return -1;
-}
-static void map_put(vt_name_map *mp, const char *const *names, size_t stride, int i) {
-    unsigned long h = vt__hash_str(name_at(names, stride, i)) & (unsigned long)(mp->cap - 1);
-    while (mp->slot[h] >= 0) h = (h + 1) & (unsigned long)(mp->cap - 1);
-    mp->slot[h] = i;
-}
-int vt__map_add(vt_name_map *mp, const char *const *names, size_t stride, int i) {
-    if (2 * (mp->n + 1) > mp->cap) { /* at most half full: rehash into twice the slots */
-        int cap = mp->cap ? 2 * mp->cap : 16;
-        int *slot = malloc((size_t)cap * sizeof(int));
-        if (!slot) return -1;
-        int *old = mp->slot, ocap = mp->cap;
-        mp->slot = slot;
-        mp->cap = cap;
-        for (int k = 0; k < cap; k++) slot[k] = -1;
-        for (int k = 0; k < ocap; k++)
-            if (old[k] >= 0) map_put(mp, names, stride, old[k]);
-        free(old);
-    }
-    map_put(mp, names, stride, i);
-    mp->n++;
-    return 0;
-}
 int vt__builder_find(const vt_builder *b, const char *s) {
     return b->nbodies ? vt__map_find(&b->names, &b->bodies[0].d.name, sizeof(vt_body_rec), s) : -1;
 }

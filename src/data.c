@@ -1,4 +1,5 @@
-/* One instance: state, workspace (allocated once, here), poses and energy. */
+/* One instance: its state and workspace, allocated once here from the sizes the stages declared in
+ * the model (model.c, vt__ws_declare), and the accessors that read them. No stage is called here. */
 #include "internal.h"
 #include <stdlib.h>
 #include <math.h>
@@ -58,7 +59,11 @@ vt_data *vt_data_create(const vt_model *m) {
     d->task_bad = malloc(sizeof(int) * (size_t)(m->ntasks + 1));
     if (!d->task_bad) { vt_data_free(d); return NULL; }
     d->threads = m->default_threads;
-    if (!vt__loops_alloc(m, d)) { vt_data_free(d); return NULL; }
+    for (int w = 0; w < m->nws; w++) { /* what the stages declared (vt__ws_declare) */
+        void *p = calloc(m->ws[w].count, m->ws[w].size);
+        if (!p) { vt_data_free(d); return NULL; }
+        memcpy((char *)d + m->ws[w].field, &p, sizeof p);
+    }
     vt_data_reset(m, d);
     return d;
 }
@@ -69,7 +74,11 @@ void vt_data_free(vt_data *d) {
     free(d->El); free(d->rl); free(d->cs); free(d->Ew); free(d->rw); free(d->gb); free(d->vel); free(d->bias);
     free(d->pcon); free(d->con); free(d->acc); free(d->fext); free(d->S); free(d->U); free(d->L);
     free(d->apr); free(d->task_bad); free(d->pbl); free(d->mws); free(d->acc_out);
-    vt__loops_free(d);
+    for (int w = 0; w < d->m->nws; w++) {
+        void *p;
+        memcpy(&p, (char *)d + d->m->ws[w].field, sizeof p);
+        free(p);
+    }
     free(d);
 }
 
@@ -107,21 +116,6 @@ const double *vt_data_body_vel(const vt_data *d, int body) {
     return has_body(d, body) ? d->vel + 6 * d->m->pass_of_scene[body] : NULL;
 }
 
-/* (q) => world poses of every body frame */
-void vt_kinematics(const vt_model *m, vt_data *d) {
-    if (m->flex_locked) vt__flex_lock(m, d);
-    vt__kinematics_pass(m, d, 1, 1, 0);
-    for (int k = 0; k < m->n; k++) {
-        int p = m->pb[k].parent;
-        double *r = d->rw + 3 * k;
-        if (p < 0) { memcpy(r, d->rl + 3 * k, 3 * sizeof(double)); continue; }
-        double t[3];
-        m3_mulv(d->Ew + 9 * p, d->rl + 3 * k, t);
-        for (int c = 0; c < 3; c++) r[c] = d->rw[3 * p + c] + t[c];
-    }
-    d->have_world_pos = 1;
-}
-
 void vt_data_body_pose(const vt_data *d, int body, double r[3], double E[9]) {
     if (!has_body(d, body)) { /* zeros: no pose to give */
         if (r) memset(r, 0, 3 * sizeof(double));
@@ -131,37 +125,6 @@ void vt_data_body_pose(const vt_data *d, int body, double r[3], double E[9]) {
     int k = d->m->pass_of_scene[body];
     if (r) memcpy(r, d->rw + 3 * k, 3 * sizeof(double));
     if (E) memcpy(E, d->Ew + 9 * k, 9 * sizeof(double));
-}
-
-/* (q, v) => kinetic energy 1/2 sum v_i^T M_i v_i; potential of gravity and springs that are on */
-void vt_energy(const vt_model *m, vt_data *d, double *kinetic, double *potential) {
-    vt_kinematics(m, d);
-    double T = 0, V = 0;
-    for (int k = 0; k < m->n; k++) {
-        if (m->pb[k].mi >= 0 && m->mb[m->pb[k].mi].nm) {
-            vt__modal_energy(m, d, k, &T, &V);
-            continue;
-        }
-        const vt_pbody *P = &d->pb[k];
-        const double *v = d->vel + 6 * k;
-        double h[6];
-        rb_momentum(P->mass, P->mc, P->Io, v, h);
-        T += 0.5 * (v[0] * h[0] + v[1] * h[1] + v[2] * h[2] + v[3] * h[3] + v[4] * h[4] + v[5] * h[5]);
-        if (m->plan & VT_EFFECT_GRAVITY) {
-            double c[3];
-            m3_mulv(d->Ew + 9 * k, m->com + 3 * k, c);
-            for (int t = 0; t < 3; t++) c[t] += d->rw[3 * k + t];
-            V -= P->mass * v3_dot(m->gravity, c);
-        }
-    }
-    if (m->plan & VT_EFFECT_SPRINGS)
-        for (int s = 0; s < m->nsprings; s++) {
-            const vt_spring *sp = &m->springs[s];
-            double e = d->q[sp->q] - sp->qref;
-            V += 0.5 * sp->k * e * e;
-        }
-    if (kinetic) *kinetic = T;
-    if (potential) *potential = V;
 }
 
 void vt_qdot(const vt_model *m, const double *q, const double *v, double *qdot) {
@@ -269,65 +232,3 @@ void vt_data_set_baumgarte(vt_data *d, double alpha, double beta) {
     d->baum_beta = beta;
 }
 
-double vt_data_body_pivot(const vt_data *d, int body) {
-    if (!has_body(d, body)) return NAN;
-    const vt_model *m = d->m;
-    const int k = m->pass_of_scene[body];
-    const vt_pbody *P = &m->pb[k];
-    if (P->kind == VT_K_MODAL) return vt__modal_pivot(m, d, k); /* its factor is in the modal workspace */
-    if (P->nv == 0) return NAN;
-    if (P->kind == VT_K_REV || P->kind == VT_K_PRI) return 1.0 / d->L[P->d2];
-    double p = INFINITY;
-    for (int i = 0; i < P->nv; i++) {
-        double l = d->L[P->d2 + i * P->nv + i];
-        p = fmin(p, l * l);
-    }
-    return p;
-}
-
-double vt_data_min_pivot(const vt_data *d, int *body) {
-    double p = INFINITY;
-    int b = -1;
-    for (int i = 0; i < d->m->n; i++) {
-        double x = vt_data_body_pivot(d, i);
-        if (x < p) { p = x; b = i; }
-    }
-    if (body) *body = b;
-    return p;
-}
-
-void vt_model_mass_ratios(const vt_model *m, double *mn, double *mx) {
-    double lo = 1, hi = 1;
-    int any = 0;
-    for (int k = 0; k < m->n; k++) {
-        int p = m->pb[k].parent;
-        if (p < 0 || m->pb[p].mass <= 0 || m->pb[k].mass <= 0) continue;
-        double r = m->pb[k].mass / m->pb[p].mass;
-        if (!any) { lo = hi = r; any = 1; }
-        lo = fmin(lo, r);
-        hi = fmax(hi, r);
-    }
-    *mn = lo;
-    *mx = hi;
-}
-
-int vt__body_of_coord(const vt_model *m, int k, int in_q) {
-    for (int i = 0; i < m->n; i++) {
-        const vt_layout *L = &m->layout[i];
-        const int off = in_q ? L->q_offset : L->v_offset, len = (in_q ? L->nq : L->nv) + L->nm;
-        if (k >= off && k < off + len) return i;
-    }
-    return 0;
-}
-
-/* every spherical and free joint's quaternion in q to unit length */
-void vt__normalise_quaternions(const vt_model *m, double *q) {
-    for (int i = 0; i < m->n; i++) {
-        const vt_layout *L = &m->layout[i];
-        if (L->type != VT_JOINT_SPHERICAL && L->type != VT_JOINT_FREE) continue;
-        double *qt = q + L->q_offset + (L->type == VT_JOINT_FREE ? 3 : 0);
-        double s = sqrt(qt[0] * qt[0] + qt[1] * qt[1] + qt[2] * qt[2] + qt[3] * qt[3]);
-        if (s > 0)
-            for (int k = 0; k < 4; k++) qt[k] /= s;
-    }
-}

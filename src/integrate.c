@@ -3,7 +3,7 @@
  * dampers' (so that E - E0 - W is the energy drift). Semi-implicit Euler and RK4 are our own;
  * Dormand-Prince 5(4) is SUNDIALS' ARKODE (ERKStep) and the implicit method CVODE's BDF with a
  * dense Newton solver. */
-#include "internal.h"
+#include "body_ops.h"
 #include <arkode/arkode_erkstep.h>
 #include <cvode/cvode.h>
 #include <math.h>
@@ -39,16 +39,6 @@ struct vt_sim {
     SUNMatrix A;
     SUNLinearSolver LS;
 };
-
-int vt_integrator_from_name(const char *n) {
-    if (!n) return -1;
-    if (!strcmp(n, "euler")) return VT_INT_EULER;
-    if (!strcmp(n, "symplectic-euler")) return VT_INT_SYMPLECTIC;
-    if (!strcmp(n, "rk4")) return VT_INT_RK4;
-    if (!strcmp(n, "dopri5")) return VT_INT_DOPRI5;
-    if (!strcmp(n, "implicit") || !strcmp(n, "bdf")) return VT_INT_BDF;
-    return -1;
-}
 
 /* One mass-weighted least-squares correction onto the constraint manifold: with J = C^Gamma T
  * and H the mass matrix at the data's q, x = -H^-1 J^T (J H^-1 J^T)^+ e (minimum norm over K's

@@ -94,7 +94,7 @@ struct vt_builder {
     int nloops, loopcap;
     vt_loop_desc *loops;
     vt_sim_desc sim;
-    int grain;       /* 0: from the machine (parallel.c) */
+    int grain;       /* 0: from the machine (schedule.c) */
     double rank_tol; /* 0: model.md's 1e-10 */
     int lenient;     /* URDF: non-physical inertias are warnings, not errors */
     char *warnings;  /* one line per warning (URDF import) */
@@ -121,7 +121,7 @@ VT_HIDDEN vt_status vt__builder_set_node_at(vt_builder *b, int body, int m, cons
 
 
 /* ---- model ------------------------------------------------------------------------------- */
-/* Kernel kinds: one per joint class that pays for its own code (passes.c). */
+/* Kernel kinds: one per joint class that pays for its own code (articulated.c). */
 enum {
     VT_K_FIXED = 0, /* 0 dof */
     VT_K_REV,       /* 1 dof rotation: M'_i scalar, N'_ii a 6-vector */
@@ -148,7 +148,7 @@ typedef struct __attribute__((aligned(64))) {
     int dof;             /* pass-order dof offset: S, U, a' */
     int d2;              /* offset of the nv x nv factor of M'_i */
     int child_begin, nchild; /* into model->children (pass indices, scene order) */
-    int ax;              /* REV with R0 = E3 and a = e_ax: ax in 0..2 (passes.c's sparse kernels); else -1 */
+    int ax;              /* REV with R0 = E3 and a = e_ax: ax in 0..2 (the sparse kernels); else -1 */
     /* line 1 */
     int nq;
     int mi;              /* index in model->mb (a modal body or a joint on a node), -1 */
@@ -173,7 +173,7 @@ typedef struct {
     int sparse;           /* most bodies in it have the sparse axis kernels (pb.ax >= 0): choose per body */
 } vt_run;
 
-/* A task of the branch-parallel schedule (parallel.c): a chain of bodies run in this task, the light
+/* A task of the branch-parallel schedule (schedule.c): a chain of bodies run in this task, the light
  * subtrees hanging off it (contiguous preorder ranges), and the heavy subtrees it spawns. */
 typedef struct {
     int body_begin, nbody;   /* into model->sched_bodies: the chain, top-down */
@@ -214,6 +214,11 @@ typedef struct {
     int body;            /* pass index */
     double force[3], torque[3];
 } vt_applied;
+
+/* a pointer field of vt_data (its offset) and what it points to: count elements of size bytes */
+typedef struct {
+    size_t field, count, size;
+} vt_ws_decl;
 
 struct vt_model {
     char *name;
@@ -266,7 +271,7 @@ struct vt_model {
     int *fpath_bodies, nfpath; /* the path bodies whose step 8 reads f^Gamma* (not fixed, not 1-DOF) */
     int *lmoff, lmsize;       /* modal path bodies: offset of their modal part in data->wacc_m, fG_m (-1) */
     int gstride;              /* row stride of data->Gs: the largest v'_i on a path (6 when rigid) */
-    /* the loop stage's traversal (loops.c, parallel.c): every body pulls its children's shares in a
+    /* the loop stage's traversal (loops.c, exec.c): every body pulls its children's shares in a
      * fixed order (descending pass index), so that steps 4-5 and 7 can run as tasks */
     int *act_body;            /* slot -> body */
     int *act_grow;            /* slot -> its first row in data->Gall (rows of G_i = H_i T_ii L^-T) */
@@ -285,6 +290,10 @@ struct vt_model {
     /* topology */
     vt_topology_summary topo;
     int *branch_first, *branch_len; /* pass indices */
+    /* the stages' workspace in every data (vt__ws_declare) */
+    vt_ws_decl *ws;
+    int nws, wscap;
+    int nlwork, niwork;       /* the loop stage's LAPACK workspace lengths */
 };
 
 /* ---- data -------------------------------------------------------------------------------- */
@@ -301,7 +310,7 @@ struct vt_data {
     double *El, *rl;     /* R_{i,i-1} as (E, r): body i's frame in its parent's. rl of a revolute or fixed
                           * joint is p0, set once (vt_data_create, vt__flex_lock); El of a sparse revolute
                           * joint and its bias are stored only when the loop stage or the world poses need
-                          * them (passes.c, kin_body) */
+                          * them (kinematics.c, kin_body) */
     double *cs;          /* sparse revolute joints: E's two numbers (1 - (1 - cos q), sin q) and qd, steps 2 and 8 */
     double *Ew, *rw;     /* world pose */
     double *gb;          /* gravity in body axes */
@@ -321,7 +330,7 @@ struct vt_data {
      * Zall's z = M'^-1 a^T h times lambda over the rows of H_i) */
     double *Zall;
     double *Gall, *Hout; /* per slot: G rows; H A to a parent slot with more than one child */
-    int *iwork, nlwork, niwork;
+    int *iwork;
     int loop_rank;
     int profile;         /* time the stages (vt_data_set_profile) */
     double prof_ns[4];   /* passes, steps 3-5 (a_i, H, G, K, d), step 6 (solve), step 7 */
@@ -337,12 +346,52 @@ struct vt_data {
     int *task_bad;       /* per task: largest singular body it met, -1 */
 };
 
-/* stages (passes.c): ranges of pass-order bodies */
-VT_HIDDEN void vt__kin_range(const vt_model *m, vt_data *d, int b, int e, int want_vel, int want_world, int want_grav);
-VT_HIDDEN int vt__back_range(const vt_model *m, vt_data *d, int b, int e);
-VT_HIDDEN void vt__fwd_range(const vt_model *m, vt_data *d, int b, int e);
-VT_HIDDEN void vt__applied_loads(const vt_model *m, vt_data *d);
-/* modal.c */
+/* The layers (docs/design.md; scripts/check_layers.sh checks them on the compiled objects): a file
+ * calls only files of lower layers; the executor reaches the stages only through the function
+ * pointers the pipeline hands it. */
+
+/* ---- layer 0: the machine (hw.c) ---- */
+VT_HIDDEN void vt__hw_query(int *cores, long *l2);
+
+/* ---- layer 1: the model alone (model.c) ---- */
+/* the body (scene index) whose coordinates hold q[k] (in_q) or v[k] / qdd[k] / tau[k] */
+VT_HIDDEN int vt__body_of_coord(const vt_model *m, int k, int in_q);
+VT_HIDDEN void vt__normalise_quaternions(const vt_model *m, double *q);
+VT_HIDDEN void vt__pbody_frame(vt_pbody *P, const double p0[3], const double R0[9]);
+VT_HIDDEN void vt__model_generic_kernels(vt_model *m);
+VT_HIDDEN int vt__model_sparse_bodies(const vt_model *m);
+VT_HIDDEN int vt__ws_declare(vt_model *m, size_t field, size_t count, size_t size);
+
+/* ---- layer 2: the schedule (schedule.c) and the executor (exec.c) ---- */
+VT_HIDDEN void vt__schedule_build(vt_model *m);
+/* a stage over the pass-order bodies [b, e); the up form returns the largest singular body, or -1 */
+typedef void (*vt_range_fn)(const vt_model *m, vt_data *d, int b, int e, const void *arg);
+typedef int (*vt_range_up_fn)(const vt_model *m, vt_data *d, int b, int e, const void *arg);
+/* a stage on one item: a body, a loop, an index into a list */
+typedef void (*vt_item_fn)(const vt_model *m, vt_data *d, int i, const void *arg);
+typedef void (*vt_exec_region_fn)(const vt_model *m, vt_data *d, void *arg);
+typedef int (*vt_each_fn)(void *arg, int i);
+/* bodies closed upwards (a member's parent is a member): member[k] != 0 for a member, list the
+ * members in preorder, range_list[2 r], [2 r + 1] the part of list inside schedule range r */
+typedef struct {
+    const int *member, *list, *range_list;
+} vt_body_subset;
+/* whether a forward call on d runs as tasks: threads and a schedule of more than one task */
+VT_HIDDEN int vt__exec_parallel(const vt_model *m, const vt_data *d);
+/* fn once, on one thread of a parallel region of d->threads threads: the traversals below run in it */
+VT_HIDDEN void vt__exec_region(const vt_model *m, vt_data *d, vt_exec_region_fn fn, void *arg);
+VT_HIDDEN void vt__exec_down(const vt_model *m, vt_data *d, vt_range_fn fn, const void *arg);
+/* pre (NULL: none) top-down and up bottom-up on each task's bodies; the largest singular body or -1 */
+VT_HIDDEN int vt__exec_up(const vt_model *m, vt_data *d, vt_range_fn pre, const void *pre_arg, vt_range_up_fn up,
+                          const void *up_arg);
+VT_HIDDEN void vt__exec_up_subset(const vt_model *m, vt_data *d, const vt_body_subset *S, vt_item_fn fn,
+                                  const void *arg);
+VT_HIDDEN void vt__exec_for(const vt_model *m, vt_data *d, int count, int grain, vt_item_fn fn, const void *arg);
+/* fn(arg, i) for i < count on `threads` threads, each call serial; the first i whose fn returned
+ * non-zero, or count */
+VT_HIDDEN int vt__exec_each(int count, int threads, vt_each_fn fn, void *arg);
+
+/* ---- layer 3: modal bodies (modal.c), below the stages that dispatch to them ---- */
 VT_HIDDEN vt_status vt__modal_compile(vt_model *m, const vt_builder *b, vt_error *err);
 VT_HIDDEN void vt__modal_kin(const vt_model *m, vt_data *d, int k, int want_vel, int want_world, int want_grav);
 VT_HIDDEN int vt__modal_back(const vt_model *m, vt_data *d, int k, int vel, int grav, int app);
@@ -357,35 +406,31 @@ VT_HIDDEN void vt__modal_wdot(const vt_model *m, const vt_data *d, int k, const 
 VT_HIDDEN int vt__modal_loop_g(const vt_model *m, const vt_data *d, int k, const double *h, double *g);
 VT_HIDDEN void vt__modal_through(const vt_model *m, const vt_data *d, int k, const double *h, double *out);
 VT_HIDDEN void vt__modal_energy(const vt_model *m, vt_data *d, int k, double *T, double *V);
-VT_HIDDEN void vt__pbody_frame(vt_pbody *P, const double p0[3], const double R0[9]);
-VT_HIDDEN void vt__model_generic_kernels(vt_model *m);
-VT_HIDDEN int vt__model_sparse_bodies(const vt_model *m);
-VT_HIDDEN void vt__body_S(const vt_model *m, const vt_data *d, int k, double *S);
-VT_HIDDEN void vt__apply_DinvUt(const vt_model *m, const vt_data *d, int k, const double x[6], double *z);
-VT_HIDDEN void vt__apply_DinvSt(const vt_model *m, const vt_data *d, int k, const double f[6], double *z);
-VT_HIDDEN void vt__apply_U(const vt_model *m, const vt_data *d, int k, const double *y, double out[6]);
-/* loops.c */
+
+/* ---- layer 4: the stages, over ranges of pass-order bodies ---- */
+/* forces.c: step 0, (tau, q, v) => tau_eff; applied loads, (Ew) => fext */
+VT_HIDDEN void vt__joint_forces(const vt_model *m, vt_data *d);
+VT_HIDDEN void vt__applied_loads(const vt_model *m, vt_data *d);
+/* kinematics.c: step 1 */
+VT_HIDDEN void vt__kin_range(const vt_model *m, vt_data *d, int b, int e, int want_vel, int want_world, int want_grav);
+VT_HIDDEN void vt__kinematics_pass(const vt_model *m, vt_data *d, int want_vel, int want_world, int want_grav);
+/* articulated.c: step 2 (the largest singular body of the range, or -1) and step 8 */
+VT_HIDDEN int vt__back_range(const vt_model *m, vt_data *d, int b, int e);
+VT_HIDDEN void vt__fwd_range(const vt_model *m, vt_data *d, int b, int e);
+/* loops.c: steps 3-7 */
 VT_HIDDEN vt_status vt__loops_compile(vt_model *m, const vt_builder *b, vt_error *err);
-VT_HIDDEN int vt__loops_alloc(const vt_model *m, vt_data *d);
-VT_HIDDEN void vt__loops_free(vt_data *d);
-/* tasks: called inside the parallel region's single thread, steps 4-5 and 7 run as tasks */
-VT_HIDDEN vt_status vt__loops_solve(const vt_model *m, vt_data *d, int tasks, vt_error *err);
-/* one body of steps 4-5 (a_i, H, G, H A to the parent, with sum_k K and d too), of step 7 (f^Gamma* = H^T lambda) */
+VT_HIDDEN vt_status vt__loop_ends(const vt_model *m, vt_data *d, vt_error *err);
+/* one body of steps 4-5 (a_i, H, G, H A to the parent; sum_k: its shares of K and d too) */
 VT_HIDDEN void vt__loop_h_body(const vt_model *m, vt_data *d, int k, int sum_k);
+VT_HIDDEN void vt__loop_k_block(const vt_model *m, vt_data *d, int l);
+VT_HIDDEN vt_status vt__loop_solve(const vt_model *m, vt_data *d, vt_error *err);
+/* one body of step 7: f^Gamma* = H^T lambda */
 VT_HIDDEN void vt__loop_f_body(const vt_model *m, vt_data *d, int k);
-/* steps 4-5 as tasks over the schedule, path bodies only (parallel.c) */
-VT_HIDDEN void vt__loop_h_tasks(const vt_model *m, vt_data *d);
+VT_HIDDEN void vt__loop_rates_at(const vt_model *m, vt_data *d, double *phi, double *phidot);
+
+/* ---- layer 5: the pipeline (forward.c), the dense method (reference.c) ---- */
+VT_HIDDEN vt_status vt__forward_impl(const vt_model *m, vt_data *d, int allow_parallel, vt_error *err);
 VT_HIDDEN vt_status vt__mass_and_constraint_jacobian(const vt_model *m, const vt_data *d, double *H, double *J,
                                                      vt_error *err);
-/* parallel.c */
-VT_HIDDEN void vt__schedule_build(vt_model *m);
-VT_HIDDEN int vt__use_parallel(const vt_model *m, const vt_data *d);
-VT_HIDDEN int vt__forward_parallel(const vt_model *m, vt_data *d, vt_status *st, vt_error *err);
-VT_HIDDEN vt_status vt__forward_impl(const vt_model *m, vt_data *d, int allow_parallel, vt_error *err);
-VT_HIDDEN void vt__joint_forces(const vt_model *m, vt_data *d);
-VT_HIDDEN void vt__normalise_quaternions(const vt_model *m, double *q);
-/* the body (scene index) whose coordinates hold q[k] (in_q) or v[k] / qdd[k] / tau[k] */
-VT_HIDDEN int vt__body_of_coord(const vt_model *m, int k, int in_q);
-VT_HIDDEN void vt__kinematics_pass(const vt_model *m, vt_data *d, int want_vel, int want_world, int want_grav);
 
 #endif

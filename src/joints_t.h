@@ -1,6 +1,6 @@
 /* Generic joint kinematics as a precision template (see spatial_t.h for how it is included).
  * Used by the multi-DOF kernel of the passes and by the dense reference; the 1-DOF kernels of
- * passes.c have their own specialised forms, which the reference therefore checks. */
+ * kinematics.c and articulated.c have their own specialised forms, which the reference therefore checks. */
 #define R_ VT_REAL
 #define F_ VT_SFX
 

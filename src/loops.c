@@ -13,23 +13,18 @@
  *           inconsistent system (d outside the range of K) is an error naming the loop
  *   step 7  f^Gamma*_i (Eqs. 48, 37) = H_i^T lambda in closed form, where step 8 reads it; a 1-DOF
  *           joint needs only N'_ii f^Gamma*_i = sum z lambda (Zall), which step 8 forms itself
- * Step 8 (passes.c) adds N'_ii f^Gamma*_i to v'_dot_i.
+ * Step 8 (articulated.c) adds N'_ii f^Gamma*_i to v'_dot_i. The pipeline (forward.c) runs these stages
+ * in order, serially or as tasks through the executor (exec.c); nothing here knows which.
  */
-#include "joints.h"
+#include "body_ops.h"
 #include <lapacke.h>
 #include <float.h>
+#include <stddef.h>
 #include <assert.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <time.h>
-
-static double now_ns(void) {
-    struct timespec t;
-    clock_gettime(CLOCK_MONOTONIC, &t);
-    return 1e9 * (double)t.tv_sec + (double)t.tv_nsec;
-}
 
 #define VT_REAL double
 #define VT_SFX(name) name
@@ -43,6 +38,7 @@ VT_HIDDEN int vt__loop_rows(int type);
 int vt__loop_rows(int type) { return loop_rows(type); }
 
 /* ---- compile ------------------------------------------------------------------------------ */
+static int declare_workspace(vt_model *m);
 static inline int body_nb(const vt_model *m, int k);
 
 /* first index q in [lo, hi) of the ascending a[] with a[q] >= x */
@@ -239,47 +235,34 @@ vt_status vt__loops_compile(vt_model *m, const vt_builder *b, vt_error *err) {
     }
     m->hsize = off;
     free(pk); free(pl); free(stamp);
-    if (traversal_compile(m) != VT_OK) return vt__fail(err, VT_E_NOMEM, "out of memory");
+    if (traversal_compile(m) != VT_OK || !declare_workspace(m)) return vt__fail(err, VT_E_NOMEM, "out of memory");
     m->plan |= VT_EFFECT_LOOPS;
     return VT_OK;
 }
 
-int vt__loops_alloc(const vt_model *m, vt_data *d) {
-    if (!(m->plan & VT_EFFECT_LOOPS)) return 1;
-    size_t r = (size_t)m->nrows, n = (size_t)m->n;
-    d->H = calloc((size_t)m->hsize + 1, sizeof(double));
-    d->K = calloc(r * r, sizeof(double));
-    d->Kf = calloc(r * r, sizeof(double));
-    d->dvec = calloc(r, sizeof(double));
-    d->lambda = calloc(r, sizeof(double));
-    d->phi = calloc(r, sizeof(double));
-    d->CA = calloc(6 * r, sizeof(double));
-    d->CB = calloc(6 * r, sizeof(double));
-    d->cdv = calloc(r, sizeof(double));
-    d->wacc = calloc(6 * n, sizeof(double));
-    d->fG = calloc(6 * n, sizeof(double));
-    d->Gs = calloc((size_t)m->gstride * r + 6, sizeof(double));
-    d->wacc_m = calloc((size_t)m->lmsize + 1, sizeof(double));
-    d->fG_m = calloc((size_t)m->lmsize + 1, sizeof(double));
-    d->ev = calloc(r + 1, sizeof(double));
-    /* dsyevd workspace for jobz = 'V' */
-    d->nlwork = 1 + 6 * (int)r + 2 * (int)(r * r);
-    d->niwork = 3 + 5 * (int)r;
-    d->lwork = calloc((size_t)d->nlwork, sizeof(double));
-    d->iwork = calloc((size_t)d->niwork, sizeof(int));
-    d->Gall = calloc((size_t)m->act_grow[m->nact] * (size_t)m->gstride + 1, sizeof(double));
-    d->Zall = calloc((size_t)m->act_grow[m->nact] + 1, sizeof(double));
-    d->Hout = calloc((size_t)m->houtsize + 1, sizeof(double));
-    return d->H && d->K && d->Kf && d->dvec && d->lambda && d->phi && d->CA && d->CB && d->cdv && d->wacc &&
-           d->fG && d->Gs && d->ev && d->lwork && d->iwork && d->wacc_m && d->fG_m && d->Gall && d->Zall && d->Hout;
+/* the loop stage's workspace in every data (data.c allocates what is declared here) */
+static int declare_workspace(vt_model *m) {
+    const size_t r = (size_t)m->nrows, n = (size_t)m->n, D = sizeof(double);
+    m->nlwork = 1 + 6 * (int)r + 2 * (int)(r * r); /* dsyevd's workspace for jobz = 'V' */
+    m->niwork = 3 + 5 * (int)r;
+    const struct { size_t field, count, size; } ws[] = {
+        {offsetof(vt_data, H), (size_t)m->hsize + 1, D},  {offsetof(vt_data, K), r * r, D},
+        {offsetof(vt_data, Kf), r * r, D},                {offsetof(vt_data, dvec), r, D},
+        {offsetof(vt_data, lambda), r, D},                {offsetof(vt_data, phi), r, D},
+        {offsetof(vt_data, CA), 6 * r, D},                {offsetof(vt_data, CB), 6 * r, D},
+        {offsetof(vt_data, cdv), r, D},                   {offsetof(vt_data, wacc), 6 * n, D},
+        {offsetof(vt_data, fG), 6 * n, D},                {offsetof(vt_data, Gs), (size_t)m->gstride * r + 6, D},
+        {offsetof(vt_data, wacc_m), (size_t)m->lmsize + 1, D}, {offsetof(vt_data, fG_m), (size_t)m->lmsize + 1, D},
+        {offsetof(vt_data, ev), r + 1, D},                {offsetof(vt_data, lwork), (size_t)m->nlwork, D},
+        {offsetof(vt_data, iwork), (size_t)m->niwork, sizeof(int)},
+        {offsetof(vt_data, Gall), (size_t)m->act_grow[m->nact] * (size_t)m->gstride + 1, D},
+        {offsetof(vt_data, Zall), (size_t)m->act_grow[m->nact] + 1, D},
+        {offsetof(vt_data, Hout), (size_t)m->houtsize + 1, D},
+    };
+    for (size_t i = 0; i < sizeof ws / sizeof ws[0]; i++)
+        if (!vt__ws_declare(m, ws[i].field, ws[i].count, ws[i].size)) return 0;
+    return 1;
 }
-
-void vt__loops_free(vt_data *d) {
-    free(d->H); free(d->K); free(d->Kf); free(d->dvec); free(d->lambda); free(d->phi); free(d->CA);
-    free(d->CB); free(d->cdv); free(d->wacc); free(d->fG); free(d->Gs); free(d->ev); free(d->lwork);
-    free(d->iwork); free(d->wacc_m); free(d->fG_m); free(d->Gall); free(d->Zall); free(d->Hout);
-}
-
 
 /* the length of body k's velocity vector in the loop stage: 6, or 6 + m on a modal body */
 static inline int body_nb(const vt_model *m, int k) {
@@ -299,7 +282,7 @@ static void end_of(const vt_model *m, const vt_data *d, int k, loop_end *X) {
 }
 
 /* h A_{i,i-1} across a 1-DOF joint, given z = M'^-1 a^T h: (h - U z) carried to the parent
- * (N'_ii = a a^T / M'_i, no 6 x nv operators); ax as in passes.c (a compile-time constant: the
+ * (N'_ii = a a^T / M'_i, no 6 x nv operators); ax as in the rigid kernels (a compile-time constant: the
  * sparse products for a revolute joint about a coordinate axis) */
 VT_INLINE void through_onedof(const double u[6], const double E[9], const double r[3], const double h[6], double z,
                               double out[6], const int ax) {
@@ -444,7 +427,7 @@ VT_INLINE double h_dot_acc(const double *h, const double *w) {
 /* Slot t1's share of K and d (body k on loop l1's path): the summands G_k(l1) G_k(l2)^T of K's row
  * block of l1 for the loops l2 >= l1 through k (Eq. 52), and -H_k(l1) a_k in l1's rows of d (see
  * own_acc). Every block's sum runs over its bodies in descending pass order, whoever adds it up:
- * k_row_block for one loop, or the serial sweep of steps 4-5 body by body. */
+ * vt__loop_k_block for one loop, or the serial sweep of steps 4-5 body by body. */
 static void k_slot(const vt_model *m, vt_data *d, int t1) {
     const int r = m->nrows, gs = m->gstride, k = m->act_body[t1];
     const vt_mloop *L1 = &m->loops[m->act_loop[t1]];
@@ -493,7 +476,7 @@ static void k_slot(const vt_model *m, vt_data *d, int t1) {
 
 /* K's row block of loop l1 with d's rows of l1: one owner per block, so the parallel stage has no
  * partial sums to reduce, and the grouping of every sum is the topology's alone */
-static void k_row_block(const vt_model *m, vt_data *d, int l1) {
+void vt__loop_k_block(const vt_model *m, vt_data *d, int l1) {
     for (int u = m->lslot_begin[l1]; u < m->lslot_begin[l1 + 1]; u++) k_slot(m, d, m->lslot[u]);
 }
 
@@ -600,7 +583,7 @@ VT_INLINE void h_body_onedof(const vt_model *m, vt_data *d, int k, const int ax,
 
 /* steps 4-5, one body, children first: H_i (h_gather); G_i = H_i T_ii L_i^-T, whose outer products
  * are K's summands (Eq. 52); and H_i A_{i,i-1} for the parent. sum_k: add the body's shares of K and
- * d here (the serial sweep, which visits the bodies in k_row_block's order) */
+ * d here (the serial sweep, which visits the bodies in vt__loop_k_block's order) */
 void vt__loop_h_body(const vt_model *m, vt_data *d, int k, int sum_k) {
     const vt_pbody *P = &m->pb[k];
     if (P->kind == VT_K_REV || P->kind == VT_K_PRI) {
@@ -691,12 +674,12 @@ void vt__loop_f_body(const vt_model *m, vt_data *d, int k) {
     if (nb > 6) memcpy(d->fG_m + m->lmoff[k], f + 6, sizeof(double) * (size_t)(nb - 6));
 }
 
-vt_status vt__loops_solve(const vt_model *m, vt_data *d, int tasks, vt_error *err) {
+/* step 4 at the loop ends: (world poses, v_i) => (phi, the rows C^Gamma at both ends that seed H,
+ * d's velocity and Baumgarte terms); K cleared for steps 4-5's sums. Step 3 (w_dot) is folded into
+ * steps 4-5 (own_acc). */
+vt_status vt__loop_ends(const vt_model *m, vt_data *d, vt_error *err) {
     const int r = m->nrows, vel = (m->plan & VT_EFFECT_VELOCITY) != 0;
     char lab[160];
-    double t0 = d->profile ? now_ns() : 0, t1 = 0, t2 = 0;
-    /* step 4: the constraint rows at the ends (H's seeds) and d's velocity terms (step 3, w_dot,
-     * is folded into steps 4-5: see own_acc) */
     for (int l = 0; l < m->nloops; l++) {
         const vt_mloop *L = &m->loops[l];
         loop_end A, B;
@@ -722,16 +705,16 @@ vt_status vt__loops_solve(const vt_model *m, vt_data *d, int tasks, vt_error *er
             d->dvec[L->row + i] = s;
         }
     }
-    /* steps 4-5: up the paths, children first; then K's row blocks */
     memset(d->K, 0, sizeof(double) * (size_t)r * (size_t)r);
-    if (tasks) {
-        vt__loop_h_tasks(m, d);
-#pragma omp taskloop grainsize(1) default(none) firstprivate(m, d)
-        for (int l = 0; l < m->nloops; l++) k_row_block(m, d, l);
-    } else
-        for (int q = m->npath - 1; q >= 0; q--) vt__loop_h_body(m, d, m->path_bodies[q], 1);
-    if (d->profile) t1 = now_ns();
-    /* step 6: K lambda = d */
+    return VT_OK;
+}
+
+/* step 6: (K, d) => lambda, K lambda = d (Eq. 53): Cholesky where K has full rank for certain, the
+ * minimum-norm solution over K's eigenvalues above the rank tolerance otherwise (model.md); the
+ * rank, the condition estimate and the solver used into the data */
+vt_status vt__loop_solve(const vt_model *m, vt_data *d, vt_error *err) {
+    const int r = m->nrows;
+    char lab[160];
     memcpy(d->Kf, d->K, sizeof(double) * (size_t)r * (size_t)r);
     /* K is symmetric, so its row-major storage is also column-major: the _work, column-major entry
      * points take it as it is, with the data's workspace (no copy, no allocation) */
@@ -773,7 +756,7 @@ vt_status vt__loops_solve(const vt_model *m, vt_data *d, int tasks, vt_error *er
         d->k_cond = 1 / rcond;
     } else {
         memcpy(d->Kf, d->K, sizeof(double) * (size_t)r * (size_t)r);
-        info = LAPACKE_dsyevd_work(LAPACK_COL_MAJOR, 'V', 'L', r, d->Kf, r, d->ev, d->lwork, d->nlwork, d->iwork, d->niwork);
+        info = LAPACKE_dsyevd_work(LAPACK_COL_MAJOR, 'V', 'L', r, d->Kf, r, d->ev, d->lwork, m->nlwork, d->iwork, m->niwork);
         if (info != 0) return vt__fail(err, VT_E_NUMERIC, "loops: the eigen-decomposition of K failed (%d)", info);
         double emax = 0;
         for (int i = 0; i < r; i++) emax = fmax(emax, fabs(d->ev[i]));
@@ -815,20 +798,6 @@ vt_status vt__loops_solve(const vt_model *m, vt_data *d, int tasks, vt_error *er
         }
         d->loop_rank = rank;
     }
-    if (d->profile) t2 = now_ns();
-    /* step 7: f^Gamma* on the paths, from H and lambda, where step 8 needs it (fpath_bodies) */
-    if (tasks) {
-#pragma omp taskloop grainsize(256) default(none) firstprivate(m, d)
-        for (int q = 0; q < m->nfpath; q++) vt__loop_f_body(m, d, m->fpath_bodies[q]);
-    } else
-        for (int q = 0; q < m->nfpath; q++) vt__loop_f_body(m, d, m->fpath_bodies[q]);
-    if (d->profile) {
-        double t3 = now_ns();
-        d->prof_ns[1] += t1 - t0;
-        d->prof_ns[2] += t2 - t1;
-        d->prof_ns[3] += t3 - t2;
-        d->prof_ns[0] -= t3 - t0; /* vt_forward times the whole call */
-    }
     for (int i = 0; i < r; i++)
         if (!isfinite(d->lambda[i]))
             return vt__fail(err, VT_E_NUMERIC, "%s: the multipliers are not finite",
@@ -837,8 +806,6 @@ vt_status vt__loops_solve(const vt_model *m, vt_data *d, int tasks, vt_error *er
 }
 
 /* ---- outputs --------------------------------------------------------------------------------- */
-int vt_model_nloops(const vt_model *m) { return m->nloops; }
-int vt_model_loop_rows(const vt_model *m) { return m->nrows; }
 int vt_data_loop_rank(const vt_data *d) { return d->m->nloops ? d->loop_rank : 0; }
 double vt_data_loop_condition(const vt_data *d) { return d->m->nloops ? d->k_cond : 1; }
 const char *vt_data_loop_solver(const vt_data *d) {
@@ -882,11 +849,8 @@ void vt_data_loop_wrench_of(const vt_data *d, int l, const double *lambda, doubl
     for (int c = 0; c < 3; c++) { w[c] = -F[c]; w[3 + c] = -T[c] - x[c]; }
 }
 
-/* (q, v) => phi and phi_dot = C^Gamma v of every loop row: constraint errors for integrators and
- * tests. Runs the kinematics pass; no dynamics. */
-void vt_loop_rates(const vt_model *m, vt_data *d, double *phi, double *phidot) {
-    if (!m->nloops) return;
-    vt_kinematics(m, d);
+/* (world poses, v_i) => phi and phi_dot = C^Gamma v of every loop row, after step 1 (vt_loop_rates) */
+void vt__loop_rates_at(const vt_model *m, vt_data *d, double *phi, double *phidot) {
     for (int l = 0; l < m->nloops; l++) {
         const vt_mloop *L = &m->loops[l];
         loop_end A, B;
@@ -905,22 +869,4 @@ void vt_loop_rates(const vt_model *m, vt_data *d, double *phi, double *phidot) {
             if (phidot) phidot[L->row + i] = s;
         }
     }
-}
-
-void vt_model_loop(const vt_model *m, int l, const char **name, const char **type, int *rows, int *body_a, int *body_b) {
-    static const char *const types[] = {"ball", "hinge", "weld", "distance"};
-    if (!m || l < 0 || l >= m->nloops) { /* no such loop */
-        if (name) *name = "";
-        if (type) *type = "";
-        if (rows) *rows = 0;
-        if (body_a) *body_a = -2;
-        if (body_b) *body_b = -2;
-        return;
-    }
-    const vt_mloop *L = &m->loops[l];
-    if (name) *name = m->loop_name[l];
-    if (type) *type = types[L->type];
-    if (rows) *rows = L->rows;
-    if (body_a) *body_a = L->body[0] >= 0 ? m->scene_of_pass[L->body[0]] : -1;
-    if (body_b) *body_b = L->body[1] >= 0 ? m->scene_of_pass[L->body[1]] : -1;
 }

@@ -5,7 +5,7 @@
  * bias reach the parent, and the parent's modal rows receive G^T of them.
  *
  * These kernels (kind VT_K_MODAL) run only for modal bodies and for joints on nodes; the rest of a
- * mixed model keeps the rigid kernels of passes.c. With the flex effect off no body runs them: the
+ * mixed model keeps the rigid kernels of kinematics.c and articulated.c. With the flex effect off no body runs them: the
  * modal bodies become rigid at their current eta (vt__flex_lock). */
 #include "joints.h"
 #include <math.h>

@@ -1,6 +1,6 @@
 /* The dense reference as a precision template (see reference.c): composite-rigid-body mass
  * matrix H = T^T M T and Newton-Euler bias forces from the same joint kinematics, no recursion
- * shared with passes.c. Fills H (nv x nv, row-major) and rhs = tau_eff - C(q, v); keeps what is
+ * shared with the passes (articulated.c). Fills H (nv x nv, row-major) and rhs = tau_eff - C(q, v); keeps what is
  * needed to recover the body accelerations afterwards. */
 #define R_ VT_REAL
 #define F_ VT_SFX
@@ -390,7 +390,7 @@ static void F_(ref_body_acc_modal)(const vt_model *m, F_(ref_ws) *w, const R_ *q
     }
 }
 
-/* An O(n) check in this precision, independent of passes.c: Featherstone's articulated-body
+/* An O(n) check in this precision, independent of the passes (articulated.c): Featherstone's articulated-body
  * algorithm with dense 6 x 6 blocks (I^A, p^A = v x* I v - f_ext, U = I^A S, D = S^T U,
  * u = tau - S^T p^A), rigid trees without loops. For the long chains of the hard-case suite, where
  * the dense method is out of reach. form 0 hands the parent Featherstone's p^a = p^A + I^a c + U D^-1 u;

@@ -25,40 +25,11 @@ void vt_model_free(vt_model *m) {
     free(m->act_body); free(m->act_grow); free(m->grow_lambda); free(m->act_hout); free(m->act_end); free(m->act_cbegin); free(m->act_child);
     free(m->lslot_begin); free(m->lslot); free(m->range_path);
     free(m->mb); free(m->modal_data); free(m->lmoff);
+    free(m->ws);
     free(m->name);
     free(m);
 }
 
-/* the joint's input frame (p0, R0) and what the 1-DOF kernels precompute from it */
-void vt__pbody_frame(vt_pbody *P, const double p0[3], const double R0[9]) {
-    memcpy(P->p0, p0, sizeof P->p0);
-    memcpy(P->R0, R0, sizeof P->R0);
-    if (P->kind == VT_K_REV) { /* R0 [a]x and R0 [a]x^2 */
-        const double *a = P->axis;
-        double K[9] = {0, -a[2], a[1], a[2], 0, -a[0], -a[1], a[0], 0}, K2[9];
-        m3_mul(K, K, K2);
-        m3_mul(P->R0, K, P->RK);
-        m3_mul(P->R0, K2, P->RK2);
-    }
-    if (P->kind == VT_K_PRI) m3_mulv(P->R0, P->axis, P->R0a);
-    P->ax = -1;
-    int unit_R0 = 1; /* exactly E3 (by value: rpy_to_mat writes -0 for some zeros) */
-    for (int t = 0; t < 9; t++) unit_R0 &= R0[t] == (t % 4 == 0 ? 1.0 : 0.0);
-    if (P->kind == VT_K_REV && unit_R0)
-        for (int t = 0; t < 3; t++)
-            if (P->axis[t] == 1 && P->axis[(t + 1) % 3] == 0 && P->axis[(t + 2) % 3] == 0) P->ax = t;
-}
-
-/* tests only: every body on the general kernels, to check the sparse ones against them (before any
- * data exists) */
-void vt__model_generic_kernels(vt_model *m) {
-    for (int k = 0; k < m->n; k++) m->pb[k].ax = -1;
-}
-int vt__model_sparse_bodies(const vt_model *m) {
-    int c = 0;
-    for (int k = 0; k < m->n; k++) c += m->pb[k].ax >= 0;
-    return c;
-}
 
 static int joint_kind(const vt_jgeom *g) {
     switch (g->type) {
@@ -373,36 +344,3 @@ fail:
     vt_model_free(m);
     return NULL;
 }
-
-/* ---- queries -------------------------------------------------------------------------------- */
-int vt_model_nbodies(const vt_model *m) { return m->n; }
-int vt_model_nq(const vt_model *m) { return m->nq; }
-int vt_model_nv(const vt_model *m) { return m->nv; }
-int vt_model_effects(const vt_model *m) { return m->plan; }
-const char *vt_model_name(const vt_model *m) { return m->name; }
-void vt_model_layout(const vt_model *m, int body, vt_layout *out) {
-    if (!out) return;
-    if (m && body >= 0 && body < m->n) *out = m->layout[body];
-    else { /* no such body: an empty layout, parent -2 */
-        memset(out, 0, sizeof *out);
-        out->body = out->joint = "";
-        out->parent = -2;
-    }
-}
-int vt_model_body_index(const vt_model *m, const char *name) {
-    return m && name ? vt__map_find(&m->names, (const char *const *)m->body_name, sizeof(char *), name) : -1;
-}
-void vt_model_topology(const vt_model *m, vt_topology_summary *out) { *out = m->topo; }
-void vt_model_branch(const vt_model *m, int k, int *first, int *len, int *subtree) {
-    if (!m || k < 0 || k >= m->topo.nbranches) {
-        if (first) *first = -1;
-        if (len) *len = 0;
-        if (subtree) *subtree = 0;
-        return;
-    }
-    int f = m->branch_first[k];
-    if (first) *first = m->scene_of_pass[f];
-    if (len) *len = m->branch_len[k];
-    if (subtree) *subtree = m->subtree_size[f];
-}
-int vt_model_seed_number(const vt_model *m, int body) { return m && body >= 0 && body < m->n ? m->seed_number[body] : -1; }

@@ -60,3 +60,8 @@ endforeach()
 
 # what cmake --install lays out: library, CLI, header, docs and the manual page
 add_test(NAME install_tree COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/check_install.sh ${PROJECT_BINARY_DIR})
+
+# The layer check (docs/design.md) on the library's compiled objects, and a test of the check itself
+add_test(NAME layers COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/check_layers.sh $<TARGET_OBJECTS:vtdyn_obj>)
+add_test(NAME layers_catch_upward_calls COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/check_layers_test.sh
+         ${CMAKE_C_COMPILER} $<TARGET_OBJECTS:vtdyn_obj>)

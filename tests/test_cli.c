@@ -212,8 +212,13 @@ static void test_scene_integrators(void **s) {
         int every;
         assert_int_equal(vt_builder_sim_options(b, &o, &t_end, &every), 1);
         assert_int_equal((int)o.method, vt_integrator_from_name(names[k]));
+        /* the table's name of the method reads back as the same method ("bdf" is "implicit") */
+        assert_int_equal(vt_integrator_from_name(vt_integrator_name(o.method)), (int)o.method);
+        assert_string_equal(vt_integrator_name(o.method), k == 5 ? "implicit" : names[k]);
         vt_builder_free(b);
     }
+    assert_int_equal(vt_integrator_from_name("rk5"), -1);
+    assert_string_equal(vt_integrator_name((vt_integrator)99), "");
 }
 
 /* ---- every message of the command line has its case: one table of invocations (exit status and

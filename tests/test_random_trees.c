@@ -192,7 +192,7 @@ static void test_effects_off(void **state) {
 void vt__model_generic_kernels(vt_model *m);
 int vt__model_sparse_bodies(const vt_model *m);
 
-/* Revolute joints with no origin rotation about a coordinate axis run sparse kernels (passes.c)
+/* Revolute joints with no origin rotation about a coordinate axis run sparse kernels (kinematics.c, articulated.c)
  * that leave out the structurally zero terms of the general products in the same order. They must
  * give the general kernels' numbers: bit for bit in the portable build (a zero term adds exactly
  * nothing); where the compiler may contract a * b + c differently (-march=native with FMA), within
@@ -258,7 +258,7 @@ static void test_axis_aligned_kernels(void **state) {
                   sparse_bodies, exact ? "bit for bit" : "within roundoff", worst_gen, worst_ref);
 }
 
-/* Step 2 hands a share to a parent in the same run through a stack (passes.c, BACK_RUN): in
+/* Step 2 hands a share to a parent in the same run through a stack (articulated.c, BACK_RUN): in
  * reverse preorder a body's children's shares are on top, first child first, and past 256 pending
  * shares the rest go through memory. Long runs of sparse revolute joints (random recursive trees,
  * where many bodies have several children) and a star of 300 two-body arms on one root (300 shares

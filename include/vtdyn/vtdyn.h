@@ -263,6 +263,8 @@ typedef enum { VT_INT_EULER = 0, VT_INT_RK4, VT_INT_DOPRI5, VT_INT_BDF, VT_INT_S
  * "rk4" (fixed step), "dopri5" (adaptive Dormand-Prince 5(4), ARKODE), "implicit" or "bdf"
  * (variable-order BDF with a dense Newton solver, CVODE); -1 if unknown */
 VT_API int vt_integrator_from_name(const char *name);
+/* the name of a method ("implicit" for VT_INT_BDF); "" if unknown */
+VT_API const char *vt_integrator_name(vt_integrator method);
 typedef struct {
     vt_integrator method;
     double dt;          /* the step (euler, rk4) or the first step (adaptive) */

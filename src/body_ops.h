@@ -1,0 +1,101 @@
+/* What the stages of a forward call share, below them all: the dispatch of a run of same-kind
+ * bodies to its specialised kernel, the compact pose that steps 2 and 8 read back from step 1, the
+ * small factorisations of M'_i, and (body_ops.c) the S, U and D^-1 products of one body that the loop
+ * stage and the integrators need. Header-inline where a pass inlines it into every body. */
+#ifndef VT_BODY_OPS_H
+#define VT_BODY_OPS_H
+#include "joints.h"
+#include <math.h>
+#include <string.h>
+
+static const double zero6[6] __attribute__((unused)) = {0, 0, 0, 0, 0, 0};
+static const double eye3[9] __attribute__((unused)) = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+
+/* run LOOP(K) with K the run's joint kind as a compile-time constant: one loop per kind, so that
+ * every kernel is specialised and no body branches on its joint type */
+#define DISPATCH_KIND(kind)                                                                                  \
+    switch (kind) {                                                                                          \
+    case VT_K_FIXED: LOOP(VT_K_FIXED); break;                                                                \
+    case VT_K_REV: LOOP(VT_K_REV); break;                                                                    \
+    case VT_K_PRI: LOOP(VT_K_PRI); break;                                                                    \
+    case VT_K_MULTI: LOOP(VT_K_MULTI); break;                                                                \
+    case VT_K_SPH: LOOP(VT_K_SPH); break;                                                                    \
+    DISPATCH_MODAL                                                                                           \
+    }
+#ifdef VT_NO_MODAL /* built without modal bodies: the rigid kernels alone, reading the model's geometry */
+#define DISPATCH_MODAL default: LOOP(VT_K_FREE); break;
+#define PB_BASE(m, d) ((m)->pb)
+#else
+#define DISPATCH_MODAL case VT_K_FREE: LOOP(VT_K_FREE); break; default: MODAL_LOOP; break;
+#define PB_BASE(m, d) ((d)->pb) /* the geometry at the current eta when flex is off */
+#endif
+
+/* b_i = v_i x (qd e_ax) of a sparse revolute joint, its zero terms left out (i, j != ax: v[3 + ax]
+ * does not enter). Step 1 and steps 2 and 8 form it with this one expression, so the same bits. */
+VT_INLINE void sparse_bias(const double v[6], const double w, const int ax, double b[6]) {
+    const int i = (ax + 1) % 3, j = (ax + 2) % 3;
+    b[ax] = 0; b[i] = v[j] * w; b[j] = -(v[i] * w);
+    b[3 + ax] = 0; b[3 + i] = v[3 + j] * w; b[3 + j] = -(v[3 + i] * w);
+}
+
+/* E of a sparse revolute joint about e_ax: E3 off the plane of rotation, e on its diagonal (e = 1 -
+ * (1 - cos q), Rodrigues' sum without its zero terms), -s / s off it. Step 1 forms it from q, steps 2
+ * and 8 from the two numbers step 1 kept (cs): the same numbers. */
+VT_INLINE void sparse_rotation(const int ax, const double e, const double s, double E[9]) {
+    const int i = (ax + 1) % 3, j = (ax + 2) % 3;
+    _Pragma("GCC unroll 36")
+    for (int t = 0; t < 9; t++) E[t] = 0;
+    E[4 * ax] = 1;
+    E[4 * i] = e; E[4 * j] = e;
+    E[3 * i + j] = -s; E[3 * j + i] = s;
+}
+
+/* steps 2 and 8: R_{i,i-1} of body k as step 1 left it. A sparse revolute joint's E is rebuilt from
+ * cs in registers (E3 off the plane of rotation, e = 1 - (1 - cos q), s = sin q: step 1's numbers);
+ * a revolute or fixed joint's r is p0. On trees larger than the caches this is most of what the
+ * passes would stream: 24 bytes for a sparse joint (with qd for b_i) against 144 for (E, r, b_i). */
+VT_INLINE void compact_pose(const vt_data *d, const vt_pbody *P, const int kind, const int ax, const int k, double Eb[9],
+                            const double **E, const double **r) {
+    if (kind == VT_K_REV && ax >= 0) {
+        sparse_rotation(ax, d->cs[3 * k], d->cs[3 * k + 1], Eb);
+        *E = Eb;
+    } else
+        *E = d->El + 9 * k;
+    *r = (kind == VT_K_REV || kind == VT_K_FIXED) ? P->p0 : d->rl + 3 * k;
+}
+
+/* On trees whose scene order is not the pass order (random and binary trees, say) q, v and qdd are
+ * read at scattered places (layout order; tau_eff is gathered into pass order by step 0), and a
+ * parent other than k - 1 was visited a whole subtree ago: ask for body k's of those a few bodies
+ * ahead, so the misses overlap the work. */
+#define VT_AHEAD 8
+#define VT_FAR 16 /* the streams of step 2 (prefetch_far_back) */
+
+/* Cholesky of a symmetric K x K (upper triangle of A read), lower factor into L. 0 if not PD. */
+static inline int chol(int K, const double *A, double *L) {
+    for (int j = 0; j < K; j++) {
+        double s = A[j * K + j];
+        for (int t = 0; t < j; t++) s -= L[j * K + t] * L[j * K + t];
+        if (!(s > 0)) return 0;
+        L[j * K + j] = sqrt(s);
+        for (int i = j + 1; i < K; i++) {
+            double x = A[j * K + i];
+            for (int t = 0; t < j; t++) x -= L[i * K + t] * L[j * K + t];
+            L[i * K + j] = x / L[j * K + j];
+        }
+        for (int i = 0; i < j; i++) L[i * K + j] = 0;
+    }
+    return 1;
+}
+
+
+/* the operators of one body that steps 3-7 and the integrators need (body_ops.c); not on the hot path */
+/* T_ii, 6 x nv, column j at S + 6 j */
+VT_HIDDEN void vt__body_S(const vt_model *m, const vt_data *d, int k, double *S);
+/* z = M'^-1 U^T x (nv): minus A'_{i,i-1} applied to R_{i,i-1}-transported x */
+VT_HIDDEN void vt__apply_DinvUt(const vt_model *m, const vt_data *d, int k, const double x[6], double *z);
+/* z = M'^-1 T^T f (nv): N'_ii f */
+VT_HIDDEN void vt__apply_DinvSt(const vt_model *m, const vt_data *d, int k, const double f[6], double *z);
+/* out = U y (U = M*_i T_ii; for a free joint U = M*_i, recovered from its factor) */
+VT_HIDDEN void vt__apply_U(const vt_model *m, const vt_data *d, int k, const double *y, double out[6]);
+#endif

@@ -1,0 +1,164 @@
+/* Step 1 of the seed: the forward kinematics pass, one kernel per joint kind (compile-time runs).
+ * (q, v) => (R_{i,i-1} as El, rl and cs; T_ii of multi-DOF joints; v_i, Eq. 6; b_i, Eq. 8; world
+ * rotations; gravity in body axes). */
+#include "body_ops.h"
+
+/* local pose of body k's frame in its parent's: R_{i,i-1} as (E, r), into E and r (the caller
+ * stores them). Writes T_ii (MULTI) and T_dot_ii v' (MULTI, into cd) where asked. */
+/* pb: the bodies' geometry (PB_BASE), read once per range so that the calls in the kernels (sin, cos)
+ * do not make the compiler reload it */
+VT_INLINE void local_pose(const vt_model *m, vt_data *d, const vt_pbody *pb, int kind, const int ax, int k, double *cd,
+                          double E[9], double r[3]) {
+    const vt_pbody *P = &pb[k];
+    const double *q = d->q + P->qoff;
+    switch (kind) {
+    case VT_K_REV: { /* R0 Rot(a, q) = R0 + sin q R0[a]x + (1 - cos q) R0[a]x^2 */
+        double s = sin(q[0]), c1 = 1 - cos(q[0]);
+        if (ax >= 0) { /* R0 = E3, a = e_ax: the same sums without their zero terms */
+            sparse_rotation(ax, 1 - c1, s, E);
+            d->cs[3 * k] = 1 - c1; /* what steps 2 and 8 rebuild it from (compact_pose) */
+            d->cs[3 * k + 1] = s;
+        } else
+            _Pragma("GCC unroll 36")
+            for (int t = 0; t < 9; t++) E[t] = P->R0[t] + s * P->RK[t] + c1 * P->RK2[t];
+        r[0] = P->p0[0]; r[1] = P->p0[1]; r[2] = P->p0[2];
+        break;
+    }
+    case VT_K_PRI:
+        memcpy(E, P->R0, 9 * sizeof(double));
+        _Pragma("GCC unroll 36")
+        for (int t = 0; t < 3; t++) r[t] = P->p0[t] + P->R0a[t] * q[0];
+        break;
+    case VT_K_FIXED:
+        memcpy(E, P->R0, 9 * sizeof(double));
+        memcpy(r, P->p0, 3 * sizeof(double));
+        break;
+    default: { /* MULTI, SPH, FREE: the generic joint kinematics, then the input frame */
+        double Ej[9], rj[3], t[3];
+        const double *qd = cd ? d->v + P->voff : NULL;
+        double Sdummy[36];
+        double *S = (kind == VT_K_MULTI) ? d->S + 6 * P->dof : Sdummy;
+        joint_kin(&m->jg[k], q, qd, Ej, rj, S, cd);
+        m3_mul(P->R0, Ej, E);
+        m3_mulv(P->R0, rj, t);
+        r[0] = P->p0[0] + t[0]; r[1] = P->p0[1] + t[1]; r[2] = P->p0[2] + t[2];
+        break;
+    }
+    }
+}
+
+/* one body of step 1 */
+VT_INLINE void kin_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const int kind, const int ax, const int k, const int want_vel,
+                        const int want_world, const int want_grav) {
+            const vt_pbody *P = &pb[k];
+            double cd[6] = {0, 0, 0, 0, 0, 0};
+            double E[9], r[3];
+            local_pose(m, d, pb, kind, ax, k, (want_vel && kind == VT_K_MULTI) ? cd : NULL, E, r);
+            /* What steps 2 and 8 read back (compact_pose): a sparse joint's rotation as its two numbers
+             * (cs), and r_i only where it moves (a revolute or fixed joint's is p0, set once in rl by
+             * vt_data_create). The full E and b_i of a sparse joint are stored too when the loop stage or
+             * the world-pose readers want them (want_world: loops, applied loads, vt_kinematics). */
+            if (kind == VT_K_REV && ax >= 0) /* with E's two numbers (local_pose): qd for b_i, in pass order */
+                d->cs[3 * k + 2] = d->v[P->voff];
+            if (!(kind == VT_K_REV && ax >= 0) || want_world) memcpy(d->El + 9 * k, E, sizeof E);
+            if (kind != VT_K_REV && kind != VT_K_FIXED) memcpy(d->rl + 3 * k, r, sizeof r);
+            if (want_world) { /* world pose: rotation and origin */
+                const double *Ep = P->parent >= 0 ? d->Ew + 9 * P->parent : eye3;
+                m3_mul_ax(Ep, E, d->Ew + 9 * k, ax);
+                double t[3];
+                m3_mulv(Ep, r, t);
+                const double *rp = P->parent >= 0 ? d->rw + 3 * P->parent : zero6;
+                d->rw[3 * k] = rp[0] + t[0]; d->rw[3 * k + 1] = rp[1] + t[1]; d->rw[3 * k + 2] = rp[2] + t[2];
+            }
+            if (want_grav) /* g_b = E^T g_b(parent): gravity in body axes without world rotations */
+                m3t_mulv_ax(E, P->parent >= 0 ? d->gb + 3 * P->parent : m->gravity, d->gb + 3 * k, ax);
+            if (!want_vel) return;
+            const double *vp = P->parent >= 0 ? d->vel + 6 * P->parent : zero6;
+            const double *qd = d->v + P->voff;
+            double *v = d->vel + 6 * k, *b = d->bias + 6 * k;
+            double sq[6] = {0, 0, 0, 0, 0, 0}; /* T_ii v'_i */
+            sv_xform_motion_ax(E, r, vp, v, ax);
+            if (ax >= 0) { /* T_ii v'_i = qd e_ax (angular); b_i = v_i x (T_ii v'_i) (sparse_bias), kept only where
+                            * the loop stage reads it: steps 2 and 8 form it from v_i again */
+                v[3 + ax] += qd[0];
+                if (want_world) sparse_bias(v, qd[0], ax, b);
+                return;
+            }
+            switch (kind) {
+            case VT_K_REV:
+                sq[3] = P->axis[0] * qd[0]; sq[4] = P->axis[1] * qd[0]; sq[5] = P->axis[2] * qd[0];
+                break;
+            case VT_K_PRI:
+                sq[0] = P->axis[0] * qd[0]; sq[1] = P->axis[1] * qd[0]; sq[2] = P->axis[2] * qd[0];
+                break;
+            case VT_K_MULTI: {
+                const double *S = d->S + 6 * P->dof;
+                for (int j = 0; j < P->nv; j++)
+                    _Pragma("GCC unroll 36")
+                    for (int c = 0; c < 6; c++) sq[c] += S[6 * j + c] * qd[j];
+                break;
+            }
+            case VT_K_SPH: sq[3] = qd[0]; sq[4] = qd[1]; sq[5] = qd[2]; break;
+            case VT_K_FREE: for (int c = 0; c < 6; c++) sq[c] = qd[c]; break;
+            default: break;
+            }
+            _Pragma("GCC unroll 36")
+            for (int c = 0; c < 6; c++) v[c] += sq[c];
+            /* b_i = R_dot v_{i-1} + T_dot v' = v_i x (T_ii v'_i) + T_dot_ii v'_i */
+            double t[6];
+            sv_crm(v, sq, t);
+            _Pragma("GCC unroll 36")
+            for (int c = 0; c < 6; c++) b[c] = t[c] + cd[c];
+        }
+
+VT_INLINE void prefetch_kin(const vt_data *d, const vt_pbody *P) {
+    __builtin_prefetch(d->q + P->qoff);
+    __builtin_prefetch(d->v + P->voff);
+    if (P->parent >= 0) {
+        __builtin_prefetch(d->vel + 6 * P->parent);
+        __builtin_prefetch(d->vel + 6 * P->parent + 5);
+        __builtin_prefetch(d->gb + 3 * P->parent);
+    }
+}
+
+/* step 1 over the pass-order range [b, e), parents first: (q, v) => (R_{i,i-1}, T_ii, v_i by Eq. 6,
+ * b_i by Eq. 8; world rotations, gravity in body axes). Dispatch once per run of same-kind bodies. */
+/* One function per kernel kind and stage (not inlined into the dispatcher): each is compiled on its
+ * own, so that what one kind's code needs (the modal kernels' calls, say) cannot change how another
+ * kind's loop is optimised. The call costs once per run of bodies. A revolute run picks the sparse
+ * kernels per body (pb.ax) only where most of its bodies have them (run.sparse, topology.c); the
+ * others run the general kernel with no per-body choice. Steps 1, 2 and 8 read the same flag, so a
+ * body's b_i is written and read by the same kind of kernel. */
+#define KIN_BODY(K, AX) kin_body(m, d, pb, K, AX, k, want_vel, want_world, want_grav)
+#define KIN_RUN(K)                                                                                           \
+    static __attribute__((noinline)) void kin_run_##K(const vt_model *m, vt_data *d, const vt_pbody *pb, int lo, \
+                                                      int hi, int sparse, int want_vel, int want_world, int want_grav) { \
+        for (int k = lo; k < hi; k++) {                                                                      \
+            if (k + VT_AHEAD < hi) prefetch_kin(d, &pb[k + VT_AHEAD]);                                       \
+            if (K != VT_K_REV || !sparse) KIN_BODY(K, -1);                                                   \
+            else                                                                                             \
+                switch (pb[k].ax) {                                                                          \
+                case 0: KIN_BODY(K, 0); break;                                                               \
+                case 1: KIN_BODY(K, 1); break;                                                               \
+                case 2: KIN_BODY(K, 2); break;                                                               \
+                default: KIN_BODY(K, -1); break;                                                             \
+                }                                                                                            \
+        }                                                                                                    \
+    }
+KIN_RUN(VT_K_FIXED) KIN_RUN(VT_K_REV) KIN_RUN(VT_K_PRI) KIN_RUN(VT_K_MULTI) KIN_RUN(VT_K_SPH) KIN_RUN(VT_K_FREE)
+
+void vt__kin_range(const vt_model *m, vt_data *d, int b, int e, int want_vel, int want_world, int want_grav) {
+    const vt_pbody *const pb = PB_BASE(m, d);
+    for (int ru = m->run_of[b]; ru < m->nruns && m->runs[ru].begin < e; ru++) {
+        const int lo = m->runs[ru].begin > b ? m->runs[ru].begin : b, hi = m->runs[ru].end < e ? m->runs[ru].end : e;
+#define LOOP(K) kin_run_##K(m, d, pb, lo, hi, m->runs[ru].sparse, want_vel, want_world, want_grav)
+#define MODAL_LOOP for (int k = lo; k < hi; k++) vt__modal_kin(m, d, k, want_vel, want_world, want_grav)
+        DISPATCH_KIND(m->runs[ru].kind);
+#undef LOOP
+#undef MODAL_LOOP
+    }
+}
+
+void vt__kinematics_pass(const vt_model *m, vt_data *d, int want_vel, int want_world, int want_grav) {
+    vt__kin_range(m, d, 0, m->n, want_vel, want_world, want_grav);
+}

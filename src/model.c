@@ -1,0 +1,145 @@
+/* The compiled model's queries and the helpers that read the model alone (no data, no stage):
+ * what the layers above all share. */
+#include "internal.h"
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* the joint's input frame (p0, R0) and what the 1-DOF kernels precompute from it */
+void vt__pbody_frame(vt_pbody *P, const double p0[3], const double R0[9]) {
+    memcpy(P->p0, p0, sizeof P->p0);
+    memcpy(P->R0, R0, sizeof P->R0);
+    if (P->kind == VT_K_REV) { /* R0 [a]x and R0 [a]x^2 */
+        const double *a = P->axis;
+        double K[9] = {0, -a[2], a[1], a[2], 0, -a[0], -a[1], a[0], 0}, K2[9];
+        m3_mul(K, K, K2);
+        m3_mul(P->R0, K, P->RK);
+        m3_mul(P->R0, K2, P->RK2);
+    }
+    if (P->kind == VT_K_PRI) m3_mulv(P->R0, P->axis, P->R0a);
+    P->ax = -1;
+    int unit_R0 = 1; /* exactly E3 (by value: rpy_to_mat writes -0 for some zeros) */
+    for (int t = 0; t < 9; t++) unit_R0 &= R0[t] == (t % 4 == 0 ? 1.0 : 0.0);
+    if (P->kind == VT_K_REV && unit_R0)
+        for (int t = 0; t < 3; t++)
+            if (P->axis[t] == 1 && P->axis[(t + 1) % 3] == 0 && P->axis[(t + 2) % 3] == 0) P->ax = t;
+}
+
+/* tests only: every body on the general kernels, to check the sparse ones against them (before any
+ * data exists) */
+void vt__model_generic_kernels(vt_model *m) {
+    for (int k = 0; k < m->n; k++) m->pb[k].ax = -1;
+}
+int vt__model_sparse_bodies(const vt_model *m) {
+    int c = 0;
+    for (int k = 0; k < m->n; k++) c += m->pb[k].ax >= 0;
+    return c;
+}
+
+/* ---- queries -------------------------------------------------------------------------------- */
+int vt_model_nbodies(const vt_model *m) { return m->n; }
+int vt_model_nq(const vt_model *m) { return m->nq; }
+int vt_model_nv(const vt_model *m) { return m->nv; }
+int vt_model_effects(const vt_model *m) { return m->plan; }
+const char *vt_model_name(const vt_model *m) { return m->name; }
+void vt_model_layout(const vt_model *m, int body, vt_layout *out) {
+    if (!out) return;
+    if (m && body >= 0 && body < m->n) *out = m->layout[body];
+    else { /* no such body: an empty layout, parent -2 */
+        memset(out, 0, sizeof *out);
+        out->body = out->joint = "";
+        out->parent = -2;
+    }
+}
+int vt_model_body_index(const vt_model *m, const char *name) {
+    return m && name ? vt__map_find(&m->names, (const char *const *)m->body_name, sizeof(char *), name) : -1;
+}
+void vt_model_topology(const vt_model *m, vt_topology_summary *out) { *out = m->topo; }
+void vt_model_branch(const vt_model *m, int k, int *first, int *len, int *subtree) {
+    if (!m || k < 0 || k >= m->topo.nbranches) {
+        if (first) *first = -1;
+        if (len) *len = 0;
+        if (subtree) *subtree = 0;
+        return;
+    }
+    int f = m->branch_first[k];
+    if (first) *first = m->scene_of_pass[f];
+    if (len) *len = m->branch_len[k];
+    if (subtree) *subtree = m->subtree_size[f];
+}
+int vt_model_seed_number(const vt_model *m, int body) { return m && body >= 0 && body < m->n ? m->seed_number[body] : -1; }
+
+int vt_model_nloops(const vt_model *m) { return m->nloops; }
+int vt_model_loop_rows(const vt_model *m) { return m->nrows; }
+
+void vt_model_loop(const vt_model *m, int l, const char **name, const char **type, int *rows, int *body_a, int *body_b) {
+    static const char *const types[] = {"ball", "hinge", "weld", "distance"};
+    if (!m || l < 0 || l >= m->nloops) { /* no such loop */
+        if (name) *name = "";
+        if (type) *type = "";
+        if (rows) *rows = 0;
+        if (body_a) *body_a = -2;
+        if (body_b) *body_b = -2;
+        return;
+    }
+    const vt_mloop *L = &m->loops[l];
+    if (name) *name = m->loop_name[l];
+    if (type) *type = types[L->type];
+    if (rows) *rows = L->rows;
+    if (body_a) *body_a = L->body[0] >= 0 ? m->scene_of_pass[L->body[0]] : -1;
+    if (body_b) *body_b = L->body[1] >= 0 ? m->scene_of_pass[L->body[1]] : -1;
+}
+
+int vt_model_default_threads(const vt_model *m) { return m->default_threads; }
+int vt_model_tasks(const vt_model *m) { return m->ntasks; }
+
+void vt_model_mass_ratios(const vt_model *m, double *mn, double *mx) {
+    double lo = 1, hi = 1;
+    int any = 0;
+    for (int k = 0; k < m->n; k++) {
+        int p = m->pb[k].parent;
+        if (p < 0 || m->pb[p].mass <= 0 || m->pb[k].mass <= 0) continue;
+        double r = m->pb[k].mass / m->pb[p].mass;
+        if (!any) { lo = hi = r; any = 1; }
+        lo = fmin(lo, r);
+        hi = fmax(hi, r);
+    }
+    *mn = lo;
+    *mx = hi;
+}
+
+int vt__body_of_coord(const vt_model *m, int k, int in_q) {
+    for (int i = 0; i < m->n; i++) {
+        const vt_layout *L = &m->layout[i];
+        const int off = in_q ? L->q_offset : L->v_offset, len = (in_q ? L->nq : L->nv) + L->nm;
+        if (k >= off && k < off + len) return i;
+    }
+    return 0;
+}
+
+/* every spherical and free joint's quaternion in q to unit length */
+void vt__normalise_quaternions(const vt_model *m, double *q) {
+    for (int i = 0; i < m->n; i++) {
+        const vt_layout *L = &m->layout[i];
+        if (L->type != VT_JOINT_SPHERICAL && L->type != VT_JOINT_FREE) continue;
+        double *qt = q + L->q_offset + (L->type == VT_JOINT_FREE ? 3 : 0);
+        double s = sqrt(qt[0] * qt[0] + qt[1] * qt[1] + qt[2] * qt[2] + qt[3] * qt[3]);
+        if (s > 0)
+            for (int k = 0; k < 4; k++) qt[k] /= s;
+    }
+}
+
+/* a workspace array of every data, declared by a stage at compile time: count elements of size
+ * bytes at the pointer field (offsetof(vt_data, ...)); vt_data_create allocates it, zeroed, and
+ * vt_data_free frees it. 0 out of memory. */
+int vt__ws_declare(vt_model *m, size_t field, size_t count, size_t size) {
+    if (m->nws == m->wscap) {
+        const int cap = m->wscap ? 2 * m->wscap : 16;
+        vt_ws_decl *p = realloc(m->ws, (size_t)cap * sizeof *p);
+        if (!p) return 0;
+        m->ws = p;
+        m->wscap = cap;
+    }
+    m->ws[m->nws++] = (vt_ws_decl){field, count ? count : 1, size};
+    return 1;
+}
