@@ -2,11 +2,11 @@
 # Two builds of `vtdyn bench`, interleaved: for each case, ROUNDS rounds alternating the old and the
 # new binary (which goes first alternates too), each round's figure the bench's median ns per call,
 # each side's fastest round kept. Prints CSV: case, threads, old_ns, new_ns, new/old.
-#   bench/same_speed.sh OLD_VTDYN NEW_VTDYN [ROUNDS (8)] [MIN_TIME (0.2)]
+#   bench/same_speed.sh OLD_VTDYN NEW_VTDYN [ROUNDS (8)] [MIN_TIME (0.2)] [CASE_REGEX]
 # Cases: chain, binary and random trees of 1024 and 65536 bodies (65536 at 1 thread and at the
 # default threads), the URDF robots, a looped and a modal scene.
 set -u
-old=$1 new=$2 rounds=${3:-8} mt=${4:-0.2}
+old=$1 new=$2 rounds=${3:-8} mt=${4:-0.2} only=${5:-}
 here=$(cd "$(dirname "$0")/.." && pwd)
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
@@ -32,6 +32,7 @@ echo "case,threads,old_ns,new_ns,new_over_old"
 worst=0
 for c in "${cases[@]}"; do
     s=${c%:*} t=${c##*:}
+    [ -n "$only" ] && ! [[ "$(basename "$s")" =~ $only ]] && continue
     bo="" bn=""
     for ((r = 0; r < rounds; r++)); do
         if [ $((r % 2)) -eq 0 ]; then a=$(ns "$old" "$s" "$t"); b=$(ns "$new" "$s" "$t")

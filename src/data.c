@@ -28,12 +28,14 @@ vt_data *vt_data_create(const vt_model *m) {
     d->con = calloc(n, sizeof(sym6));
     d->acc = calloc(6 * n, sizeof(double));
     d->fext = calloc(6 * n, sizeof(double));
+    d->xfrc = calloc(6 * n + 1, sizeof(double));
+    d->xout = calloc(16 * n + 1, sizeof(double));
     d->S = calloc(6 * nv, sizeof(double));
     d->U = calloc(6 * nv, sizeof(double));
     d->L = calloc((size_t)m->ndof2 + 1, sizeof(double));
     d->apr = calloc(nv, sizeof(double));
     if (!d->q || !d->v || !d->tau || !d->qdd || !d->tau_eff || !d->El || !d->rl || !d->cs || !d->Ew || !d->rw || !d->gb ||
-        !d->vel || !d->bias || !d->pcon || !d->con || !d->acc || !d->fext || !d->S || !d->U || !d->L ||
+        !d->vel || !d->bias || !d->pcon || !d->con || !d->acc || !d->fext || !d->xfrc || !d->xout || !d->S || !d->U || !d->L ||
         !d->apr) {
         vt_data_free(d);
         return NULL;
@@ -72,7 +74,7 @@ void vt_data_free(vt_data *d) {
     if (!d) return;
     free(d->q); free(d->v); free(d->tau); free(d->qdd); free(d->tau_eff);
     free(d->El); free(d->rl); free(d->cs); free(d->Ew); free(d->rw); free(d->gb); free(d->vel); free(d->bias);
-    free(d->pcon); free(d->con); free(d->acc); free(d->fext); free(d->S); free(d->U); free(d->L);
+    free(d->pcon); free(d->con); free(d->acc); free(d->fext); free(d->xfrc); free(d->xout); free(d->S); free(d->U); free(d->L);
     free(d->apr); free(d->task_bad); free(d->pbl); free(d->mws); free(d->acc_out);
     for (int w = 0; w < d->m->nws; w++) {
         void *p;
@@ -201,6 +203,15 @@ void vt_data_set_force_callback(vt_data *d, vt_force_callback cb, void *user) {
 /* a force at the centre of mass and a torque, world axes: into body coordinates at the origin */
 void vt_data_add_body_force(vt_data *d, int body, const double force[3], const double torque[3]) {
     if (!has_body(d, body)) return;
+    if (!d->in_cb) { /* outside a callback: onto the persistent loads */
+        double *x = d->xfrc + 6 * body;
+        for (int c = 0; c < 3; c++) {
+            if (force) x[c] += force[c];
+            if (torque) x[3 + c] += torque[c];
+        }
+        d->has_xfrc = 1;
+        return;
+    }
     const vt_model *m = d->m;
     int k = m->pass_of_scene[body];
     const double *E = d->Ew + 9 * k, *c = m->com + 3 * k;
@@ -214,6 +225,25 @@ void vt_data_add_body_force(vt_data *d, int body, const double force[3], const d
         o[i] += w[i];
         d->cb_power += w[i] * vel[i]; /* the wrench at the origin against the origin's velocity: its power */
     }
+}
+
+void vt_data_set_body_wrench(vt_data *d, int body, const double force[3], const double torque[3]) {
+    if (!has_body(d, body)) return;
+    double *x = d->xfrc + 6 * body;
+    for (int c = 0; c < 3; c++) {
+        x[c] = force ? force[c] : 0;
+        x[3 + c] = torque ? torque[c] : 0;
+    }
+    d->has_xfrc = 1;
+}
+void vt_data_clear_body_wrenches(vt_data *d) {
+    if (!d) return;
+    memset(d->xfrc, 0, sizeof(double) * 6 * (size_t)d->m->n);
+    d->has_xfrc = 0;
+}
+void vt_data_body_wrench(const vt_data *d, int body, double w[6]) {
+    if (!w) return;
+    for (int c = 0; c < 6; c++) w[c] = has_body(d, body) ? d->xfrc[6 * body + c] : 0;
 }
 
 void vt_data_add_joint_force(vt_data *d, int k, double tau) {

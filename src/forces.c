@@ -32,3 +32,23 @@ void vt__applied_loads(const vt_model *m, vt_data *d) {
         f[3] = t[0] + tq[0]; f[4] = t[1] + tq[1]; f[5] = t[2] + tq[2];
     }
 }
+
+/* the persistent loads (vt_data_set_body_wrench) onto fext, in body coordinates at the origin, and
+ * their power into cb_power (vt_sim_work): after step 1's world rotations and velocities */
+void vt__persistent_loads(const vt_model *m, vt_data *d) {
+    for (int i = 0; i < m->n; i++) {
+        const double *x = d->xfrc + 6 * i;
+        if (x[0] == 0 && x[1] == 0 && x[2] == 0 && x[3] == 0 && x[4] == 0 && x[5] == 0) continue;
+        const int k = m->pass_of_scene[i];
+        const double *E = d->Ew + 9 * k, *c = m->com + 3 * k, *vel = d->vel + 6 * k;
+        double f[3], t[3], r[3];
+        m3t_mulv(E, x, f);
+        m3t_mulv(E, x + 3, t);
+        v3_cross(c, f, r);
+        const double w[6] = {f[0], f[1], f[2], t[0] + r[0], t[1] + r[1], t[2] + r[2]};
+        for (int j = 0; j < 6; j++) {
+            d->fext[6 * k + j] += w[j];
+            d->cb_power += w[j] * vel[j];
+        }
+    }
+}

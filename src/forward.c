@@ -3,7 +3,7 @@
  *   step 0   forces.c        (tau, q, v)                   => tau_eff (joint forces, springs)
  *   flex off modal.c         (eta)                         => d->pb (the rigid kernels' geometry)
  *   step 1   kinematics.c    (q, v)                        => (El, rl, cs, S, vel, bias, Ew, rw, gb)
- *   loads    forces.c        (Ew)                          => fext (applied body loads)
+ *   loads    forces.c        (Ew, vel)                     => fext (applied and persistent body loads)
  *   host     the callback    (poses, vel)                  => fext, tau_eff (the host's forces)
  *   step 2   articulated.c   (poses, vel, bias, gb, fext, tau_eff) => (U, L, apr, con, pcon)
  *   steps 3-7 loops.c        (poses, vel, U, L, apr)       => (H, K, d, lambda, fG, Zall)
@@ -74,10 +74,11 @@ static vt_status loop_stage(const vt_model *m, vt_data *d, int tasks, vt_error *
 static int serial_passes(const vt_model *m, vt_data *d, vt_status *st, vt_error *err) {
     const int vel = (m->plan & VT_EFFECT_VELOCITY) != 0, grav = (m->plan & VT_EFFECT_GRAVITY) != 0;
     const int loops = (m->plan & VT_EFFECT_LOOPS) != 0, cb = d->cb != NULL && (m->plan & VT_EFFECT_APPLIED);
-    vt__kin_range(m, d, 0, m->n, vel || cb, m->napplied > 0 || loops || cb, grav);
-    if (cb) memset(d->fext, 0, sizeof(double) * 6 * (size_t)m->n);
+    const int host = cb || (d->has_xfrc && (m->plan & VT_EFFECT_APPLIED)); /* loads from the host */
+    vt__kin_range(m, d, 0, m->n, vel || host, m->napplied > 0 || loops || host, grav);
+    if (host) memset(d->fext, 0, sizeof(double) * 6 * (size_t)m->n);
     if (m->napplied) vt__applied_loads(m, d);
-    d->cb_power = 0;
+    if (host && d->has_xfrc) vt__persistent_loads(m, d);
     if (cb) { /* the host's forces, into fext and tau_eff */
         d->have_world_pos = 1;
         d->in_cb = 1;
@@ -97,8 +98,8 @@ typedef struct {
     int bad;
 } tasks_out;
 
-/* the same stages as tasks, inside the executor's parallel region (no host callback: it runs
- * serially). Steps 1 and 2 are fused into one traversal unless the applied loads need every world
+/* the same stages as tasks, inside the executor's parallel region (no host callback or persistent
+ * loads: those run serially). Steps 1 and 2 are fused into one traversal unless the applied loads need every world
  * rotation between them. */
 static void task_passes(const vt_model *m, vt_data *d, void *arg) {
     tasks_out *o = arg;
@@ -156,10 +157,11 @@ vt_status vt__forward_impl(const vt_model *m, vt_data *d, int allow_parallel, vt
     vt__joint_forces(m, d);                      /* step 0 */
     if (m->flex_locked) vt__flex_lock(m, d);     /* the modal bodies' geometry at the current eta */
     d->have_world_pos = 0;
+    d->cb_power = 0; /* the power of the host's loads, this evaluation (vt_sim_work) */
     vt_status st = VT_OK;
     int bad;
-    const int cb = d->cb != NULL && (m->plan & VT_EFFECT_APPLIED);
-    if (allow_parallel && !cb && vt__exec_parallel(m, d)) {
+    const int host = (d->cb != NULL || d->has_xfrc) && (m->plan & VT_EFFECT_APPLIED);
+    if (allow_parallel && !host && vt__exec_parallel(m, d)) {
         tasks_out o = {VT_OK, err, -1};
         vt__exec_region(m, d, task_passes, &o);
         bad = o.bad;

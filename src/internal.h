@@ -230,10 +230,12 @@ struct vt_model {
     /* scene order */
     char **body_name, **joint_name;
     vt_name_map names;        /* body_name -> scene index */
+    vt_name_map jnames;       /* joint_name -> scene index (the first body of a repeated name) */
     vt_layout *layout;
     int *pass_of_scene, *scene_of_pass;
     double *q0, *v0, *tau0;   /* initial state (layout order) */
     double *com;              /* 3 per body, pass order */
+    double *inertia_c;        /* 6 per body, pass order: the inertia about the com as the scene gave it */
     /* pass order */
     vt_pbody *pb;
     vt_jgeom *jg;
@@ -323,6 +325,9 @@ struct vt_data {
     double *L;           /* per body nv x nv: Cholesky factor of M'_i (or 1/M'_i for 1 dof) */
     double *apr;         /* a'_i, Eq. (28) */
     int have_world_pos;
+    double *xfrc;        /* persistent body loads (scene order): force, torque at the com, world axes */
+    int has_xfrc;
+    double *xout;        /* vt_data_xpos, xquat, xmat: 3 + 4 + 9 per body, scene order */
     /* cut joints (loops.c) */
     double *H, *K, *Kf, *dvec, *lambda, *phi, *CA, *CB, *cdv, *wacc, *fG, *Gs, *ev, *lwork;
     double *wacc_m, *fG_m; /* the modal parts of w_dot_i and f^Gamma*_i on modal path bodies */
@@ -411,6 +416,7 @@ VT_HIDDEN void vt__modal_energy(const vt_model *m, vt_data *d, int k, double *T,
 /* forces.c: step 0, (tau, q, v) => tau_eff; applied loads, (Ew) => fext */
 VT_HIDDEN void vt__joint_forces(const vt_model *m, vt_data *d);
 VT_HIDDEN void vt__applied_loads(const vt_model *m, vt_data *d);
+VT_HIDDEN void vt__persistent_loads(const vt_model *m, vt_data *d);
 /* kinematics.c: step 1 */
 VT_HIDDEN void vt__kin_range(const vt_model *m, vt_data *d, int b, int e, int want_vel, int want_world, int want_grav);
 VT_HIDDEN void vt__kinematics_pass(const vt_model *m, vt_data *d, int want_vel, int want_world, int want_grav);

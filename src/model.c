@@ -54,6 +54,22 @@ void vt_model_layout(const vt_model *m, int body, vt_layout *out) {
 int vt_model_body_index(const vt_model *m, const char *name) {
     return m && name ? vt__map_find(&m->names, (const char *const *)m->body_name, sizeof(char *), name) : -1;
 }
+static int has(const vt_model *m, int body) { return m && body >= 0 && body < m->n; }
+const char *vt_model_body_name(const vt_model *m, int body) { return has(m, body) ? m->body_name[body] : NULL; }
+const char *vt_model_joint_name(const vt_model *m, int joint) { return has(m, joint) ? m->joint_name[joint] : NULL; }
+int vt_model_body_parent(const vt_model *m, int body) { return has(m, body) ? m->layout[body].parent : -2; }
+int vt_model_joint_index(const vt_model *m, const char *name) {
+    return m && name ? vt__map_find(&m->jnames, (const char *const *)m->joint_name, sizeof(char *), name) : -1;
+}
+int vt_model_body_inertia(const vt_model *m, int body, double *mass, double com[3], double inertia[6]) {
+    const int ok = has(m, body), k = ok ? m->pass_of_scene[body] : 0;
+    if (mass) *mass = ok ? m->pb[k].mass : 0;
+    for (int c = 0; c < 3; c++)
+        if (com) com[c] = ok ? m->com[3 * k + c] : 0;
+    for (int c = 0; c < 6; c++)
+        if (inertia) inertia[c] = ok ? m->inertia_c[6 * k + c] : 0;
+    return ok ? 0 : -1;
+}
 void vt_model_topology(const vt_model *m, vt_topology_summary *out) { *out = m->topo; }
 void vt_model_branch(const vt_model *m, int k, int *first, int *len, int *subtree) {
     if (!m || k < 0 || k >= m->topo.nbranches) {

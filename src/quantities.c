@@ -85,3 +85,136 @@ double vt_data_min_pivot(const vt_data *d, int *body) {
     return p;
 }
 
+
+/* the world poses at the data's q (inside a callback they are current already) */
+static void current_poses(vt_data *d) {
+    if (!d->in_cb) vt_kinematics(d->m, d);
+}
+
+/* unit quaternion [w, x, y, z], w >= 0, of a rotation matrix (row-major), by the largest of the
+ * four candidates for the divisor (Shepperd), so that no division is by a small number */
+static void mat_to_quat(const double E[9], double q[4]) {
+    const double t = E[0] + E[4] + E[8];
+    if (t >= E[0] && t >= E[4] && t >= E[8]) {
+        const double s = 2 * sqrt(1 + t);
+        q[0] = s / 4; q[1] = (E[7] - E[5]) / s; q[2] = (E[2] - E[6]) / s; q[3] = (E[3] - E[1]) / s;
+    } else if (E[0] >= E[4] && E[0] >= E[8]) {
+        const double s = 2 * sqrt(1 + E[0] - E[4] - E[8]);
+        q[0] = (E[7] - E[5]) / s; q[1] = s / 4; q[2] = (E[1] + E[3]) / s; q[3] = (E[2] + E[6]) / s;
+    } else if (E[4] >= E[8]) {
+        const double s = 2 * sqrt(1 + E[4] - E[0] - E[8]);
+        q[0] = (E[2] - E[6]) / s; q[1] = (E[1] + E[3]) / s; q[2] = s / 4; q[3] = (E[5] + E[7]) / s;
+    } else {
+        const double s = 2 * sqrt(1 + E[8] - E[0] - E[4]);
+        q[0] = (E[3] - E[1]) / s; q[1] = (E[2] + E[6]) / s; q[2] = (E[5] + E[7]) / s; q[3] = s / 4;
+    }
+    const double n = sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]), sg = q[0] < 0 ? -1 : 1;
+    for (int c = 0; c < 4; c++) q[c] *= sg / n;
+}
+
+/* xout = [xpos (3 n) | xquat (4 n) | xmat (9 n)], scene order */
+static const double *world_arrays(vt_data *d, int which) {
+    if (!d) return NULL;
+    const vt_model *m = d->m;
+    const size_t n = (size_t)m->n;
+    current_poses(d);
+    double *out = d->xout + (which == 0 ? 0 : which == 1 ? 3 * n : 7 * n);
+    for (int i = 0; i < m->n; i++) {
+        const int k = m->pass_of_scene[i];
+        if (which == 0) memcpy(out + 3 * i, d->rw + 3 * k, 3 * sizeof(double));
+        else if (which == 1) mat_to_quat(d->Ew + 9 * k, out + 4 * i);
+        else memcpy(out + 9 * i, d->Ew + 9 * k, 9 * sizeof(double));
+    }
+    return out;
+}
+const double *vt_data_xpos(vt_data *d) { return world_arrays(d, 0); }
+const double *vt_data_xquat(vt_data *d) { return world_arrays(d, 1); }
+const double *vt_data_xmat(vt_data *d) { return world_arrays(d, 2); }
+
+void vt_data_body_vel_world(vt_data *d, int body, double out[6]) {
+    if (!out) return;
+    if (!has_body(d, body)) { memset(out, 0, 6 * sizeof(double)); return; }
+    current_poses(d);
+    const int k = d->m->pass_of_scene[body];
+    m3_mulv(d->Ew + 9 * k, d->vel + 6 * k, out);
+    m3_mulv(d->Ew + 9 * k, d->vel + 6 * k + 3, out + 3);
+}
+
+void vt_data_body_acc_world(const vt_data *d, int body, double out[6]) {
+    if (!out) return;
+    if (!has_body(d, body)) { memset(out, 0, 6 * sizeof(double)); return; }
+    const int k = d->m->pass_of_scene[body];
+    /* d/dt (E v) = E (v_dot + w x v): the body-axes derivative plus the frame's turning */
+    const double *v = d->vel + 6 * k, *a = d->acc + 6 * k;
+    double wv[3], t[3];
+    v3_cross(v + 3, v, wv);
+    for (int c = 0; c < 3; c++) t[c] = a[c] + wv[c];
+    m3_mulv(d->Ew + 9 * k, t, out);
+    m3_mulv(d->Ew + 9 * k, a + 3, out + 3);
+}
+
+vt_status vt_data_add_force_at(vt_data *d, int body, const double point[3], const double force[3], vt_error *err) {
+    if (!d || !point || !force)
+        return vt__fail(err, VT_E_INPUT, "vt_data_add_force_at: NULL %s", !d ? "data" : !point ? "point" : "force");
+    if (!has_body(d, body))
+        return vt__fail(err, VT_E_INPUT, "vt_data_add_force_at: no body %d (the model has %d)", body, d->m->n);
+    current_poses(d);
+    const vt_model *m = d->m;
+    const int k = m->pass_of_scene[body];
+    double c[3], r[3], t[3]; /* the centre of mass in the world, the lever arm, the torque about it */
+    m3_mulv(d->Ew + 9 * k, m->com + 3 * k, c);
+    for (int j = 0; j < 3; j++) r[j] = point[j] - (d->rw[3 * k + j] + c[j]);
+    v3_cross(r, force, t);
+    vt_data_add_body_force(d, body, force, t);
+    return VT_OK;
+}
+
+/* per body: its mass, centre of mass in the world and that point's velocity (world axes) */
+static void body_com(const vt_model *m, const vt_data *d, int k, double *mass, double x[3], double xd[3]) {
+    const double *E = d->Ew + 9 * k, *c = m->com + 3 * k, *v = d->vel + 6 * k;
+    double t[3], vc[3];
+    *mass = m->pb[k].mass;
+    m3_mulv(E, c, t);
+    for (int j = 0; j < 3; j++) x[j] = d->rw[3 * k + j] + t[j];
+    v3_cross(v + 3, c, t);
+    for (int j = 0; j < 3; j++) vc[j] = v[j] + t[j];
+    m3_mulv(E, vc, xd);
+}
+
+void vt_com(const vt_model *m, vt_data *d, double com[3], double vcom[3]) {
+    double M = 0, s[3] = {0, 0, 0}, sv[3] = {0, 0, 0};
+    if (m && d && d->m == m) {
+        current_poses(d);
+        for (int k = 0; k < m->n; k++) {
+            double mk, x[3], xd[3];
+            body_com(m, d, k, &mk, x, xd);
+            M += mk;
+            for (int j = 0; j < 3; j++) { s[j] += mk * x[j]; sv[j] += mk * xd[j]; }
+        }
+    }
+    for (int j = 0; j < 3; j++) {
+        if (com) com[j] = M > 0 ? s[j] / M : 0;
+        if (vcom) vcom[j] = M > 0 ? sv[j] / M : 0;
+    }
+}
+
+void vt_momentum(const vt_model *m, vt_data *d, double h[6]) {
+    double p[3] = {0, 0, 0}, L[3] = {0, 0, 0};
+    if (m && d && d->m == m) {
+        current_poses(d);
+        for (int k = 0; k < m->n; k++) {
+            double mk, x[3], xd[3], t[3], Iw[3], Iw_w[3];
+            body_com(m, d, k, &mk, x, xd);
+            const double *I = m->inertia_c + 6 * k, *w = d->vel + 6 * k + 3;
+            /* spin: E (I_c w) with w in body axes; orbit: x times m xd */
+            Iw[0] = I[0] * w[0] + I[3] * w[1] + I[4] * w[2];
+            Iw[1] = I[3] * w[0] + I[1] * w[1] + I[5] * w[2];
+            Iw[2] = I[4] * w[0] + I[5] * w[1] + I[2] * w[2];
+            m3_mulv(d->Ew + 9 * k, Iw, Iw_w);
+            v3_cross(x, xd, t);
+            for (int j = 0; j < 3; j++) { p[j] += mk * xd[j]; L[j] += mk * t[j] + Iw_w[j]; }
+        }
+    }
+    if (h)
+        for (int j = 0; j < 3; j++) { h[j] = p[j]; h[3 + j] = L[j]; }
+}

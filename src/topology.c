@@ -10,7 +10,7 @@ void vt_model_free(vt_model *m) {
     if (!m) return;
     if (m->body_name)
         for (int i = 0; i < m->n; i++) { free(m->body_name[i]); free(m->joint_name[i]); }
-    free(m->body_name); free(m->joint_name); free(m->layout); free(m->names.slot);
+    free(m->body_name); free(m->joint_name); free(m->layout); free(m->names.slot); free(m->jnames.slot); free(m->inertia_c);
     free(m->pass_of_scene); free(m->scene_of_pass);
     free(m->q0); free(m->v0); free(m->tau0); free(m->com);
     free(m->pb); free(m->jg); free(m->children); free(m->runs); free(m->run_of);
@@ -117,10 +117,11 @@ vt_model *vt_compile(const vt_builder *b, vt_error *err) {
     m->subtree_size = malloc((size_t)n * sizeof(int));
     m->seed_number = malloc((size_t)n * sizeof(int));
     m->com = malloc((size_t)n * 3 * sizeof(double));
+    m->inertia_c = malloc((size_t)n * 6 * sizeof(double));
     m->branch_first = malloc((size_t)n * sizeof(int));
     m->branch_len = malloc((size_t)n * sizeof(int));
     if (!m->body_name || !m->joint_name || !m->layout || !m->pass_of_scene || !m->scene_of_pass || !m->pb ||
-        !m->jg || !m->children || !m->runs || !m->subtree_size || !m->seed_number || !m->com ||
+        !m->jg || !m->children || !m->runs || !m->subtree_size || !m->seed_number || !m->com || !m->inertia_c ||
         !m->branch_first || !m->branch_len)
         goto nomem;
 
@@ -132,6 +133,9 @@ vt_model *vt_compile(const vt_builder *b, vt_error *err) {
         m->joint_name[i] = vt__strdup(d->joint_name);
         if (!m->body_name[i] || !m->joint_name[i]) goto nomem;
         if (vt__map_add(&m->names, (const char *const *)m->body_name, sizeof(char *), i)) goto nomem;
+        if (vt__map_find(&m->jnames, (const char *const *)m->joint_name, sizeof(char *), m->joint_name[i]) < 0 &&
+            vt__map_add(&m->jnames, (const char *const *)m->joint_name, sizeof(char *), i))
+            goto nomem;
         vt_layout *L = &m->layout[i];
         L->body = m->body_name[i];
         L->joint = m->joint_name[i];
@@ -211,6 +215,7 @@ vt_model *vt_compile(const vt_builder *b, vt_error *err) {
         P->mass = mass;
         memcpy(P->mc, mc, sizeof mc);
         memcpy(m->com + 3 * k, c, sizeof c);
+        memcpy(m->inertia_c + 6 * k, d->inertia, 6 * sizeof(double));
     }
     m->ndof2 = d2;
     /* subtree sizes (reverse preorder) */

@@ -279,6 +279,274 @@ static void test_bad_indices(void **st) {
     vt_model_free(mf);
 }
 
+
+/* ---- model queries, persistent loads, world arrays, com and momentum ---------------------- */
+static void test_model_queries(void **st) {
+    (void)st;
+    vt_builder *b = vt_builder_create();
+    vt_error err;
+    const char *nm[3] = {"base", "arm", "hand"}, *jn[3] = {"j_base", "j_arm", "j_hand"}, *par[3] = {"world", "base", "arm"};
+    for (int j = 0; j < 3; j++) {
+        vt_body_desc d;
+        mixed_body(&d, j, VT_JOINT_REVOLUTE, nm[j], par[j]);
+        d.joint_name = jn[j];
+        d.inertia[3] = 1e-4 * (j + 1); /* a product of inertia, to see it come back */
+        if (vt_builder_add_body(b, &d, &err) < 0) fail_msg("%s", err.msg);
+    }
+    vt_model *m = compile_ok(b);
+    for (int j = 0; j < 3; j++) {
+        assert_string_equal(vt_model_body_name(m, j), nm[j]);
+        assert_string_equal(vt_model_joint_name(m, j), jn[j]);
+        assert_int_equal(vt_model_joint_index(m, jn[j]), j);
+        assert_int_equal(vt_model_body_index(m, jn[j]), -1); /* joints are not bodies */
+        assert_int_equal(vt_model_body_parent(m, j), j - 1);
+        vt_body_desc d;
+        mixed_body(&d, j, VT_JOINT_REVOLUTE, nm[j], par[j]);
+        double mass, com[3], I[6];
+        assert_int_equal(vt_model_body_inertia(m, j, &mass, com, I), 0);
+        assert_true(mass == d.mass);
+        for (int c = 0; c < 3; c++) assert_true(com[c] == d.com[c]);
+        for (int c = 0; c < 6; c++) assert_true(I[c] == (c == 3 ? 1e-4 * (j + 1) : d.inertia[c]));
+    }
+    double mass = 7, com[3] = {1, 1, 1}, I[6] = {1, 1, 1, 1, 1, 1};
+    for (int bad = -1; bad <= 3; bad += 4) {
+        assert_null(vt_model_body_name(m, bad));
+        assert_null(vt_model_joint_name(m, bad));
+        assert_int_equal(vt_model_body_parent(m, bad), -2);
+        assert_int_equal(vt_model_body_inertia(m, bad, &mass, com, I), -1);
+        assert_true(mass == 0 && com[0] == 0 && I[5] == 0);
+    }
+    assert_int_equal(vt_model_joint_index(m, "nope"), -1);
+    assert_int_equal(vt_model_joint_index(m, NULL), -1);
+    assert_int_equal(vt_model_joint_index(NULL, "j_arm"), -1);
+    assert_null(vt_model_body_name(NULL, 0));
+    assert_int_equal(vt_model_body_inertia(NULL, 0, NULL, NULL, NULL), -1);
+    vt_builder_free(b);
+    vt_model_free(m);
+}
+
+static void lift_at(const vt_model *m, vt_data *d, void *user) {
+    (void)m;
+    const double *pf = user; /* point, force */
+    vt_error err;
+    if (vt_data_add_force_at(d, 2, pf, pf + 3, &err) != VT_OK) fail_msg("%s", err.msg);
+}
+
+/* persistent loads give the same accelerations as the same forces from a callback; a force at a
+ * point is the force at the com and its moment; their work closes the energy balance */
+static void test_persistent_loads(void **st) {
+    (void)st;
+    vt_model *m = tree();
+    vt_error err;
+    vt_data *a = vt_data_create(m), *b = vt_data_create(m), *c = vt_data_create(m);
+    vt_data_set_threads(a, 1);
+    const double pf[6] = {0.3, -0.2, 0.5, 1.5, -2.0, 9.0}; /* a point (world) and a force */
+    vt_data_set_force_callback(a, lift_at, (void *)pf);
+    assert_int_equal(vt_forward(m, a, &err), VT_OK);
+    /* outside a callback: onto the persistent loads, at the pose of the data's q */
+    assert_int_equal(vt_data_add_force_at(b, 2, pf, pf + 3, &err), VT_OK);
+    assert_int_equal(vt_forward(m, b, &err), VT_OK);
+    for (int i = 0; i < vt_model_nv(m); i++) assert_true(fabs(vt_data_qdd(a)[i] - vt_data_qdd(b)[i]) <= 1e-12 * (1 + fabs(vt_data_qdd(a)[i])));
+    /* the same wrench set by hand: force at the com, torque (p - x_c) x f */
+    double w[6], xc[3];
+    vt_data_body_wrench(b, 2, w);
+    for (int k = 0; k < 3; k++) assert_true(w[k] == pf[3 + k]);
+    vt_kinematics(m, c);
+    double r[3], E[9], com[3];
+    vt_data_body_pose(c, 2, r, E);
+    vt_model_body_inertia(m, 2, NULL, com, NULL);
+    for (int k = 0; k < 3; k++) xc[k] = r[k] + E[3 * k] * com[0] + E[3 * k + 1] * com[1] + E[3 * k + 2] * com[2];
+    const double l[3] = {pf[0] - xc[0], pf[1] - xc[1], pf[2] - xc[2]};
+    const double t[3] = {l[1] * pf[5] - l[2] * pf[4], l[2] * pf[3] - l[0] * pf[5], l[0] * pf[4] - l[1] * pf[3]};
+    for (int k = 0; k < 3; k++) assert_true(fabs(w[3 + k] - t[k]) <= 1e-14 * 10);
+    vt_data_set_body_wrench(c, 2, pf + 3, t);
+    assert_int_equal(vt_forward(m, c, &err), VT_OK);
+    for (int i = 0; i < vt_model_nv(m); i++) assert_true(fabs(vt_data_qdd(c)[i] - vt_data_qdd(b)[i]) <= 1e-12 * (1 + fabs(vt_data_qdd(b)[i])));
+    /* cleared: back to the unloaded accelerations */
+    vt_data *u = vt_data_create(m);
+    assert_int_equal(vt_forward(m, u, &err), VT_OK);
+    vt_data_clear_body_wrenches(c);
+    assert_int_equal(vt_forward(m, c, &err), VT_OK);
+    assert_memory_equal(vt_data_qdd(c), vt_data_qdd(u), sizeof(double) * (size_t)vt_model_nv(m));
+    /* bad indices and NULLs change nothing */
+    vt_data_set_body_wrench(c, 9, pf, pf);
+    vt_data_set_body_wrench(NULL, 0, pf, pf);
+    vt_data_body_wrench(c, -1, w);
+    assert_true(w[0] == 0 && w[5] == 0);
+    assert_int_equal(vt_data_add_force_at(c, 4, pf, pf, &err), VT_E_INPUT);
+    assert_non_null(strstr(err.msg, "no body 4"));
+    assert_int_equal(vt_data_add_force_at(c, 0, NULL, pf, &err), VT_E_INPUT);
+    assert_int_equal(vt_data_add_force_at(NULL, 0, pf, pf, &err), VT_E_INPUT);
+    assert_int_equal(vt_forward(m, c, &err), VT_OK);
+    assert_memory_equal(vt_data_qdd(c), vt_data_qdd(u), sizeof(double) * (size_t)vt_model_nv(m));
+    /* energy balance with a persistent load (rk4): its work is counted */
+    vt_data *e = vt_data_create(m);
+    vt_data_set_body_wrench(e, 0, pf + 3, NULL);
+    double ke, pe;
+    vt_energy(m, e, &ke, &pe);
+    const double e0 = ke + pe;
+    vt_sim *s = sim_of(m, e, 2);
+    assert_int_equal(vt_sim_advance(s, 0.5, &err), VT_OK);
+    vt_energy(m, e, &ke, &pe);
+    const double W = vt_sim_work(s);
+    print_message("persistent load: work %.9f J, energy change %.9f J\n", W, ke + pe - e0);
+    /* the springs' dampers take energy too (counted in W): the balance closes to rk4's accuracy */
+    assert_true(fabs(ke + pe - e0 - W) <= 1e-7 * fmax(1, fabs(W)));
+    vt_sim_free(s);
+    vt_data_free(a); vt_data_free(b); vt_data_free(c); vt_data_free(u); vt_data_free(e);
+    vt_model_free(m);
+}
+
+/* skew part of (E+ - E-) / (2h) E^T: the angular velocity in world axes */
+static void omega_of(const double *Ep, const double *Em, const double *E, double h, double w[3]) {
+    double Wm[9];
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++) {
+            double x = 0;
+            for (int k = 0; k < 3; k++) x += (Ep[3 * i + k] - Em[3 * i + k]) / (2 * h) * E[3 * j + k];
+            Wm[3 * i + j] = x;
+        }
+    w[0] = 0.5 * (Wm[7] - Wm[5]); w[1] = 0.5 * (Wm[2] - Wm[6]); w[2] = 0.5 * (Wm[3] - Wm[1]);
+}
+
+static vt_model *free_tree(int seed, int gravity, int applied) {
+    rng r = {(unsigned long)seed};
+    rand_opts o = {0};
+    o.n = 12; o.free_base = 1; o.all_types = 1;
+    o.effects = VT_EFFECT_VELOCITY | (gravity ? VT_EFFECT_GRAVITY | VT_EFFECT_SPRINGS : 0);
+    vt_builder *b = random_tree(&r, &o);
+    if (!gravity) vt_builder_set_effect(b, VT_EFFECT_GRAVITY | VT_EFFECT_SPRINGS, 0);
+    vt_builder_set_effect(b, VT_EFFECT_APPLIED, applied);
+    vt_model *m = compile_ok(b);
+    vt_builder_free(b);
+    return m;
+}
+
+/* the world arrays agree with the poses, the quaternions with the matrices; world velocities and
+ * accelerations are the central differences of the poses and of the velocities along the motion */
+static void test_world_arrays(void **st) {
+    (void)st;
+    for (int seed = 1; seed <= 3; seed++) {
+        vt_model *m = free_tree(seed, 1, 1);
+        const int n = vt_model_nbodies(m), nq = vt_model_nq(m), nv = vt_model_nv(m);
+        vt_data *d = vt_data_create(m), *p = vt_data_create(m), *q = vt_data_create(m);
+        vt_error err;
+        assert_int_equal(vt_forward(m, d, &err), VT_OK);
+        const double *xp = vt_data_xpos(d), *xq = vt_data_xquat(d), *xm = vt_data_xmat(d);
+        for (int i = 0; i < n; i++) {
+            double r[3], E[9];
+            vt_data_body_pose(d, i, r, E);
+            assert_memory_equal(xp + 3 * i, r, sizeof r);
+            assert_memory_equal(xm + 9 * i, E, sizeof E);
+            const double *u = xq + 4 * i, w = u[0], x = u[1], y = u[2], z = u[3];
+            const double R[9] = {1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+                                 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+                                 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)};
+            assert_true(w >= 0 && fabs(w * w + x * x + y * y + z * z - 1) < 1e-14);
+            for (int c = 0; c < 9; c++) assert_true(fabs(R[c] - E[c]) < 1e-14);
+        }
+        /* along the motion: q(t +- h) = q (+) (+-h) v, v(t +- h) = v +- h qdd */
+        const double h = 1e-5;
+        const double *q0 = vt_data_q(d), *v0 = vt_data_v(d), *qdd = vt_data_qdd(d);
+        memcpy(vt_data_q(p), q0, sizeof(double) * (size_t)nq);
+        memcpy(vt_data_q(q), q0, sizeof(double) * (size_t)nq);
+        vt_integrate_q(m, vt_data_q(p), v0, h);
+        vt_integrate_q(m, vt_data_q(q), v0, -h);
+        for (int k = 0; k < nv; k++) { vt_data_v(p)[k] = v0[k] + h * qdd[k]; vt_data_v(q)[k] = v0[k] - h * qdd[k]; }
+        double worst_v = 0, worst_a = 0;
+        for (int i = 0; i < n; i++) {
+            double vw[6], aw[6], vp[6], vm[6], fd[6];
+            vt_data_body_vel_world(d, i, vw);
+            vt_data_body_acc_world(d, i, aw);
+            const double *xpp = vt_data_xpos(p) + 3 * i, *xpm = vt_data_xpos(q) + 3 * i;
+            for (int c = 0; c < 3; c++) fd[c] = (xpp[c] - xpm[c]) / (2 * h);
+            omega_of(vt_data_xmat(p) + 9 * i, vt_data_xmat(q) + 9 * i, vt_data_xmat(d) + 9 * i, h, fd + 3);
+            for (int c = 0; c < 6; c++) worst_v = fmax(worst_v, fabs(fd[c] - vw[c]) / (1 + fabs(vw[c])));
+            vt_data_body_vel_world(p, i, vp);
+            vt_data_body_vel_world(q, i, vm);
+            for (int c = 0; c < 6; c++) worst_a = fmax(worst_a, fabs((vp[c] - vm[c]) / (2 * h) - aw[c]) / (1 + fabs(aw[c])));
+        }
+        print_message("seed %d: world velocity vs differences %.1e, acceleration %.1e\n", seed, worst_v, worst_a);
+        assert_true(worst_v < 1e-6 && worst_a < 1e-6);
+        vt_data_free(d); vt_data_free(p); vt_data_free(q);
+        vt_model_free(m);
+    }
+    assert_null(vt_data_xpos(NULL));
+    assert_null(vt_data_xquat(NULL));
+    double z[6] = {1, 1, 1, 1, 1, 1};
+    vt_data_body_vel_world(NULL, 0, z);
+    assert_true(z[0] == 0 && z[5] == 0);
+}
+
+/* the momentum rate [dp/dt; dL/dt] from central differences along the motion of d's state */
+static void momentum_rate(const vt_model *m, vt_data *d, vt_data *p, vt_data *q, double rate[6], double h0[6]) {
+    const int nq = vt_model_nq(m), nv = vt_model_nv(m);
+    vt_error err;
+    assert_int_equal(vt_forward(m, d, &err), VT_OK);
+    vt_momentum(m, d, h0);
+    const double h = 1e-5, *qdd = vt_data_qdd(d);
+    memcpy(vt_data_q(p), vt_data_q(d), sizeof(double) * (size_t)nq);
+    memcpy(vt_data_q(q), vt_data_q(d), sizeof(double) * (size_t)nq);
+    vt_integrate_q(m, vt_data_q(p), vt_data_v(d), h);
+    vt_integrate_q(m, vt_data_q(q), vt_data_v(d), -h);
+    for (int k = 0; k < nv; k++) {
+        vt_data_v(p)[k] = vt_data_v(d)[k] + h * qdd[k];
+        vt_data_v(q)[k] = vt_data_v(d)[k] - h * qdd[k];
+    }
+    double hp[6], hm[6];
+    vt_momentum(m, p, hp);
+    vt_momentum(m, q, hm);
+    for (int c = 0; c < 6; c++) rate[c] = (hp[c] - hm[c]) / (2 * h);
+}
+
+/* momentum: conserved without external loads in zero gravity (its rate along the forward
+ * accelerations is zero); a persistent wrench changes the rate by exactly that wrench (about the
+ * origin); the linear momentum is the total mass times the com's velocity */
+static void test_com_momentum(void **st) {
+    (void)st;
+    for (int seed = 4; seed <= 6; seed++) {
+        for (int applied = 0; applied <= 1; applied++) {
+            vt_model *m = free_tree(seed, 0, applied);
+            const int n = vt_model_nbodies(m);
+            double M = 0;
+            for (int i = 0; i < n; i++) { double mi; vt_model_body_inertia(m, i, &mi, NULL, NULL); M += mi; }
+            vt_data *d = vt_data_create(m), *p = vt_data_create(m), *q = vt_data_create(m);
+            double rate0[6], h0[6], com[3], vcom[3];
+            momentum_rate(m, d, p, q, rate0, h0);
+            vt_com(m, d, com, vcom);
+            double scale = 1;
+            for (int c = 0; c < 6; c++) scale = fmax(scale, fabs(h0[c]));
+            for (int c = 0; c < 3; c++) assert_true(fabs(h0[c] - M * vcom[c]) <= 1e-12 * scale);
+            double worst = 0;
+            if (!applied) { /* nothing external: conserved */
+                for (int c = 0; c < 6; c++) worst = fmax(worst, fabs(rate0[c]) / scale);
+            } else { /* the model's own applied loads act too: the persistent wrench adds to them */
+                const double F[3] = {0.7, -1.1, 2.3}, T[3] = {0.2, 0.05, -0.4};
+                const int body = n - 1;
+                vt_data_set_body_wrench(d, body, F, T);
+                vt_data_set_body_wrench(p, body, F, T);
+                vt_data_set_body_wrench(q, body, F, T);
+                double rate1[6], h1[6], r[3], E[9], c0[3], xc[3], want[6];
+                momentum_rate(m, d, p, q, rate1, h1);
+                vt_kinematics(m, d);
+                vt_data_body_pose(d, body, r, E);
+                vt_model_body_inertia(m, body, NULL, c0, NULL);
+                for (int k = 0; k < 3; k++) xc[k] = r[k] + E[3 * k] * c0[0] + E[3 * k + 1] * c0[1] + E[3 * k + 2] * c0[2];
+                for (int k = 0; k < 3; k++) want[k] = F[k];
+                want[3] = xc[1] * F[2] - xc[2] * F[1] + T[0];
+                want[4] = xc[2] * F[0] - xc[0] * F[2] + T[1];
+                want[5] = xc[0] * F[1] - xc[1] * F[0] + T[2];
+                for (int c = 0; c < 6; c++) worst = fmax(worst, fabs(rate1[c] - rate0[c] - want[c]) / scale);
+            }
+            print_message("seed %d %s: momentum rate against the external wrench %.1e (|h| %.2f)\n", seed,
+                          applied ? "with a persistent wrench" : "free, zero gravity", worst, scale);
+            assert_true(worst < 1e-6);
+            vt_data_free(d); vt_data_free(p); vt_data_free(q);
+            vt_model_free(m);
+        }
+    }
+}
+
 int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_state_edits),
@@ -287,6 +555,10 @@ int main(void) {
         cmocka_unit_test(test_callback_work),
         cmocka_unit_test(test_options_init),
         cmocka_unit_test(test_bad_indices),
+        cmocka_unit_test(test_model_queries),
+        cmocka_unit_test(test_persistent_loads),
+        cmocka_unit_test(test_world_arrays),
+        cmocka_unit_test(test_com_momentum),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -178,8 +178,22 @@ VT_API int vt_model_nv(const vt_model *m);
 VT_API int vt_model_effects(const vt_model *m);
 VT_API const char *vt_model_name(const vt_model *m);
 VT_API void vt_model_layout(const vt_model *m, int body, vt_layout *out);
-/* index of a body by name, or -1 */
+/* index of a body by name, or -1 (also for a NULL model or name). A URDF's root link on a fixed base
+ * is the world itself, not a body: -1; on a floating base it is body 0, moved by joint "root_joint". */
 VT_API int vt_model_body_index(const vt_model *m, const char *name);
+/* Body and joint queries; body and joint indices are the same (body i's joint connects it to its
+ * parent). A bad index or a NULL model: NULL names, parent -2, -1 from the inertia query (outputs
+ * zeroed). No allocation; safe from any thread. */
+VT_API const char *vt_model_body_name(const vt_model *m, int body);
+/* the parent's scene index, -1 for the world */
+VT_API int vt_model_body_parent(const vt_model *m, int body);
+/* mass (kg), centre of mass (m, body frame) and inertia about the centre of mass, body axes,
+ * [Ixx, Iyy, Izz, Ixy, Ixz, Iyz] (kg m^2, tensor entries), as the scene gave them; any output may be
+ * NULL. A modal body's are its undeformed rigid part's. 0, or -1 for a bad index. */
+VT_API int vt_model_body_inertia(const vt_model *m, int body, double *mass, double com[3], double inertia[6]);
+/* index of the joint (= its body) by joint name, or -1 */
+VT_API int vt_model_joint_index(const vt_model *m, const char *name);
+VT_API const char *vt_model_joint_name(const vt_model *m, int joint);
 
 /* The topology analysis (seed Fig. 2). Branches are maximal unbranched paths. */
 typedef struct {
@@ -250,6 +264,20 @@ VT_API void vt_data_set_time(vt_data *d, double t);
 VT_API void vt_data_set_force_callback(vt_data *d, vt_force_callback cb, void *user);
 VT_API void vt_data_add_body_force(vt_data *d, int body, const double force[3], const double torque[3]);
 VT_API void vt_data_add_joint_force(vt_data *d, int k, double tau);
+/* Persistent body loads, like MuJoCo's xfrc_applied: a force at the body's centre of mass and a
+ * torque, world axes (N, N m), applied at every evaluation until changed or cleared. They count as
+ * the `applied` effect (off: ignored). vt_data_add_body_force called outside a callback adds to them.
+ * A data with persistent loads or a callback runs its passes serially. NULL force or torque: zero.
+ * A bad body index or a NULL data: nothing is changed. No allocation. */
+VT_API void vt_data_set_body_wrench(vt_data *d, int body, const double force[3], const double torque[3]);
+VT_API void vt_data_clear_body_wrenches(vt_data *d);
+/* the persistent load of a body, [force; torque] world axes (zeros for a bad index) */
+VT_API void vt_data_body_wrench(const vt_data *d, int body, double wrench[6]);
+/* a force (world axes, N) at a point (world coordinates, m) of a body: inside a callback it is added
+ * to this evaluation's loads, outside to the persistent loads, as the equivalent force at the
+ * centre of mass and torque at the pose of the data's q (outside a callback it runs the kinematics
+ * pass for that pose). VT_E_INPUT for a bad body, NULL data or NULL point or force. */
+VT_API vt_status vt_data_add_force_at(vt_data *d, int body, const double point[3], const double force[3], vt_error *err);
 /* Baumgarte stabilisation of the loops for integration: phi_ddot + 2 alpha phi_dot + beta^2 phi = 0
  * instead of phi_ddot = 0 (0, 0: exact accelerations, the default, what accel reports). */
 VT_API void vt_data_set_baumgarte(vt_data *d, double alpha, double beta);
@@ -347,9 +375,30 @@ VT_API void vt_model_mass_ratios(const vt_model *m, double *min_ratio, double *m
 /* after vt_forward (or vt_kinematics): body velocity v_i, body coordinates */
 VT_API const double *vt_data_body_vel(const vt_data *d, int body);
 
-/* Positions: world pose of every body frame at the data's q (rotation E row-major: body to world) */
+/* Positions: world pose of every body frame at the data's q (rotation E row-major: body to world).
+ * vt_data_body_pose reads what the last vt_kinematics (or a forward call on a scene with loops,
+ * applied loads or a callback) left: after vt_sim_advance, call vt_kinematics first. */
 VT_API void vt_kinematics(const vt_model *m, vt_data *d);
 VT_API void vt_data_body_pose(const vt_data *d, int body, double r[3], double E[9]);
+/* World poses of every body frame as arrays in scene order, at the data's current q and v: each call
+ * runs the kinematics pass first (O(n), no allocation; not inside a callback, where the poses are
+ * current anyway), so they are never stale. xpos: nbodies x 3 (m), xquat: nbodies x 4 unit
+ * quaternions [w, x, y, z] with w >= 0, xmat: nbodies x 9 (row-major, body to world). Valid until
+ * the next call on this data that changes q; NULL for a NULL data. */
+VT_API const double *vt_data_xpos(vt_data *d);
+VT_API const double *vt_data_xquat(vt_data *d);
+VT_API const double *vt_data_xmat(vt_data *d);
+/* A body's velocity in world axes at the data's (q, v): [linear velocity of the body frame's origin;
+ * angular velocity] (m/s, rad/s); runs the kinematics pass. Its acceleration in world axes after a
+ * forward call: [d/dt of that linear velocity; angular acceleration], from vt_data_body_acc and the
+ * velocities of that call. Zeros for a bad index or NULL data. */
+VT_API void vt_data_body_vel_world(vt_data *d, int body, double vel[6]);
+VT_API void vt_data_body_acc_world(const vt_data *d, int body, double acc[6]);
+/* Centre of mass of the whole system (world, m) and its velocity (m/s); momentum [linear (kg m/s);
+ * angular about the world origin (kg m^2/s)], world axes. O(n); run the kinematics pass. Modal
+ * bodies count with their undeformed rigid part. Outputs may be NULL. */
+VT_API void vt_com(const vt_model *m, vt_data *d, double com[3], double vcom[3]);
+VT_API void vt_momentum(const vt_model *m, vt_data *d, double h[6]);
 
 /* q_dot = G(q) v: scalar coordinates take their velocity; a quaternion q takes 1/2 q (x) [0, w]
  * (w in the joint's output frame); a free joint's position takes E(q) times its linear part. */
