@@ -251,7 +251,7 @@ VT_INLINE void prefetch_far_back(const vt_data *d, const vt_pbody *pb, int f) {
  * nothing (con stays zero) and keeps memory. The same numbers are added in the same order either
  * way, so a range split differently by the parallel schedule moves a share between stack and memory
  * but never changes a bit. */
-#define BACK_BODY(K, AX) back_body(m, d, pb, K, AX, k, vel, grav, app, &st)
+#define BACK_BODY(K, AX) ok = back_body(m, d, pb, K, AX, k, vel, grav, app, &st)
 #define BACK_RUN(K)                                                                                          \
     static __attribute__((noinline)) int back_run_##K(const vt_model *m, vt_data *d, const vt_pbody *pb, int lo, \
                                                       int hi, int sparse, int vel, int grav, int app) {      \
@@ -262,14 +262,7 @@ VT_INLINE void prefetch_far_back(const vt_data *d, const vt_pbody *pb, int f) {
             if (k - VT_AHEAD >= lo) prefetch_shares(m, d, k - VT_AHEAD, hi);                                 \
             if (k - VT_FAR >= lo) prefetch_far_back(d, pb, k - VT_FAR);                                      \
             int ok;                                                                                          \
-            if (K != VT_K_REV || !sparse) ok = BACK_BODY(K, -1);                                             \
-            else                                                                                             \
-                switch (pb[k].ax) {                                                                          \
-                case 0: ok = BACK_BODY(K, 0); break;                                                         \
-                case 1: ok = BACK_BODY(K, 1); break;                                                         \
-                case 2: ok = BACK_BODY(K, 2); break;                                                         \
-                default: ok = BACK_BODY(K, -1); break;                                                       \
-                }                                                                                            \
+            DISPATCH_AXIS(K, sparse, pb[k].ax, BACK_BODY);                                                   \
             if (!ok) return k;                                                                               \
         }                                                                                                    \
         return -1;                                                                                           \
@@ -388,14 +381,7 @@ VT_INLINE void fwd_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const
                                                       int hi, int sparse, int vel, int loops) {              \
         for (int k = lo; k < hi; k++) {                                                                      \
             if (k + VT_AHEAD < hi) prefetch_fwd(d, &pb[k + VT_AHEAD]);                                       \
-            if (K != VT_K_REV || !sparse) FWD_BODY(K, -1);                                                   \
-            else                                                                                             \
-                switch (pb[k].ax) {                                                                          \
-                case 0: FWD_BODY(K, 0); break;                                                               \
-                case 1: FWD_BODY(K, 1); break;                                                               \
-                case 2: FWD_BODY(K, 2); break;                                                               \
-                default: FWD_BODY(K, -1); break;                                                             \
-                }                                                                                            \
+            DISPATCH_AXIS(K, sparse, pb[k].ax, FWD_BODY);                                                    \
         }                                                                                                    \
     }
 FWD_RUN(VT_K_FIXED) FWD_RUN(VT_K_REV) FWD_RUN(VT_K_PRI) FWD_RUN(VT_K_MULTI) FWD_RUN(VT_K_SPH) FWD_RUN(VT_K_FREE)

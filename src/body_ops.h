@@ -22,6 +22,19 @@ static const double eye3[9] __attribute__((unused)) = {1, 0, 0, 0, 1, 0, 0, 0, 1
     case VT_K_SPH: LOOP(VT_K_SPH); break;                                                                    \
     DISPATCH_MODAL                                                                                           \
     }
+/* one body k of a run of kind K: BODY(K, AX) with AX the sparse revolute kernels' axis as a
+ * compile-time constant where the run has them (run.sparse, pb[k].ax in 0..2), else -1 */
+#define DISPATCH_AXIS(K, sparse, ax, BODY)                                                                    \
+    do {                                                                                                     \
+        if ((K) != VT_K_REV || !(sparse)) BODY(K, -1);                                                       \
+        else                                                                                                 \
+            switch (ax) {                                                                                    \
+            case 0: BODY(K, 0); break;                                                                       \
+            case 1: BODY(K, 1); break;                                                                       \
+            case 2: BODY(K, 2); break;                                                                       \
+            default: BODY(K, -1); break;                                                                     \
+            }                                                                                                \
+    } while (0)
 #ifdef VT_NO_MODAL /* built without modal bodies: the rigid kernels alone, reading the model's geometry */
 #define DISPATCH_MODAL default: LOOP(VT_K_FREE); break;
 #define PB_BASE(m, d) ((m)->pb)

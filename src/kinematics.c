@@ -135,14 +135,7 @@ VT_INLINE void prefetch_kin(const vt_data *d, const vt_pbody *P) {
                                                       int hi, int sparse, int want_vel, int want_world, int want_grav) { \
         for (int k = lo; k < hi; k++) {                                                                      \
             if (k + VT_AHEAD < hi) prefetch_kin(d, &pb[k + VT_AHEAD]);                                       \
-            if (K != VT_K_REV || !sparse) KIN_BODY(K, -1);                                                   \
-            else                                                                                             \
-                switch (pb[k].ax) {                                                                          \
-                case 0: KIN_BODY(K, 0); break;                                                               \
-                case 1: KIN_BODY(K, 1); break;                                                               \
-                case 2: KIN_BODY(K, 2); break;                                                               \
-                default: KIN_BODY(K, -1); break;                                                             \
-                }                                                                                            \
+            DISPATCH_AXIS(K, sparse, pb[k].ax, KIN_BODY);                                                    \
         }                                                                                                    \
     }
 KIN_RUN(VT_K_FIXED) KIN_RUN(VT_K_REV) KIN_RUN(VT_K_PRI) KIN_RUN(VT_K_MULTI) KIN_RUN(VT_K_SPH) KIN_RUN(VT_K_FREE)
