@@ -273,7 +273,7 @@ BACK_RUN(VT_K_FIXED) BACK_RUN(VT_K_REV) BACK_RUN(VT_K_PRI) BACK_RUN(VT_K_MULTI) 
 int vt__back_range(const vt_model *m, vt_data *d, int b, int e) {
     const int vel = (m->plan & VT_EFFECT_VELOCITY) != 0;
     const int grav = (m->plan & VT_EFFECT_GRAVITY) != 0;
-    const int app = m->napplied > 0 || ((d->cb != NULL || d->has_xfrc) && (m->plan & VT_EFFECT_APPLIED));
+    const int app = m->napplied > 0 || vt__host_loads(m, d);
     const vt_pbody *const pb = PB_BASE(m, d);
     for (int ru = m->run_of[e - 1]; ru >= 0 && m->runs[ru].end > b; ru--) {
         const int lo = m->runs[ru].begin > b ? m->runs[ru].begin : b, hi = m->runs[ru].end < e ? m->runs[ru].end : e;

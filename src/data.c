@@ -101,10 +101,9 @@ double *vt_data_v(vt_data *d) { return d->v; }
 double *vt_data_tau(vt_data *d) { return d->tau; }
 const double *vt_data_qdd(const vt_data *d) { return d->qdd; }
 /* a body index the data's model has (the accessors answer NULL, zeros or NaN otherwise) */
-static int has_body(const vt_data *d, int body) { return d && body >= 0 && body < d->m->n; }
 
 const double *vt_data_body_acc(const vt_data *d, int body) {
-    if (!has_body(d, body)) return NULL;
+    if (!vt__has_body(d, body)) return NULL;
     const vt_model *m = d->m;
     const int k = m->pass_of_scene[body];
     const vt_layout *L = &m->layout[body];
@@ -115,11 +114,11 @@ const double *vt_data_body_acc(const vt_data *d, int body) {
     return d->acc_out;
 }
 const double *vt_data_body_vel(const vt_data *d, int body) {
-    return has_body(d, body) ? d->vel + 6 * d->m->pass_of_scene[body] : NULL;
+    return vt__has_body(d, body) ? d->vel + 6 * d->m->pass_of_scene[body] : NULL;
 }
 
 void vt_data_body_pose(const vt_data *d, int body, double r[3], double E[9]) {
-    if (!has_body(d, body)) { /* zeros: no pose to give */
+    if (!vt__has_body(d, body)) { /* zeros: no pose to give */
         if (r) memset(r, 0, 3 * sizeof(double));
         if (E) memset(E, 0, 9 * sizeof(double));
         return;
@@ -202,7 +201,7 @@ void vt_data_set_force_callback(vt_data *d, vt_force_callback cb, void *user) {
 
 /* a force at the centre of mass and a torque, world axes: into body coordinates at the origin */
 void vt_data_add_body_force(vt_data *d, int body, const double force[3], const double torque[3]) {
-    if (!has_body(d, body)) return;
+    if (!vt__has_body(d, body)) return;
     if (!d->in_cb) { /* outside a callback: onto the persistent loads */
         double *x = d->xfrc + 6 * body;
         for (int c = 0; c < 3; c++) {
@@ -213,14 +212,12 @@ void vt_data_add_body_force(vt_data *d, int body, const double force[3], const d
         return;
     }
     const vt_model *m = d->m;
-    int k = m->pass_of_scene[body];
-    const double *E = d->Ew + 9 * k, *c = m->com + 3 * k;
-    double f[3] = {0, 0, 0}, t[3] = {0, 0, 0}, x[3];
-    if (force) m3t_mulv(E, force, f);
-    if (torque) m3t_mulv(E, torque, t);
-    v3_cross(c, f, x);
+    const int k = m->pass_of_scene[body];
+    static const double zero[3] = {0, 0, 0};
+    double w[6];
+    com_load_to_body(d->Ew + 9 * k, m->com + 3 * k, force ? force : zero, torque ? torque : zero, w);
     double *o = d->fext + 6 * k;
-    const double *vel = d->vel + 6 * k, w[6] = {f[0], f[1], f[2], t[0] + x[0], t[1] + x[1], t[2] + x[2]};
+    const double *vel = d->vel + 6 * k;
     for (int i = 0; i < 6; i++) {
         o[i] += w[i];
         d->cb_power += w[i] * vel[i]; /* the wrench at the origin against the origin's velocity: its power */
@@ -228,7 +225,7 @@ void vt_data_add_body_force(vt_data *d, int body, const double force[3], const d
 }
 
 void vt_data_set_body_wrench(vt_data *d, int body, const double force[3], const double torque[3]) {
-    if (!has_body(d, body)) return;
+    if (!vt__has_body(d, body)) return;
     double *x = d->xfrc + 6 * body;
     for (int c = 0; c < 3; c++) {
         x[c] = force ? force[c] : 0;
@@ -243,7 +240,7 @@ void vt_data_clear_body_wrenches(vt_data *d) {
 }
 void vt_data_body_wrench(const vt_data *d, int body, double w[6]) {
     if (!w) return;
-    for (int c = 0; c < 6; c++) w[c] = has_body(d, body) ? d->xfrc[6 * body + c] : 0;
+    for (int c = 0; c < 6; c++) w[c] = vt__has_body(d, body) ? d->xfrc[6 * body + c] : 0;
 }
 
 void vt_data_add_joint_force(vt_data *d, int k, double tau) {

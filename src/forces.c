@@ -24,12 +24,7 @@ void vt__joint_forces(const vt_model *m, vt_data *d) {
 void vt__applied_loads(const vt_model *m, vt_data *d) {
     for (int a = 0; a < m->napplied; a++) {
         const vt_applied *A = &m->applied[a];
-        const double *E = d->Ew + 9 * A->body, *c = m->com + 3 * A->body;
-        double *f = d->fext + 6 * A->body, t[3], tq[3];
-        m3t_mulv(E, A->force, f);
-        m3t_mulv(E, A->torque, tq);
-        v3_cross(c, f, t);
-        f[3] = t[0] + tq[0]; f[4] = t[1] + tq[1]; f[5] = t[2] + tq[2];
+        com_load_to_body(d->Ew + 9 * A->body, m->com + 3 * A->body, A->force, A->torque, d->fext + 6 * A->body);
     }
 }
 
@@ -40,12 +35,9 @@ void vt__persistent_loads(const vt_model *m, vt_data *d) {
         const double *x = d->xfrc + 6 * i;
         if (x[0] == 0 && x[1] == 0 && x[2] == 0 && x[3] == 0 && x[4] == 0 && x[5] == 0) continue;
         const int k = m->pass_of_scene[i];
-        const double *E = d->Ew + 9 * k, *c = m->com + 3 * k, *vel = d->vel + 6 * k;
-        double f[3], t[3], r[3];
-        m3t_mulv(E, x, f);
-        m3t_mulv(E, x + 3, t);
-        v3_cross(c, f, r);
-        const double w[6] = {f[0], f[1], f[2], t[0] + r[0], t[1] + r[1], t[2] + r[2]};
+        const double *vel = d->vel + 6 * k;
+        double w[6];
+        com_load_to_body(d->Ew + 9 * k, m->com + 3 * k, x, x + 3, w);
         for (int j = 0; j < 6; j++) {
             d->fext[6 * k + j] += w[j];
             d->cb_power += w[j] * vel[j];

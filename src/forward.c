@@ -74,7 +74,7 @@ static vt_status loop_stage(const vt_model *m, vt_data *d, int tasks, vt_error *
 static int serial_passes(const vt_model *m, vt_data *d, vt_status *st, vt_error *err) {
     const int vel = (m->plan & VT_EFFECT_VELOCITY) != 0, grav = (m->plan & VT_EFFECT_GRAVITY) != 0;
     const int loops = (m->plan & VT_EFFECT_LOOPS) != 0, cb = d->cb != NULL && (m->plan & VT_EFFECT_APPLIED);
-    const int host = cb || (d->has_xfrc && (m->plan & VT_EFFECT_APPLIED)); /* loads from the host */
+    const int host = vt__host_loads(m, d);
     vt__kin_range(m, d, 0, m->n, vel || host, m->napplied > 0 || loops || host, grav);
     if (host) memset(d->fext, 0, sizeof(double) * 6 * (size_t)m->n);
     if (m->napplied) vt__applied_loads(m, d);
@@ -160,8 +160,7 @@ vt_status vt__forward_impl(const vt_model *m, vt_data *d, int allow_parallel, vt
     d->cb_power = 0; /* the power of the host's loads, this evaluation (vt_sim_work) */
     vt_status st = VT_OK;
     int bad;
-    const int host = (d->cb != NULL || d->has_xfrc) && (m->plan & VT_EFFECT_APPLIED);
-    if (allow_parallel && !host && vt__exec_parallel(m, d)) {
+    if (allow_parallel && !vt__host_loads(m, d) && vt__exec_parallel(m, d)) {
         tasks_out o = {VT_OK, err, -1};
         vt__exec_region(m, d, task_passes, &o);
         bad = o.bad;

@@ -351,6 +351,14 @@ struct vt_data {
     int *task_bad;       /* per task: largest singular body it met, -1 */
 };
 
+/* a body index the data's model has (d may be NULL) */
+static inline int vt__has_body(const vt_data *d, int body) { return d && body >= 0 && body < d->m->n; }
+/* the host adds loads to this evaluation (a callback or persistent loads) and the plan applies them:
+ * the passes then run serially, with fext cleared and refilled */
+static inline int vt__host_loads(const vt_model *m, const vt_data *d) {
+    return (d->cb != NULL || d->has_xfrc) && (m->plan & VT_EFFECT_APPLIED);
+}
+
 /* The layers (docs/design.md; scripts/check_layers.sh checks them on the compiled objects): a file
  * calls only files of lower layers; the executor reaches the stages only through the function
  * pointers the pipeline hands it. */

@@ -2,8 +2,6 @@
  * alone), energy, the loops' constraint errors, the pivots of the articulated inertias. */
 #include "body_ops.h"
 
-static int has_body(const vt_data *d, int body) { return d && body >= 0 && body < d->m->n; }
-
 /* (q) => world poses of every body frame */
 void vt_kinematics(const vt_model *m, vt_data *d) {
     if (m->flex_locked) vt__flex_lock(m, d);
@@ -59,7 +57,7 @@ void vt_loop_rates(const vt_model *m, vt_data *d, double *phi, double *phidot) {
 }
 
 double vt_data_body_pivot(const vt_data *d, int body) {
-    if (!has_body(d, body)) return NAN;
+    if (!vt__has_body(d, body)) return NAN;
     const vt_model *m = d->m;
     const int k = m->pass_of_scene[body];
     const vt_pbody *P = &m->pb[k];
@@ -133,7 +131,7 @@ const double *vt_data_xmat(vt_data *d) { return world_arrays(d, 2); }
 
 void vt_data_body_vel_world(vt_data *d, int body, double out[6]) {
     if (!out) return;
-    if (!has_body(d, body)) { memset(out, 0, 6 * sizeof(double)); return; }
+    if (!vt__has_body(d, body)) { memset(out, 0, 6 * sizeof(double)); return; }
     current_poses(d);
     const int k = d->m->pass_of_scene[body];
     m3_mulv(d->Ew + 9 * k, d->vel + 6 * k, out);
@@ -142,7 +140,7 @@ void vt_data_body_vel_world(vt_data *d, int body, double out[6]) {
 
 void vt_data_body_acc_world(const vt_data *d, int body, double out[6]) {
     if (!out) return;
-    if (!has_body(d, body)) { memset(out, 0, 6 * sizeof(double)); return; }
+    if (!vt__has_body(d, body)) { memset(out, 0, 6 * sizeof(double)); return; }
     const int k = d->m->pass_of_scene[body];
     /* d/dt (E v) = E (v_dot + w x v): the body-axes derivative plus the frame's turning */
     const double *v = d->vel + 6 * k, *a = d->acc + 6 * k;
@@ -151,22 +149,6 @@ void vt_data_body_acc_world(const vt_data *d, int body, double out[6]) {
     for (int c = 0; c < 3; c++) t[c] = a[c] + wv[c];
     m3_mulv(d->Ew + 9 * k, t, out);
     m3_mulv(d->Ew + 9 * k, a + 3, out + 3);
-}
-
-vt_status vt_data_add_force_at(vt_data *d, int body, const double point[3], const double force[3], vt_error *err) {
-    if (!d || !point || !force)
-        return vt__fail(err, VT_E_INPUT, "vt_data_add_force_at: NULL %s", !d ? "data" : !point ? "point" : "force");
-    if (!has_body(d, body))
-        return vt__fail(err, VT_E_INPUT, "vt_data_add_force_at: no body %d (the model has %d)", body, d->m->n);
-    current_poses(d);
-    const vt_model *m = d->m;
-    const int k = m->pass_of_scene[body];
-    double c[3], r[3], t[3]; /* the centre of mass in the world, the lever arm, the torque about it */
-    m3_mulv(d->Ew + 9 * k, m->com + 3 * k, c);
-    for (int j = 0; j < 3; j++) r[j] = point[j] - (d->rw[3 * k + j] + c[j]);
-    v3_cross(r, force, t);
-    vt_data_add_body_force(d, body, force, t);
-    return VT_OK;
 }
 
 /* per body: its mass, centre of mass in the world and that point's velocity (world axes) */
@@ -179,6 +161,21 @@ static void body_com(const vt_model *m, const vt_data *d, int k, double *mass, d
     v3_cross(v + 3, c, t);
     for (int j = 0; j < 3; j++) vc[j] = v[j] + t[j];
     m3_mulv(E, vc, xd);
+}
+
+vt_status vt_data_add_force_at(vt_data *d, int body, const double point[3], const double force[3], vt_error *err) {
+    if (!d || !point || !force)
+        return vt__fail(err, VT_E_INPUT, "vt_data_add_force_at: NULL %s", !d ? "data" : !point ? "point" : "force");
+    if (!vt__has_body(d, body))
+        return vt__fail(err, VT_E_INPUT, "vt_data_add_force_at: no body %d (the model has %d)", body, d->m->n);
+    current_poses(d);
+    const vt_model *m = d->m;
+    double mass, x[3], xd[3], r[3], t[3]; /* the centre of mass in the world, the lever arm, the torque about it */
+    body_com(m, d, m->pass_of_scene[body], &mass, x, xd);
+    for (int j = 0; j < 3; j++) r[j] = point[j] - x[j];
+    v3_cross(r, force, t);
+    vt_data_add_body_force(d, body, force, t);
+    return VT_OK;
 }
 
 void vt_com(const vt_model *m, vt_data *d, double com[3], double vcom[3]) {

@@ -322,4 +322,14 @@ VT_INLINE void chol_solve_lower(int K, const double *L, double *x) {
     }
 }
 
+/* a force at the centre of mass c (body frame) and a torque, both in world axes (E: body to world),
+ * as the wrench [f; n] at the body's origin in body axes: f = E^T F, n = c x f + E^T T */
+VT_INLINE void com_load_to_body(const double E[9], const double c[3], const double F[3], const double T[3], double w[6]) {
+    double t[3], tq[3];
+    m3t_mulv(E, F, w);
+    m3t_mulv(E, T, tq);
+    v3_cross(c, w, t);
+    w[3] = t[0] + tq[0]; w[4] = t[1] + tq[1]; w[5] = t[2] + tq[2];
+}
+
 #endif
