@@ -397,6 +397,18 @@ static void test_persistent_loads(void **st) {
     vt_model_free(m);
 }
 
+/* p and q at the states t + h and t - h along d's motion after a forward call:
+ * q(t +- h) = q (+) (+-h) v, v(t +- h) = v +- h qdd */
+static void states_around(const vt_model *m, const vt_data *d, vt_data *p, vt_data *q, double h) {
+    const int nq = vt_model_nq(m), nv = vt_model_nv(m);
+    const double *q0 = vt_data_q((vt_data *)d), *v0 = vt_data_v((vt_data *)d), *qdd = vt_data_qdd(d);
+    memcpy(vt_data_q(p), q0, sizeof(double) * (size_t)nq);
+    memcpy(vt_data_q(q), q0, sizeof(double) * (size_t)nq);
+    vt_integrate_q(m, vt_data_q(p), v0, h);
+    vt_integrate_q(m, vt_data_q(q), v0, -h);
+    for (int k = 0; k < nv; k++) { vt_data_v(p)[k] = v0[k] + h * qdd[k]; vt_data_v(q)[k] = v0[k] - h * qdd[k]; }
+}
+
 /* skew part of (E+ - E-) / (2h) E^T: the angular velocity in world axes */
 static void omega_of(const double *Ep, const double *Em, const double *E, double h, double w[3]) {
     double Wm[9];
@@ -428,7 +440,7 @@ static void test_world_arrays(void **st) {
     (void)st;
     for (int seed = 1; seed <= 3; seed++) {
         vt_model *m = free_tree(seed, 1, 1);
-        const int n = vt_model_nbodies(m), nq = vt_model_nq(m), nv = vt_model_nv(m);
+        const int n = vt_model_nbodies(m);
         vt_data *d = vt_data_create(m), *p = vt_data_create(m), *q = vt_data_create(m);
         vt_error err;
         assert_int_equal(vt_forward(m, d, &err), VT_OK);
@@ -445,14 +457,8 @@ static void test_world_arrays(void **st) {
             assert_true(w >= 0 && fabs(w * w + x * x + y * y + z * z - 1) < 1e-14);
             for (int c = 0; c < 9; c++) assert_true(fabs(R[c] - E[c]) < 1e-14);
         }
-        /* along the motion: q(t +- h) = q (+) (+-h) v, v(t +- h) = v +- h qdd */
         const double h = 1e-5;
-        const double *q0 = vt_data_q(d), *v0 = vt_data_v(d), *qdd = vt_data_qdd(d);
-        memcpy(vt_data_q(p), q0, sizeof(double) * (size_t)nq);
-        memcpy(vt_data_q(q), q0, sizeof(double) * (size_t)nq);
-        vt_integrate_q(m, vt_data_q(p), v0, h);
-        vt_integrate_q(m, vt_data_q(q), v0, -h);
-        for (int k = 0; k < nv; k++) { vt_data_v(p)[k] = v0[k] + h * qdd[k]; vt_data_v(q)[k] = v0[k] - h * qdd[k]; }
+        states_around(m, d, p, q, h);
         double worst_v = 0, worst_a = 0;
         for (int i = 0; i < n; i++) {
             double vw[6], aw[6], vp[6], vm[6], fd[6];
@@ -480,19 +486,11 @@ static void test_world_arrays(void **st) {
 
 /* the momentum rate [dp/dt; dL/dt] from central differences along the motion of d's state */
 static void momentum_rate(const vt_model *m, vt_data *d, vt_data *p, vt_data *q, double rate[6], double h0[6]) {
-    const int nq = vt_model_nq(m), nv = vt_model_nv(m);
     vt_error err;
     assert_int_equal(vt_forward(m, d, &err), VT_OK);
     vt_momentum(m, d, h0);
-    const double h = 1e-5, *qdd = vt_data_qdd(d);
-    memcpy(vt_data_q(p), vt_data_q(d), sizeof(double) * (size_t)nq);
-    memcpy(vt_data_q(q), vt_data_q(d), sizeof(double) * (size_t)nq);
-    vt_integrate_q(m, vt_data_q(p), vt_data_v(d), h);
-    vt_integrate_q(m, vt_data_q(q), vt_data_v(d), -h);
-    for (int k = 0; k < nv; k++) {
-        vt_data_v(p)[k] = vt_data_v(d)[k] + h * qdd[k];
-        vt_data_v(q)[k] = vt_data_v(d)[k] - h * qdd[k];
-    }
+    const double h = 1e-5;
+    states_around(m, d, p, q, h);
     double hp[6], hm[6];
     vt_momentum(m, p, hp);
     vt_momentum(m, q, hm);
