@@ -38,7 +38,6 @@ VT_HIDDEN int vt__loop_rows(int type);
 int vt__loop_rows(int type) { return loop_rows(type); }
 
 /* ---- compile ------------------------------------------------------------------------------ */
-static int declare_workspace(vt_model *m);
 static inline int body_nb(const vt_model *m, int k);
 
 /* first index q in [lo, hi) of the ascending a[] with a[q] >= x */
@@ -133,6 +132,30 @@ static vt_status traversal_compile(vt_model *m) {
     }
     return VT_OK;
 }
+/* the loop stage's workspace in every data (data.c allocates what is declared here) */
+static int declare_workspace(vt_model *m) {
+    const size_t r = (size_t)m->nrows, n = (size_t)m->n, D = sizeof(double);
+    m->nlwork = 1 + 6 * (int)r + 2 * (int)(r * r); /* dsyevd's workspace for jobz = 'V' */
+    m->niwork = 3 + 5 * (int)r;
+    const vt_ws_decl ws[] = {
+        {offsetof(vt_data, H), (size_t)m->hsize + 1, D},  {offsetof(vt_data, K), r * r, D},
+        {offsetof(vt_data, Kf), r * r, D},                {offsetof(vt_data, dvec), r, D},
+        {offsetof(vt_data, lambda), r, D},                {offsetof(vt_data, phi), r, D},
+        {offsetof(vt_data, CA), 6 * r, D},                {offsetof(vt_data, CB), 6 * r, D},
+        {offsetof(vt_data, cdv), r, D},                   {offsetof(vt_data, wacc), 6 * n, D},
+        {offsetof(vt_data, fG), 6 * n, D},                {offsetof(vt_data, Gs), (size_t)m->gstride * r + 6, D},
+        {offsetof(vt_data, wacc_m), (size_t)m->lmsize + 1, D}, {offsetof(vt_data, fG_m), (size_t)m->lmsize + 1, D},
+        {offsetof(vt_data, ev), r + 1, D},                {offsetof(vt_data, lwork), (size_t)m->nlwork, D},
+        {offsetof(vt_data, iwork), (size_t)m->niwork, sizeof(int)},
+        {offsetof(vt_data, Gall), (size_t)m->act_grow[m->nact] * (size_t)m->gstride + 1, D},
+        {offsetof(vt_data, Zall), (size_t)m->act_grow[m->nact] + 1, D},
+        {offsetof(vt_data, Hout), (size_t)m->houtsize + 1, D},
+    };
+    for (size_t i = 0; i < sizeof ws / sizeof ws[0]; i++)
+        if (!vt__ws_declare(m, ws[i].field, ws[i].count, ws[i].size)) return 0;
+    return 1;
+}
+
 vt_status vt__loops_compile(vt_model *m, const vt_builder *b, vt_error *err) {
     m->rank_tol = b->rank_tol > 0 ? b->rank_tol : 1e-10;
     if (!(m->effects & VT_EFFECT_LOOPS) || b->nloops == 0) return VT_OK;
@@ -238,30 +261,6 @@ vt_status vt__loops_compile(vt_model *m, const vt_builder *b, vt_error *err) {
     if (traversal_compile(m) != VT_OK || !declare_workspace(m)) return vt__fail(err, VT_E_NOMEM, "out of memory");
     m->plan |= VT_EFFECT_LOOPS;
     return VT_OK;
-}
-
-/* the loop stage's workspace in every data (data.c allocates what is declared here) */
-static int declare_workspace(vt_model *m) {
-    const size_t r = (size_t)m->nrows, n = (size_t)m->n, D = sizeof(double);
-    m->nlwork = 1 + 6 * (int)r + 2 * (int)(r * r); /* dsyevd's workspace for jobz = 'V' */
-    m->niwork = 3 + 5 * (int)r;
-    const struct { size_t field, count, size; } ws[] = {
-        {offsetof(vt_data, H), (size_t)m->hsize + 1, D},  {offsetof(vt_data, K), r * r, D},
-        {offsetof(vt_data, Kf), r * r, D},                {offsetof(vt_data, dvec), r, D},
-        {offsetof(vt_data, lambda), r, D},                {offsetof(vt_data, phi), r, D},
-        {offsetof(vt_data, CA), 6 * r, D},                {offsetof(vt_data, CB), 6 * r, D},
-        {offsetof(vt_data, cdv), r, D},                   {offsetof(vt_data, wacc), 6 * n, D},
-        {offsetof(vt_data, fG), 6 * n, D},                {offsetof(vt_data, Gs), (size_t)m->gstride * r + 6, D},
-        {offsetof(vt_data, wacc_m), (size_t)m->lmsize + 1, D}, {offsetof(vt_data, fG_m), (size_t)m->lmsize + 1, D},
-        {offsetof(vt_data, ev), r + 1, D},                {offsetof(vt_data, lwork), (size_t)m->nlwork, D},
-        {offsetof(vt_data, iwork), (size_t)m->niwork, sizeof(int)},
-        {offsetof(vt_data, Gall), (size_t)m->act_grow[m->nact] * (size_t)m->gstride + 1, D},
-        {offsetof(vt_data, Zall), (size_t)m->act_grow[m->nact] + 1, D},
-        {offsetof(vt_data, Hout), (size_t)m->houtsize + 1, D},
-    };
-    for (size_t i = 0; i < sizeof ws / sizeof ws[0]; i++)
-        if (!vt__ws_declare(m, ws[i].field, ws[i].count, ws[i].size)) return 0;
-    return 1;
 }
 
 /* the length of body k's velocity vector in the loop stage: 6, or 6 + m on a modal body */
