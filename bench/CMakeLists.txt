@@ -9,6 +9,11 @@ target_link_libraries(bench_modal PRIVATE vtdyn_static PkgConfig::CJSON PkgConfi
 add_executable(bench_accuracy bench_accuracy.c)
 target_link_libraries(bench_accuracy PRIVATE vtdyn_static PkgConfig::CJSON PkgConfig::HWLOC PkgConfig::LIBXML2 OpenMP::OpenMP_C ${VTDYN_SUNDIALS_LIBS} ${LAPACKE_LIB} ${OPENBLAS_LIB} ${MATH_LIB})
 
+# the host API's calls beside forward dynamics (issue 18)
+add_executable(bench_host bench_host.c)
+target_link_libraries(bench_host PRIVATE vtdyn_static PkgConfig::CJSON PkgConfig::HWLOC PkgConfig::LIBXML2 OpenMP::OpenMP_C ${VTDYN_SUNDIALS_LIBS} ${LAPACKE_LIB} ${OPENBLAS_LIB} ${MATH_LIB})
+target_compile_definitions(bench_host PRIVATE VTDYN_DATA_DIR="${VTDYN_DATA_DIR}")
+
 # Peers timed on this machine in the same run, where their Debian packages are installed
 # (scripts/setup.sh --peers installs them); skipped otherwise
 # (library and header directly: Debian's mujocoConfig.cmake names an include directory of qhull that

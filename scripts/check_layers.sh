@@ -40,6 +40,7 @@ cat <<'EOF'
 4 loops       steps 3-7
 5 forward     the pipeline of a forward call
 5 quantities  poses, energy, constraint errors, pivots for hosts
+5 dynamics    inverse dynamics, mass matrix, H x, H^-1 y, Jacobians
 5 reference   the dense O(n^3) method
 5 topology    compiling a builder into a model
 6 integrate   integrators and stabilisation

@@ -16,8 +16,10 @@ cmake --build "$T/cmake-consumer" >/dev/null
 export LD_LIBRARY_PATH="$(dirname "$LIB")"
 "$T/cmake-consumer/embed" | tail -n 1
 "$T/cmake-consumer/urdf_arm" data/urdf/ur5_robot.urdf 2>/dev/null | head -n 2
+"$T/cmake-consumer/host_sim" data/urdf/solo12.urdf # exits 1 when its energy balance or inverse dynamics fail
 cp -r examples "$T/ex"
 PKG_CONFIG_PATH="$(dirname "$LIB")/pkgconfig" make -s -C "$T/ex/consumer" >/dev/null
 "$T/ex/consumer/embed_pc" | tail -n 1
 "$T/ex/consumer/urdf_arm_pc" data/urdf/panda.urdf 2>/dev/null | head -n 2
+"$T/ex/consumer/host_sim_pc" data/urdf/solo12.urdf 0.2 | tail -n 1
 echo "consumers: find_package and pkg-config builds ran"

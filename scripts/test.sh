@@ -13,6 +13,18 @@ cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DVTDYN_SANITIZE=ON -
 cmake --build build-asan -j "$JOBS" >/dev/null
 ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
   ctest --test-dir build-asan --output-on-failure -j "$JOBS" -E '_threads[0-9]+$'
+echo "== ThreadSanitizer (gcc's libtsan): 8 host threads, each with its own data on one model"
+cmake -S . -B build-tsan-host -DCMAKE_BUILD_TYPE=RelWithDebInfo -DVTDYN_BENCH=OFF -DCMAKE_C_FLAGS="-fsanitize=thread -g" \
+  -DCMAKE_EXE_LINKER_FLAGS="-fsanitize=thread" >/dev/null
+cmake --build build-tsan-host -j "$JOBS" --target test_host_threads >/dev/null
+TSAN_OPTIONS=halt_on_error=1 OMP_WAIT_POLICY=passive ./build-tsan-host/tests/test_host_threads > build-tsan-host/tsan.log 2>&1 \
+  || { cat build-tsan-host/tsan.log >&2; echo "ThreadSanitizer: a report on the host threads" >&2; exit 1; }
+# the control: a race planted in the test's own callback must be reported, or the check proves nothing
+if TSAN_OPTIONS=halt_on_error=1 VTDYN_TSAN_CONTROL=1 ./build-tsan-host/tests/test_host_threads > build-tsan-host/control.log 2>&1 \
+   || ! grep -q "data race" build-tsan-host/control.log; then
+  echo "ThreadSanitizer: the planted race was not reported" >&2; exit 1
+fi
+echo "ThreadSanitizer: clean (and the planted race in the control run was reported)"
 echo "== built without the modal kernels (-DVTDYN_MODAL=OFF): rigid scenes give the same bits, modal ones a clear refusal"
 cmake -S . -B build-nomodal -DCMAKE_BUILD_TYPE=Release -DVTDYN_MODAL=OFF -DVTDYN_TESTS=OFF -DVTDYN_BENCH=OFF >/dev/null
 cmake --build build-nomodal -j "$JOBS" --target vtdyn_cli >/dev/null

@@ -183,7 +183,7 @@ VT_INLINE int back_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const
                 for (int c = 0; c < 6; c++) d->apr[P->dof + c] = rhs[c];
                 /* con[k] stays zero; p - M* a = -tau exactly: the joint force's reaction on the parent */
                 if (P->parent < 0) return 1;
-                if (m->plan & VT_EFFECT_APPLIED || m->plan & VT_EFFECT_SPRINGS) {
+                if (m->plan & VT_EFFECT_APPLIED || m->plan & VT_EFFECT_SPRINGS || d->tau_extra || d->minv) {
                     double mt[6];
                     _Pragma("GCC unroll 36")
                     for (int c = 0; c < 6; c++) mt[c] = -tq[c];
@@ -271,9 +271,9 @@ BACK_RUN(VT_K_FIXED) BACK_RUN(VT_K_REV) BACK_RUN(VT_K_PRI) BACK_RUN(VT_K_MULTI) 
 #pragma GCC diagnostic pop
 
 int vt__back_range(const vt_model *m, vt_data *d, int b, int e) {
-    const int vel = (m->plan & VT_EFFECT_VELOCITY) != 0;
-    const int grav = (m->plan & VT_EFFECT_GRAVITY) != 0;
-    const int app = m->napplied > 0 || vt__host_loads(m, d);
+    const int vel = (m->plan & VT_EFFECT_VELOCITY) && !d->minv;
+    const int grav = (m->plan & VT_EFFECT_GRAVITY) && !d->minv;
+    const int app = (m->napplied > 0 || vt__host_loads(m, d)) && !d->minv;
     const vt_pbody *const pb = PB_BASE(m, d);
     for (int ru = m->run_of[e - 1]; ru >= 0 && m->runs[ru].end > b; ru--) {
         const int lo = m->runs[ru].begin > b ? m->runs[ru].begin : b, hi = m->runs[ru].end < e ? m->runs[ru].end : e;
@@ -387,7 +387,7 @@ VT_INLINE void fwd_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const
 FWD_RUN(VT_K_FIXED) FWD_RUN(VT_K_REV) FWD_RUN(VT_K_PRI) FWD_RUN(VT_K_MULTI) FWD_RUN(VT_K_SPH) FWD_RUN(VT_K_FREE)
 
 void vt__fwd_range(const vt_model *m, vt_data *d, int b, int e) {
-    const int vel = (m->plan & VT_EFFECT_VELOCITY) != 0, loops = (m->plan & VT_EFFECT_LOOPS) != 0;
+    const int vel = (m->plan & VT_EFFECT_VELOCITY) && !d->minv, loops = (m->plan & VT_EFFECT_LOOPS) && !d->minv;
     /* the same geometry as steps 1 and 2 read: with flex off, a joint on a node has the node's frame
      * at the current eta, and its pb.ax (the sparse kernels' flag) is that frame's, not the rest one's */
     const vt_pbody *const pb = PB_BASE(m, d);

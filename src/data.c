@@ -34,7 +34,11 @@ vt_data *vt_data_create(const vt_model *m) {
     d->U = calloc(6 * nv, sizeof(double));
     d->L = calloc((size_t)m->ndof2 + 1, sizeof(double));
     d->apr = calloc(nv, sizeof(double));
-    if (!d->q || !d->v || !d->tau || !d->qdd || !d->tau_eff || !d->El || !d->rl || !d->cs || !d->Ew || !d->rw || !d->gb ||
+    d->dyn_acc = calloc(6 * n + 1, sizeof(double));
+    d->dyn_f = calloc(6 * n + 1, sizeof(double));
+    d->dyn_ic = calloc(n + 1, sizeof(sym6));
+    d->qfact = calloc(nq, sizeof(double));
+    if (!d->qfact || !d->dyn_acc || !d->dyn_f || !d->dyn_ic || !d->q || !d->v || !d->tau || !d->qdd || !d->tau_eff || !d->El || !d->rl || !d->cs || !d->Ew || !d->rw || !d->gb ||
         !d->vel || !d->bias || !d->pcon || !d->con || !d->acc || !d->fext || !d->xfrc || !d->xout || !d->S || !d->U || !d->L ||
         !d->apr) {
         vt_data_free(d);
@@ -75,7 +79,7 @@ void vt_data_free(vt_data *d) {
     free(d->q); free(d->v); free(d->tau); free(d->qdd); free(d->tau_eff);
     free(d->El); free(d->rl); free(d->cs); free(d->Ew); free(d->rw); free(d->gb); free(d->vel); free(d->bias);
     free(d->pcon); free(d->con); free(d->acc); free(d->fext); free(d->xfrc); free(d->xout); free(d->S); free(d->U); free(d->L);
-    free(d->apr); free(d->task_bad); free(d->pbl); free(d->mws); free(d->acc_out);
+    free(d->apr); free(d->qfact); free(d->dyn_acc); free(d->dyn_f); free(d->dyn_ic); free(d->task_bad); free(d->pbl); free(d->mws); free(d->acc_out);
     for (int w = 0; w < d->m->nws; w++) {
         void *p;
         memcpy(&p, (char *)d + d->m->ws[w].field, sizeof p);
@@ -245,6 +249,10 @@ void vt_data_body_wrench(const vt_data *d, int body, double w[6]) {
 
 void vt_data_add_joint_force(vt_data *d, int k, double tau) {
     if (!d || k < 0 || k >= d->m->nv) return;
+    if (!d->in_cb) { /* outside a callback: onto the applied joint forces, which persist */
+        d->tau[k] += tau;
+        return;
+    }
     d->tau_eff[d->m->tau_dst[k]] += tau;
     d->cb_power += tau * d->v[k];
 }

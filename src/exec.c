@@ -27,7 +27,10 @@ void vt__exec_region(const vt_model *m, vt_data *d, vt_exec_region_fn fn, void *
     fn(m, d, arg);
 }
 
-int vt__exec_parallel(const vt_model *m, const vt_data *d) { return d->threads > 1 && m->ntasks > 1; }
+/* inside a host's own parallel region a data never opens one (no nested teams, no oversubscription) */
+int vt__exec_parallel(const vt_model *m, const vt_data *d) {
+    return d->threads > 1 && m->ntasks > 1 && !omp_in_parallel();
+}
 
 static inline void task_range(const vt_model *m, int t, int r, int *b, int *e) {
     const int *R = m->sched_ranges + 2 * (m->tasks[t].range_begin + r);

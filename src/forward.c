@@ -160,6 +160,7 @@ vt_status vt__forward_impl(const vt_model *m, vt_data *d, int allow_parallel, vt
     d->cb_power = 0; /* the power of the host's loads, this evaluation (vt_sim_work) */
     vt_status st = VT_OK;
     int bad;
+    vt__factors_at_q(m, d, 0); /* step 2 overwrites them */
     if (allow_parallel && !vt__host_loads(m, d) && vt__exec_parallel(m, d)) {
         tasks_out o = {VT_OK, err, -1};
         vt__exec_region(m, d, task_passes, &o);
@@ -173,6 +174,7 @@ vt_status vt__forward_impl(const vt_model *m, vt_data *d, int allow_parallel, vt
         d->prof_ns[0] += 1e9 * (double)(t1.tv_sec - t0.tv_sec) + (double)(t1.tv_nsec - t0.tv_nsec);
     }
     if (bad >= 0) return bad_state(m, d, err) != VT_OK ? VT_E_NUMERIC : singular(m, d, bad, err);
+    vt__factors_at_q(m, d, 1);
     st = check_finite(m, d, err);
     if (st != VT_OK && bad_state(m, d, err) != VT_OK) return VT_E_NUMERIC;
     return st;

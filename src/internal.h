@@ -5,6 +5,7 @@
 #include "vtdyn/vtdyn.h"
 #include "spatial.h"
 #include <stdarg.h>
+#include <string.h>
 
 #define VT_HIDDEN __attribute__((visibility("hidden")))
 
@@ -349,6 +350,15 @@ struct vt_data {
     double cb_power;     /* the power of the forces the callback added, this evaluation (vt_sim_work) */
     int threads;         /* 1: serial */
     int *task_bad;       /* per task: largest singular body it met, -1 */
+    /* dynamics.c: M^-1 y runs steps 1, 2 and 8 with tau_eff = y and nothing else (no velocity
+     * products, gravity, loads, strain or loops), into the caller's x and dyn_acc */
+    int minv;
+    /* the articulated factors (U, L of step 2) are those of q = qfact when fact_ok; recorded only once
+     * a host has asked for H^-1 y (want_fact), so that nobody else pays for the copy */
+    int want_fact, fact_ok;
+    double *qfact;
+    double *dyn_acc, *dyn_f; /* 6 per body: a_i and f_i of Newton-Euler, accelerations of M^-1 y */
+    sym6 *dyn_ic;        /* composite inertias (the mass matrix) */
 };
 
 /* a body index the data's model has (d may be NULL) */
@@ -441,8 +451,15 @@ VT_HIDDEN vt_status vt__loop_solve(const vt_model *m, vt_data *d, vt_error *err)
 /* one body of step 7: f^Gamma* = H^T lambda */
 VT_HIDDEN void vt__loop_f_body(const vt_model *m, vt_data *d, int k);
 VT_HIDDEN void vt__loop_rates_at(const vt_model *m, vt_data *d, double *phi, double *phidot);
+VT_HIDDEN void vt__loop_body_forces(const vt_model *m, const vt_data *d, const double *lambda, double *f);
 
 /* ---- layer 5: the pipeline (forward.c), the dense method (reference.c) ---- */
+/* after a step 2 that ran at d->q: its factors are at hand for H^-1 y (dynamics.c) */
+static inline void vt__factors_at_q(const vt_model *m, vt_data *d, int ok) {
+    if (!d->want_fact) return;
+    d->fact_ok = ok;
+    if (ok) memcpy(d->qfact, d->q, sizeof(double) * (size_t)m->nq);
+}
 VT_HIDDEN vt_status vt__forward_impl(const vt_model *m, vt_data *d, int allow_parallel, vt_error *err);
 VT_HIDDEN vt_status vt__mass_and_constraint_jacobian(const vt_model *m, const vt_data *d, double *H, double *J,
                                                      vt_error *err);

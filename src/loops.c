@@ -848,6 +848,27 @@ void vt_data_loop_wrench_of(const vt_data *d, int l, const double *lambda, doubl
     for (int c = 0; c < 3; c++) { w[c] = -F[c]; w[3 + c] = -T[c] - x[c]; }
 }
 
+/* (world poses, lambda) => the cut joints' forces on their end bodies, C^Gamma^T lambda (each end's rows
+ * of the constraint Jacobian, body axes at the origin), added into f (6 per body, pass order): what
+ * the multipliers apply, M qdd + c = tau + J^T lambda, for inverse dynamics */
+void vt__loop_body_forces(const vt_model *m, const vt_data *d, const double *lambda, double *f) {
+    for (int l = 0; l < m->nloops; l++) {
+        const vt_mloop *L = &m->loops[l];
+        loop_end A, B;
+        end_of(m, d, L->body[0], &A);
+        end_of(m, d, L->body[1], &B);
+        double C[2][36], cdv[6], ph[6];
+        loop_eval(L->type, L->length, (const double (*)[3])L->rho, (const double (*)[9])L->Rl, &A, &B, 0, ph, C[0], C[1],
+                  cdv);
+        for (int e = 0; e < 2; e++) {
+            const int k = L->body[e];
+            if (k < 0) continue;
+            for (int i = 0; i < L->rows; i++)
+                for (int c = 0; c < 6; c++) f[6 * k + c] += C[e][6 * i + c] * lambda[L->row + i];
+        }
+    }
+}
+
 /* (world poses, v_i) => phi and phi_dot = C^Gamma v of every loop row, after step 1 (vt_loop_rates) */
 void vt__loop_rates_at(const vt_model *m, vt_data *d, double *phi, double *phidot) {
     for (int l = 0; l < m->nloops; l++) {

@@ -327,7 +327,7 @@ int vt__modal_back(const vt_model *m, vt_data *d, int k, int vel, int grav, int 
         modal_inertial(nm, B->Pt, V, MV, p);
     }
     if (grav) modal_gravity(nm, P->mass, P->mc, B->Pt, eta, d->gb + 3 * k, p);
-    if (nm && (m->plan & VT_EFFECT_SPRINGS)) modal_strain(nm, B->Kee, B->Dee, eta, etad, p + 6);
+    if (nm && (m->plan & VT_EFFECT_SPRINGS) && !d->minv) modal_strain(nm, B->Kee, B->Dee, eta, etad, p + 6);
     if (app)
         for (int c = 0; c < 6; c++) p[c] += d->fext[6 * k + c];
     /* children: R_ji^T M*_j A_ji and R_ji^T (p_j - M*_j a_j), with the node's G on our modal rows */

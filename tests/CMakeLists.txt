@@ -4,7 +4,7 @@ target_link_libraries(vt_testutil PUBLIC vtdyn_static ${CMOCKA_LIB} PkgConfig::C
 target_include_directories(vt_testutil PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_definitions(vt_testutil PRIVATE VTDYN_CLI="$<TARGET_FILE:vtdyn_cli>")
 
-set(VT_TESTS test_random_trees test_analytic test_reference_scenes test_scene_errors test_generate test_parallel test_loops test_urdf test_api test_simulate test_modal test_host)
+set(VT_TESTS test_random_trees test_analytic test_reference_scenes test_scene_errors test_generate test_parallel test_loops test_urdf test_api test_simulate test_modal test_host test_dynamics)
 foreach(t ${VT_TESTS})
   add_executable(${t} ${t}.c)
   target_link_libraries(${t} PRIVATE vt_testutil)
@@ -28,6 +28,14 @@ target_link_libraries(test_cli PRIVATE vt_testutil)
 target_compile_definitions(test_cli PRIVATE VTDYN_DATA_DIR="${VTDYN_DATA_DIR}" VTDYN_DOCS_DIR="${PROJECT_SOURCE_DIR}/docs"
                            VTDYN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_test(NAME test_cli COMMAND test_cli)
+# 8 host threads, each with its own data on one model: bit-identical to the same runs one after
+# another (scripts/test.sh runs it under ThreadSanitizer too)
+find_package(Threads REQUIRED)
+add_executable(test_host_threads test_host_threads.c)
+target_link_libraries(test_host_threads PRIVATE vt_testutil Threads::Threads)
+target_compile_definitions(test_host_threads PRIVATE VTDYN_DATA_DIR="${VTDYN_DATA_DIR}")
+add_test(NAME test_host_threads COMMAND test_host_threads)
+set_tests_properties(test_host_threads PROPERTIES ENVIRONMENT "OMP_WAIT_POLICY=passive")
 # hostile inputs (entity expansion, huge files, degenerate axes, names): once, they are about the loaders
 add_executable(test_hostile test_hostile.c)
 target_link_libraries(test_hostile PRIVATE vt_testutil)

@@ -219,8 +219,18 @@ VT_API void vt_data_free(vt_data *d);
 VT_API double *vt_data_q(vt_data *d);
 VT_API double *vt_data_v(vt_data *d);
 VT_API double *vt_data_tau(vt_data *d);
-/* Threads for this data's passes: 1 runs serially; the default is the number of cores hwloc
- * reports. Results are bit for bit the same for every count. */
+/* Threads for this data's passes: 1 runs serially; the default is the model's
+ * (vt_model_default_threads: the cores hwloc reports, or OMP_NUM_THREADS where it is set). Results
+ * are bit for bit the same for every count. Advice for hosts:
+ *  - A data called from inside the host's own OpenMP parallel region runs serially: it never opens
+ *    a nested team. A host that runs many datas on its own threads (POSIX threads, a pool) must call
+ *    vt_data_set_threads(d, 1) on each, or every data opens a team as wide as the machine.
+ *  - Branch-parallel passes pay off on trees of hundreds of bodies and more; a robot of 10 to 50
+ *    bodies is fastest serially. vt_forward_batch runs many datas in parallel, each serially.
+ *  - libgomp's idle threads spin before they sleep: a host that does its own work between vtdyn calls
+ *    sets OMP_WAIT_POLICY=passive (or GOMP_SPINCOUNT) so they do not steal its cores.
+ *  - Placement: vt_bind_threads pins vtdyn's OpenMP threads, for programs that own the machine; a
+ *    host with its own placement sets OMP_PLACES / OMP_PROC_BIND instead and does not call it. */
 VT_API void vt_data_set_threads(vt_data *d, int threads);
 VT_API int vt_data_threads(const vt_data *d);
 /* Stage timing for benchmarks: when on, vt_forward adds to ns[0] the passes (steps 1, 2, 8), ns[1]
@@ -253,8 +263,8 @@ VT_API vt_status vt_forward_batch(const vt_model *m, vt_data *const *datas, int 
  * velocities are known (vt_data_body_pose / vt_data_body_vel / vt_data_q / vt_data_v may be read
  * inside) and before the dynamics, so a host can add contact, aerodynamics or control. Inside it,
  * vt_data_add_body_force adds a force at the body's centre of mass and a torque (world axes) and
- * vt_data_add_joint_force adds a generalized force to velocity coordinate k. They count as the
- * `applied` effect. NULL removes the callback. Never runs branch-parallel (it may touch any body). */
+ * vt_data_add_joint_force adds a generalized force to velocity coordinate k (outside a callback it
+ * adds to vt_data_tau, which persists). They count as the `applied` effect. NULL removes the callback. Never runs branch-parallel (it may touch any body). */
 typedef void (*vt_force_callback)(const vt_model *m, vt_data *d, void *user);
 /* The time of the evaluation in progress: an integrator sets it before each right-hand side (the
  * stage's time); a host calling vt_forward itself sets it with vt_data_set_time (default 0). A
@@ -399,6 +409,49 @@ VT_API void vt_data_body_acc_world(const vt_data *d, int body, double acc[6]);
  * bodies count with their undeformed rigid part. Outputs may be NULL. */
 VT_API void vt_com(const vt_model *m, vt_data *d, double com[3], double vcom[3]);
 VT_API void vt_momentum(const vt_model *m, vt_data *d, double h[6]);
+
+/* ---- joint-space dynamics (dynamics.c) ---------------------------------------------------- */
+/* The equations of motion in the generalized velocities (layout order, nv):
+ *     H(q) qdd + c(q, v) = tau + J^T lambda
+ * H is the tree's joint-space mass matrix (cut joints do not enter it), c the bias forces: velocity
+ * products, gravity, joint springs and dampers, and every body load a forward call applies (the
+ * scene's, the persistent ones, the callback's; the loads and the callback count only with the
+ * `applied` effect on), all with a minus sign where they push. The loops' J^T lambda uses the data's
+ * multipliers. Effects that are off are left out, as in vt_forward. All of these run at the data's
+ * q (and v), are O(n) or O(n d) (d: the tree's depth) by recursions over the tree (no dense
+ * factorisation), do not allocate, and use only the data's workspace: calls on distinct datas may
+ * run concurrently, calls on one data may not. They leave vt_data_qdd and vt_data_body_acc of the
+ * last forward call as they were. Inside a force callback they refuse to run (VT_E_INPUT). Modal
+ * bodies with the flex effect on are supported by vt_mass_matrix_solve alone (VT_E_UNSUPPORTED
+ * from the others); with flex off their modal coordinates are locked: H has 1 on their diagonal and
+ * c 0. A NULL model, data or array, or a data of another model: VT_E_INPUT. */
+/* Recursive Newton-Euler: tau (nv, N and N m) such that vt_forward at the data's (q, v) with these
+ * joint forces gives qdd (nv, rad/s^2 and m/s^2): tau = H qdd + c - J^T lambda. With cut joints,
+ * lambda is the data's (the last forward call's, or vt_data_set_loop_lambda's). The callback, when
+ * set, is called once (its forces count; they do not enter vt_sim_work). VT_E_NUMERIC on a
+ * non-finite result, naming the joint. */
+VT_API vt_status vt_inverse_dynamics(const vt_model *m, vt_data *d, const double *qdd, double *tau, vt_error *err);
+/* c (nv): vt_inverse_dynamics with qdd = 0, so H qdd + c = tau (+ J^T lambda) */
+VT_API vt_status vt_bias_forces(const vt_model *m, vt_data *d, double *c);
+/* the multipliers (vt_model_loop_rows numbers) that inverse dynamics applies, until the next
+ * forward call overwrites them */
+VT_API vt_status vt_data_set_loop_lambda(vt_data *d, const double *lambda);
+/* H (nv x nv, row-major, kg and kg m^2) by composite rigid bodies: only the entries of joint pairs
+ * on one path to the root are computed, the rest of the array is set to zero first */
+VT_API vt_status vt_mass_matrix(const vt_model *m, vt_data *d, double *H);
+/* y = H x without forming H (Newton-Euler with no velocity, gravity or loads); x and y must not be
+ * the same array */
+VT_API vt_status vt_mass_matrix_mul(const vt_model *m, vt_data *d, const double *x, double *y);
+/* x = H^-1 y by one articulated-body sweep of the passes (steps 1, 2, 8 with y as the only force),
+ * no H formed; branch-parallel like vt_forward on a data with threads; x may be y. VT_E_SINGULAR
+ * when an articulated inertia is singular. */
+VT_API vt_status vt_mass_matrix_solve(const vt_model *m, vt_data *d, const double *y, double *x);
+/* The Jacobian of a point fixed in a body: J (6 x nv, row-major, world axes) with rows
+ * [angular velocity (rad/s); linear velocity of the point (m/s)] = J v. Note the order: angular
+ * first, as in Pinocchio and MuJoCo's jac (vt_data_body_vel_world gives [linear; angular]).
+ * point_body: the point in the body's frame (m). Runs the kinematics pass (world poses). Columns
+ * of joints not on the body's path to the root are zero. VT_E_INPUT for a bad body. */
+VT_API vt_status vt_body_jacobian(const vt_model *m, vt_data *d, int body, const double point_body[3], double *J);
 
 /* q_dot = G(q) v: scalar coordinates take their velocity; a quaternion q takes 1/2 q (x) [0, w]
  * (w in the joint's output frame); a free joint's position takes E(q) times its linear part. */

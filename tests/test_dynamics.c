@@ -1,0 +1,408 @@
+/* The joint-space quantities against independent references: inverse dynamics against the forward
+ * passes (round trips), the mass matrix against the dense reference, H x and H^-1 y against that H,
+ * the Jacobian against central differences of the world poses and the world velocities. */
+#include "testutil.h"
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+static double *vec(int n) { return calloc((size_t)n + 1, sizeof(double)); }
+
+static double max_abs(const double *x, int n) {
+    double s = 0;
+    for (int i = 0; i < n; i++) s = fmax(s, fabs(x[i]));
+    return s;
+}
+
+/* max |a - b| / max(1, max |b|): the errors below are relative to the vector's size */
+static double err_of(const double *a, const double *b, int n) { return rel_err(a, b, n); }
+
+/* the backward error of x as a solution of H x = y: |H x - y| / (|H| |x|), infinity norms (what a
+ * stable solver keeps near eps whatever H's condition) */
+static double backward_err(const double *H, int n, const double *x, const double *y) {
+    double r = 0, hn = 0;
+    for (int i = 0; i < n; i++) {
+        double s = 0, a = 0;
+        for (int j = 0; j < n; j++) { s += H[(size_t)i * n + j] * x[j]; a += fabs(H[(size_t)i * n + j]); }
+        r = fmax(r, fabs(s - y[i]));
+        hn = fmax(hn, a);
+    }
+    return r / fmax(1e-300, hn * max_abs(x, n));
+}
+
+/* y = H x, dense */
+static void dense_mul(const double *H, int n, const double *x, double *y) {
+    for (int i = 0; i < n; i++) {
+        double s = 0;
+        for (int j = 0; j < n; j++) s += H[(size_t)i * n + j] * x[j];
+        y[i] = s;
+    }
+}
+
+typedef struct {
+    double id, hc, h, mul, solve;
+} round_errs;
+
+/* the round trips at d's state (tau set): qdd = forward(tau); ID(qdd) = tau; H qdd + c = tau;
+ * H = the dense reference's; H x and H^-1 y against H */
+static void round_trip(const vt_model *m, vt_data *d, rng *r, round_errs *e) {
+    const int nv = vt_model_nv(m);
+    vt_error err;
+    double *qdd = vec(nv), *tau = vec(nv), *c = vec(nv), *H = vec(nv * nv), *Hr = vec(nv * nv), *x = vec(nv),
+           *y = vec(nv), *z = vec(nv);
+    if (vt_forward(m, d, &err) != VT_OK) fail_msg("forward: %s", err.msg);
+    memcpy(qdd, vt_data_qdd(d), sizeof(double) * (size_t)nv);
+    if (vt_inverse_dynamics(m, d, qdd, tau, &err) != VT_OK) fail_msg("inverse dynamics: %s", err.msg);
+    /* qdd and the body accelerations of the forward call are untouched */
+    assert_memory_equal(qdd, vt_data_qdd(d), sizeof(double) * (size_t)nv);
+    e->id = fmax(e->id, err_of(tau, vt_data_tau(d), nv));
+    assert_int_equal(vt_bias_forces(m, d, c), VT_OK);
+    assert_int_equal(vt_mass_matrix(m, d, H), VT_OK);
+    dense_mul(H, nv, qdd, y);
+    for (int k = 0; k < nv; k++) y[k] += c[k];
+    const int loops = vt_model_nloops(m) > 0 && (vt_model_effects(m) & VT_EFFECT_LOOPS);
+    if (!loops) e->hc = fmax(e->hc, err_of(y, vt_data_tau(d), nv)); /* with loops: + J^T lambda (its own test) */
+    if (vt_reference_mass_matrix(m, d, Hr, &err) != VT_OK) fail_msg("reference: %s", err.msg);
+    e->h = fmax(e->h, err_of(H, Hr, nv * nv));
+    for (int k = 0; k < nv; k++) x[k] = rng_range(r, -1, 1);
+    assert_int_equal(vt_mass_matrix_mul(m, d, x, y), VT_OK);
+    dense_mul(Hr, nv, x, z);
+    e->mul = fmax(e->mul, err_of(y, z, nv));
+    /* H^-1 y: H (H^-1 x) = x, and H^-1 (H x) = x */
+    assert_int_equal(vt_mass_matrix_solve(m, d, x, y), VT_OK);
+    e->solve = fmax(e->solve, backward_err(Hr, nv, y, x));
+    assert_int_equal(vt_mass_matrix_mul(m, d, x, y), VT_OK);
+    memcpy(z, y, sizeof(double) * (size_t)nv);
+    assert_int_equal(vt_mass_matrix_solve(m, d, y, y), VT_OK); /* in place */
+    e->solve = fmax(e->solve, backward_err(Hr, nv, y, z));
+    free(qdd); free(tau); free(c); free(H); free(Hr); free(x); free(y); free(z);
+}
+
+/* random trees of every joint type, fixed and free bases, springs, dampers and applied loads, with
+ * and without gravity and velocity products */
+static void test_round_trips_trees(void **st) {
+    (void)st;
+    rng r = {20261217};
+    round_errs e = {0};
+    int count = 0;
+    for (int t = 0; t < 60; t++) {
+        rand_opts o = {.n = 1 + rng_int(&r, 40), .free_base = t % 2, .all_types = 1, .effects = VT_EFFECT_ALL,
+                       .mass_decades = 2};
+        vt_builder *b = random_tree(&r, &o);
+        if (t % 5 == 3) vt_builder_set_effect(b, VT_EFFECT_VELOCITY, 0);
+        if (t % 7 == 4) vt_builder_set_effect(b, VT_EFFECT_GRAVITY, 0);
+        vt_model *m = compile_ok(b);
+        vt_data *d = vt_data_create(m);
+        const int nv = vt_model_nv(m);
+        for (int k = 0; k < nv; k++) vt_data_tau(d)[k] = rng_range(&r, -2, 2);
+        vt_data_set_threads(d, 1 + t % 2);
+        round_trip(m, d, &r, &e);
+        count++;
+        vt_data_free(d);
+        vt_model_free(m);
+        vt_builder_free(b);
+    }
+    print_message("%d trees: ID(forward(tau)) - tau %.1e, H qdd + c - tau %.1e, H - dense H %.1e, H x %.1e, "
+                  "H^-1 y (backward error) %.1e\n", count, e.id, e.hc, e.h, e.mul, e.solve);
+    assert_true(e.id < 1e-10 && e.hc < 1e-10 && e.h < 1e-12 && e.mul < 1e-12 && e.solve < 1e-14);
+}
+
+/* with cut joints: ID applies J^T lambda of the forward call's multipliers; other multipliers
+ * (vt_data_set_loop_lambda) change tau by exactly J^T (lambda' - lambda) */
+static void test_round_trips_loops(void **st) {
+    (void)st;
+    rng r = {777};
+    double worst = 0, worst_j = 0;
+    for (int t = 0; t < 20; t++) {
+        const int n = 4 + rng_int(&r, 20);
+        rand_opts o = {.n = n, .free_base = t % 2, .all_types = 1, .effects = VT_EFFECT_ALL, .mass_decades = 1};
+        vt_builder *b = random_tree(&r, &o);
+        add_random_loops(&r, b, n, 1 + rng_int(&r, 3), 1, -1, "L");
+        vt_model *m = compile_ok(b);
+        vt_builder_free(b);
+        vt_data *d = vt_data_create(m);
+        const int nv = vt_model_nv(m), rows = vt_model_loop_rows(m);
+        vt_error err;
+        for (int k = 0; k < nv; k++) vt_data_tau(d)[k] = rng_range(&r, -2, 2);
+        if (vt_forward(m, d, &err) != VT_OK) { vt_data_free(d); vt_model_free(m); continue; }
+        double *qdd = vec(nv), *tau = vec(nv), *tau2 = vec(nv), *lam = vec(rows), *dl = vec(rows), *J = vec(rows * nv);
+        memcpy(qdd, vt_data_qdd(d), sizeof(double) * (size_t)nv);
+        assert_int_equal(vt_inverse_dynamics(m, d, qdd, tau, &err), VT_OK);
+        worst = fmax(worst, err_of(tau, vt_data_tau(d), nv));
+        /* a second set of multipliers: tau2 - tau = -J^T (lambda2 - lambda), checked through the
+         * constraint rows' power: (tau - tau2) . v = (lambda2 - lambda) . phi_dot */
+        memcpy(lam, vt_data_loop_lambda(d), sizeof(double) * (size_t)rows);
+        for (int i = 0; i < rows; i++) { dl[i] = rng_range(&r, -1, 1); lam[i] += dl[i]; }
+        assert_int_equal(vt_data_set_loop_lambda(d, lam), VT_OK);
+        assert_int_equal(vt_inverse_dynamics(m, d, qdd, tau2, &err), VT_OK);
+        double *phidot = vec(rows);
+        vt_loop_rates(m, d, NULL, phidot);
+        double p1 = 0, p2 = 0, sc = 1e-300;
+        for (int k = 0; k < nv; k++) { p1 += (tau[k] - tau2[k]) * vt_data_v(d)[k]; sc += fabs((tau[k] - tau2[k]) * vt_data_v(d)[k]); }
+        for (int i = 0; i < rows; i++) p2 += dl[i] * phidot[i];
+        worst_j = fmax(worst_j, fabs(p1 - p2) / fmax(1, sc));
+        free(phidot); free(qdd); free(tau); free(tau2); free(lam); free(dl); free(J);
+        vt_data_free(d);
+        vt_model_free(m);
+    }
+    print_message("loops: ID(forward(tau)) - tau %.1e; J^T lambda against the constraint power %.1e\n", worst, worst_j);
+    assert_true(worst < 1e-9 && worst_j < 1e-9);
+}
+
+/* modal bodies: flex off (locked: the dense reference's H, identity on the modal rows), and flex on
+ * (H^-1 y against the dense reference's H; the other calls say they do not support it) */
+static void test_modal(void **st) {
+    (void)st;
+    rng r = {99};
+    round_errs e = {0};
+    double worst_on = 0;
+    for (int t = 0; t < 6; t++) {
+        vt_generate_options g = {.kind = t % 2 ? "random" : "chain", .n = 6 + t, .joint = "mixed", .free_base = t % 3 == 0,
+                                 .flex = 1 + t % 3, .seed = 5u + (unsigned)t};
+        for (int flex = 0; flex <= 1; flex++) {
+            vt_builder *b = generated_builder(&g);
+            vt_builder_set_effect(b, VT_EFFECT_FLEX, flex);
+            vt_model *m = compile_ok(b);
+            vt_builder_free(b);
+            vt_data *d = vt_data_create(m);
+            const int nv = vt_model_nv(m);
+            for (int k = 0; k < nv; k++) vt_data_tau(d)[k] = rng_range(&r, -1, 1);
+            for (int i = 0; i < vt_model_nbodies(m) && !flex; i++) { /* locked: no force moves them */
+                vt_layout L;
+                vt_model_layout(m, i, &L);
+                for (int k = 0; k < L.nm; k++) vt_data_tau(d)[L.v_offset + L.nv + k] = 0;
+            }
+            if (!flex) round_trip(m, d, &r, &e);
+            else {
+                vt_error err;
+                double *H = vec(nv * nv), *x = vec(nv), *y = vec(nv), *z = vec(nv);
+                assert_int_equal(vt_reference_mass_matrix(m, d, H, &err), VT_OK);
+                for (int k = 0; k < nv; k++) x[k] = rng_range(&r, -1, 1);
+                assert_int_equal(vt_mass_matrix_solve(m, d, x, y), VT_OK);
+                worst_on = fmax(worst_on, backward_err(H, nv, y, x));
+                assert_int_equal(vt_mass_matrix(m, d, H), VT_E_UNSUPPORTED);
+                assert_int_equal(vt_inverse_dynamics(m, d, x, y, &err), VT_E_UNSUPPORTED);
+                assert_non_null(strstr(err.msg, "flex"));
+                free(H); free(x); free(y); free(z);
+            }
+            vt_data_free(d);
+            vt_model_free(m);
+        }
+    }
+    print_message("modal, flex off: ID %.1e, H qdd + c %.1e, H %.1e, H x %.1e, H^-1 y %.1e; flex on: H^-1 y %.1e\n", e.id,
+                  e.hc, e.h, e.mul, e.solve, worst_on);
+    assert_true(e.id < 1e-10 && e.hc < 1e-10 && e.h < 1e-12 && e.mul < 1e-12 && e.solve < 1e-14 && worst_on < 1e-14);
+}
+
+/* the callback's and the persistent loads count in inverse dynamics as in the forward call */
+static void push(const vt_model *m, vt_data *d, void *user) {
+    (void)user;
+    const int n = vt_model_nbodies(m);
+    const double F[3] = {1.5, -0.5, 2.0};
+    const double *x = vt_data_xpos(d) + 3 * (n - 1);
+    const double p[3] = {x[0] + 0.05, x[1], x[2] - 0.02};
+    vt_data_add_force_at(d, n - 1, p, F, NULL);
+    vt_data_add_joint_force(d, 0, 0.3 * vt_data_time(d));
+}
+static void test_host_loads(void **st) {
+    (void)st;
+    rng r = {4242};
+    double worst = 0;
+    for (int t = 0; t < 10; t++) {
+        rand_opts o = {.n = 3 + rng_int(&r, 15), .free_base = t % 2, .all_types = 1, .effects = VT_EFFECT_ALL};
+        vt_builder *b = random_tree(&r, &o);
+        vt_model *m = compile_ok(b);
+        vt_builder_free(b);
+        vt_data *d = vt_data_create(m);
+        const int nv = vt_model_nv(m);
+        vt_data_set_force_callback(d, push, NULL);
+        vt_data_set_time(d, 0.7);
+        const double F[3] = {0.3, 0.2, -0.9}, T[3] = {0.1, -0.2, 0.05};
+        vt_data_set_body_wrench(d, 0, F, T);
+        for (int k = 0; k < nv; k++) vt_data_tau(d)[k] = rng_range(&r, -1, 1);
+        const double t0 = vt_data_tau(d)[0];
+        vt_data_add_joint_force(d, 0, 0.25); /* outside a callback: onto tau, which persists */
+        assert_true(vt_data_tau(d)[0] == t0 + 0.25);
+        vt_error err;
+        assert_int_equal(vt_forward(m, d, &err), VT_OK);
+        double *qdd = vec(nv), *tau = vec(nv);
+        memcpy(qdd, vt_data_qdd(d), sizeof(double) * (size_t)nv);
+        assert_int_equal(vt_inverse_dynamics(m, d, qdd, tau, &err), VT_OK);
+        worst = fmax(worst, err_of(tau, vt_data_tau(d), nv));
+        free(qdd); free(tau);
+        vt_data_free(d);
+        vt_model_free(m);
+    }
+    print_message("callback forces, forces at points and persistent loads: ID(forward(tau)) - tau %.1e\n", worst);
+    assert_true(worst < 1e-10);
+}
+
+/* J: the central differences of the point's world position and of the body's rotation along random
+ * velocities (J v = d/dt [angle; point]); J v at the origin = vt_data_body_vel_world (reordered) */
+static void test_jacobian(void **st) {
+    (void)st;
+    rng r = {31337};
+    double worst_fd = 0, worst_v = 0;
+    for (int t = 0; t < 12; t++) {
+        rand_opts o = {.n = 2 + rng_int(&r, 20), .free_base = t % 2, .all_types = 1, .effects = VT_EFFECT_ALL};
+        vt_builder *b = random_tree(&r, &o);
+        vt_model *m = compile_ok(b);
+        vt_builder_free(b);
+        const int n = vt_model_nbodies(m), nv = vt_model_nv(m), nq = vt_model_nq(m);
+        vt_data *d = vt_data_create(m), *p = vt_data_create(m), *q = vt_data_create(m);
+        double *J = vec(6 * nv), *v = vec(nv);
+        for (int k = 0; k < nv; k++) v[k] = rng_range(&r, -1, 1);
+        memcpy(vt_data_v(d), v, sizeof(double) * (size_t)nv);
+        const double h = 1e-6;
+        for (int i = 0; i < n; i++) {
+            const double pt[3] = {rng_range(&r, -0.3, 0.3), rng_range(&r, -0.3, 0.3), rng_range(&r, -0.3, 0.3)};
+            assert_int_equal(vt_body_jacobian(m, d, i, pt, J), VT_OK);
+            double Jv[6];
+            for (int a = 0; a < 6; a++) {
+                double s = 0;
+                for (int k = 0; k < nv; k++) s += J[(size_t)a * nv + k] * v[k];
+                Jv[a] = s;
+            }
+            memcpy(vt_data_q(p), vt_data_q(d), sizeof(double) * (size_t)nq);
+            memcpy(vt_data_q(q), vt_data_q(d), sizeof(double) * (size_t)nq);
+            vt_integrate_q(m, vt_data_q(p), v, h);
+            vt_integrate_q(m, vt_data_q(q), v, -h);
+            double xp[3], xm[3], Ep[9], Em[9], E[9];
+            memcpy(Ep, vt_data_xmat(p) + 9 * i, sizeof Ep);
+            memcpy(Em, vt_data_xmat(q) + 9 * i, sizeof Em);
+            memcpy(E, vt_data_xmat(d) + 9 * i, sizeof E);
+            for (int c = 0; c < 3; c++) {
+                xp[c] = vt_data_xpos(p)[3 * i + c] + Ep[3 * c] * pt[0] + Ep[3 * c + 1] * pt[1] + Ep[3 * c + 2] * pt[2];
+                xm[c] = vt_data_xpos(q)[3 * i + c] + Em[3 * c] * pt[0] + Em[3 * c + 1] * pt[1] + Em[3 * c + 2] * pt[2];
+            }
+            double W[9], w[3]; /* (E+ - E-) / 2h E^T, its skew part */
+            for (int a = 0; a < 3; a++)
+                for (int c = 0; c < 3; c++) {
+                    double s = 0;
+                    for (int k = 0; k < 3; k++) s += (Ep[3 * a + k] - Em[3 * a + k]) / (2 * h) * E[3 * c + k];
+                    W[3 * a + c] = s;
+                }
+            w[0] = 0.5 * (W[7] - W[5]); w[1] = 0.5 * (W[2] - W[6]); w[2] = 0.5 * (W[3] - W[1]);
+            for (int c = 0; c < 3; c++) {
+                worst_fd = fmax(worst_fd, fabs(w[c] - Jv[c]) / (1 + fabs(Jv[c])));
+                worst_fd = fmax(worst_fd, fabs((xp[c] - xm[c]) / (2 * h) - Jv[3 + c]) / (1 + fabs(Jv[3 + c])));
+            }
+            const double origin[3] = {0, 0, 0};
+            double vw[6];
+            assert_int_equal(vt_body_jacobian(m, d, i, origin, J), VT_OK);
+            for (int a = 0; a < 6; a++) {
+                double s = 0;
+                for (int k = 0; k < nv; k++) s += J[(size_t)a * nv + k] * v[k];
+                Jv[a] = s;
+            }
+            vt_data_body_vel_world(d, i, vw);
+            for (int c = 0; c < 3; c++) {
+                worst_v = fmax(worst_v, fabs(vw[c] - Jv[3 + c]) / (1 + max_abs(vw, 6)));
+                worst_v = fmax(worst_v, fabs(vw[3 + c] - Jv[c]) / (1 + max_abs(vw, 6)));
+            }
+        }
+        free(J); free(v);
+        vt_data_free(d); vt_data_free(p); vt_data_free(q);
+        vt_model_free(m);
+    }
+    print_message("Jacobian: against central differences %.1e, J v against the world velocity %.1e\n", worst_fd, worst_v);
+    assert_true(worst_fd < 1e-7 && worst_v < 1e-13);
+}
+
+/* H^-1 y reuses the factors of a forward call at the same q and makes them where q moved: the same
+ * bits either way, at every thread count, and the right answer after q changed */
+static void test_solve_factors(void **st) {
+    (void)st;
+    vt_generate_options g = {.kind = "random", .n = 300, .joint = "mixed", .free_base = 1, .seed = 3};
+    vt_model *m = generated_model(&g, 8);
+    const int nv = vt_model_nv(m), nq = vt_model_nq(m);
+    rng r = {8};
+    double *y = vec(nv), *x1 = vec(nv), *x2 = vec(nv), *x3 = vec(nv), *H = vec(nv * nv);
+    for (int k = 0; k < nv; k++) y[k] = rng_range(&r, -1, 1);
+    vt_data *a = vt_data_create(m), *b = vt_data_create(m);
+    vt_data_set_threads(a, 1);
+    vt_data_set_threads(b, 4);
+    vt_error err;
+    assert_int_equal(vt_mass_matrix_solve(m, a, y, x1), VT_OK);          /* cold: factors made */
+    assert_int_equal(vt_forward(m, b, &err), VT_OK);
+    assert_int_equal(vt_mass_matrix_solve(m, b, y, x2), VT_OK);          /* first solve on b: made */
+    assert_int_equal(vt_forward(m, b, &err), VT_OK);
+    assert_int_equal(vt_mass_matrix_solve(m, b, y, x3), VT_OK);          /* warm: the forward call's */
+    assert_memory_equal(x1, x2, sizeof(double) * (size_t)nv);
+    assert_memory_equal(x1, x3, sizeof(double) * (size_t)nv);
+    /* q moved since the factors were made: they are made again */
+    for (int k = 0; k < nq; k++) vt_data_q(b)[k] += 0.01 * sin(k + 1.0);
+    vt_data_reset(m, a);
+    memcpy(vt_data_q(a), vt_data_q(b), sizeof(double) * (size_t)nq);
+    assert_int_equal(vt_mass_matrix_solve(m, b, y, x2), VT_OK);
+    assert_int_equal(vt_reference_mass_matrix(m, b, H, &err), VT_OK);
+    const double be = backward_err(H, nv, x2, y);
+    assert_int_equal(vt_mass_matrix_solve(m, a, y, x3), VT_OK);
+    assert_memory_equal(x2, x3, sizeof(double) * (size_t)nv);
+    print_message("H^-1 y on a 300-body tree: same bits cold, warm and at 1 and 4 threads; after q moved, backward "
+                  "error %.1e\n", be);
+    assert_true(be < 1e-14);
+    free(y); free(x1); free(x2); free(x3); free(H);
+    vt_data_free(a); vt_data_free(b);
+    vt_model_free(m);
+}
+
+/* bad calls: NULLs, a data of another model, bad bodies, inside a callback */
+static int in_cb_status[4];
+static void inside(const vt_model *m, vt_data *d, void *user) {
+    (void)user;
+    double x[64] = {0}, y[64];
+    vt_error err;
+    in_cb_status[0] = vt_inverse_dynamics(m, d, x, y, &err);
+    in_cb_status[1] = vt_mass_matrix_solve(m, d, x, y);
+    in_cb_status[2] = vt_bias_forces(m, d, y);
+    in_cb_status[3] = vt_mass_matrix(m, d, y);
+}
+static void test_bad_calls(void **st) {
+    (void)st;
+    rng r = {5};
+    rand_opts o = {.n = 4, .all_types = 0, .effects = VT_EFFECT_ALL};
+    vt_builder *b = random_tree(&r, &o);
+    vt_model *m = compile_ok(b), *m2 = compile_ok(b);
+    vt_builder_free(b);
+    vt_data *d = vt_data_create(m), *d2 = vt_data_create(m2);
+    double x[64] = {0}, y[64], J[6 * 64], pt[3] = {0, 0, 0};
+    vt_error err;
+    assert_int_equal(vt_inverse_dynamics(NULL, d, x, y, &err), VT_E_INPUT);
+    assert_non_null(strstr(err.msg, "NULL model"));
+    assert_int_equal(vt_inverse_dynamics(m, NULL, x, y, &err), VT_E_INPUT);
+    assert_int_equal(vt_inverse_dynamics(m, d, NULL, y, &err), VT_E_INPUT);
+    assert_int_equal(vt_inverse_dynamics(m, d, x, NULL, &err), VT_E_INPUT);
+    assert_int_equal(vt_inverse_dynamics(m, d2, x, y, &err), VT_E_INPUT);
+    assert_non_null(strstr(err.msg, "another model"));
+    assert_int_equal(vt_bias_forces(m, NULL, y), VT_E_INPUT);
+    assert_int_equal(vt_bias_forces(m, d, NULL), VT_E_INPUT);
+    assert_int_equal(vt_mass_matrix(NULL, d, y), VT_E_INPUT);
+    assert_int_equal(vt_mass_matrix(m, d, NULL), VT_E_INPUT);
+    assert_int_equal(vt_mass_matrix_mul(m, d, NULL, y), VT_E_INPUT);
+    assert_int_equal(vt_mass_matrix_mul(m, d, x, x), VT_E_INPUT);
+    assert_int_equal(vt_mass_matrix_mul(m, d2, x, y), VT_E_INPUT);
+    assert_int_equal(vt_mass_matrix_solve(m, d, x, NULL), VT_E_INPUT);
+    assert_int_equal(vt_mass_matrix_solve(NULL, NULL, x, y), VT_E_INPUT);
+    assert_int_equal(vt_body_jacobian(m, d, -1, pt, J), VT_E_INPUT);
+    assert_int_equal(vt_body_jacobian(m, d, 4, pt, J), VT_E_INPUT);
+    assert_int_equal(vt_body_jacobian(m, d, 0, NULL, J), VT_E_INPUT);
+    assert_int_equal(vt_body_jacobian(m, d, 0, pt, NULL), VT_E_INPUT);
+    assert_int_equal(vt_body_jacobian(m, NULL, 0, pt, J), VT_E_INPUT);
+    assert_int_equal(vt_data_set_loop_lambda(NULL, x), VT_E_INPUT);
+    assert_int_equal(vt_body_jacobian(m, d, 3, pt, J), VT_OK);
+    vt_data_set_force_callback(d, inside, NULL);
+    assert_int_equal(vt_forward(m, d, &err), VT_OK);
+    for (int k = 0; k < 4; k++) assert_int_equal(in_cb_status[k], VT_E_INPUT);
+    vt_data_free(d); vt_data_free(d2);
+    vt_model_free(m); vt_model_free(m2);
+}
+
+int main(void) {
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_round_trips_trees), cmocka_unit_test(test_round_trips_loops), cmocka_unit_test(test_modal),
+        cmocka_unit_test(test_host_loads),        cmocka_unit_test(test_jacobian),          cmocka_unit_test(test_bad_calls),
+        cmocka_unit_test(test_solve_factors),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
