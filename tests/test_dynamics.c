@@ -347,6 +347,59 @@ static void test_solve_factors(void **st) {
     vt_model_free(m);
 }
 
+/* kinetic energy against the dense reference's H (1/2 v^T H v), and the momentum against its sum
+ * over the bodies from their own Jacobians and the scene's inertias: m v_c and c x m v_c + I_w w */
+static void test_momentum_against_references(void **st) {
+    (void)st;
+    rng r = {2718};
+    double worst_T = 0, worst_h = 0;
+    for (int t = 0; t < 10; t++) {
+        rand_opts o = {.n = 2 + rng_int(&r, 20), .free_base = t % 2, .all_types = 1, .effects = VT_EFFECT_ALL};
+        vt_builder *b = random_tree(&r, &o);
+        vt_model *m = compile_ok(b);
+        vt_builder_free(b);
+        const int n = vt_model_nbodies(m), nv = vt_model_nv(m);
+        vt_data *d = vt_data_create(m);
+        vt_error err;
+        double *H = vec(nv * nv), *Hv = vec(nv), *J = vec(6 * nv), T, V, h[6], hs[6] = {0, 0, 0, 0, 0, 0};
+        const double *v = vt_data_v(d);
+        assert_int_equal(vt_reference_mass_matrix(m, d, H, &err), VT_OK);
+        dense_mul(H, nv, v, Hv);
+        double vHv = 0;
+        for (int k = 0; k < nv; k++) vHv += v[k] * Hv[k];
+        vt_energy(m, d, &T, &V);
+        worst_T = fmax(worst_T, fabs(T - 0.5 * vHv) / fmax(1, fabs(T)));
+        vt_momentum(m, d, h);
+        for (int i = 0; i < n; i++) {
+            double mass, c[3], I[6];
+            vt_model_body_inertia(m, i, &mass, c, I);
+            assert_int_equal(vt_body_jacobian(m, d, i, c, J), VT_OK);
+            double w[3] = {0, 0, 0}, vc[3] = {0, 0, 0};
+            for (int k = 0; k < nv; k++)
+                for (int a = 0; a < 3; a++) { w[a] += J[(size_t)a * nv + k] * v[k]; vc[a] += J[(size_t)(3 + a) * nv + k] * v[k]; }
+            const double *E = vt_data_xmat(d) + 9 * i, *x = vt_data_xpos(d) + 3 * i;
+            double xc[3], wb[3], Iw_b[3], Iw[3];
+            for (int a = 0; a < 3; a++) xc[a] = x[a] + E[3 * a] * c[0] + E[3 * a + 1] * c[1] + E[3 * a + 2] * c[2];
+            for (int a = 0; a < 3; a++) wb[a] = E[a] * w[0] + E[3 + a] * w[1] + E[6 + a] * w[2]; /* E^T w */
+            Iw_b[0] = I[0] * wb[0] + I[3] * wb[1] + I[4] * wb[2];
+            Iw_b[1] = I[3] * wb[0] + I[1] * wb[1] + I[5] * wb[2];
+            Iw_b[2] = I[4] * wb[0] + I[5] * wb[1] + I[2] * wb[2];
+            for (int a = 0; a < 3; a++) Iw[a] = E[3 * a] * Iw_b[0] + E[3 * a + 1] * Iw_b[1] + E[3 * a + 2] * Iw_b[2];
+            for (int a = 0; a < 3; a++) hs[a] += mass * vc[a];
+            hs[3] += mass * (xc[1] * vc[2] - xc[2] * vc[1]) + Iw[0];
+            hs[4] += mass * (xc[2] * vc[0] - xc[0] * vc[2]) + Iw[1];
+            hs[5] += mass * (xc[0] * vc[1] - xc[1] * vc[0]) + Iw[2];
+        }
+        worst_h = fmax(worst_h, err_of(h, hs, 6));
+        free(H); free(Hv); free(J);
+        vt_data_free(d);
+        vt_model_free(m);
+    }
+    print_message("kinetic energy against 1/2 v^T H v (dense) %.1e; momentum against the bodies' sum %.1e\n", worst_T,
+                  worst_h);
+    assert_true(worst_T < 1e-12 && worst_h < 1e-12);
+}
+
 /* bad calls: NULLs, a data of another model, bad bodies, inside a callback */
 static int in_cb_status[4];
 static void inside(const vt_model *m, vt_data *d, void *user) {
@@ -402,7 +455,7 @@ int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_round_trips_trees), cmocka_unit_test(test_round_trips_loops), cmocka_unit_test(test_modal),
         cmocka_unit_test(test_host_loads),        cmocka_unit_test(test_jacobian),          cmocka_unit_test(test_bad_calls),
-        cmocka_unit_test(test_solve_factors),
+        cmocka_unit_test(test_solve_factors),     cmocka_unit_test(test_momentum_against_references),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
