@@ -14,6 +14,10 @@ add_executable(bench_host bench_host.c)
 target_link_libraries(bench_host PRIVATE vtdyn_static PkgConfig::CJSON PkgConfig::HWLOC PkgConfig::LIBXML2 OpenMP::OpenMP_C ${VTDYN_SUNDIALS_LIBS} ${LAPACKE_LIB} ${OPENBLAS_LIB} ${MATH_LIB})
 target_compile_definitions(bench_host PRIVATE VTDYN_DATA_DIR="${VTDYN_DATA_DIR}")
 
+# a simulation step against n with loops, each stabilisation (issue 19)
+add_executable(bench_sim bench_sim.c)
+target_link_libraries(bench_sim PRIVATE vtdyn_static PkgConfig::CJSON PkgConfig::HWLOC PkgConfig::LIBXML2 OpenMP::OpenMP_C ${VTDYN_SUNDIALS_LIBS} ${LAPACKE_LIB} ${OPENBLAS_LIB} ${MATH_LIB})
+
 # Peers timed on this machine in the same run, where their Debian packages are installed
 # (scripts/setup.sh --peers installs them); skipped otherwise
 # (library and header directly: Debian's mujocoConfig.cmake names an include directory of qhull that

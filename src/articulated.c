@@ -387,7 +387,7 @@ VT_INLINE void fwd_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const
 FWD_RUN(VT_K_FIXED) FWD_RUN(VT_K_REV) FWD_RUN(VT_K_PRI) FWD_RUN(VT_K_MULTI) FWD_RUN(VT_K_SPH) FWD_RUN(VT_K_FREE)
 
 void vt__fwd_range(const vt_model *m, vt_data *d, int b, int e) {
-    const int vel = (m->plan & VT_EFFECT_VELOCITY) && !d->minv, loops = (m->plan & VT_EFFECT_LOOPS) && !d->minv;
+    const int vel = (m->plan & VT_EFFECT_VELOCITY) && !d->minv, loops = (m->plan & VT_EFFECT_LOOPS) && d->minv != 1;
     /* the same geometry as steps 1 and 2 read: with flex off, a joint on a node has the node's frame
      * at the current eta, and its pb.ax (the sparse kernels' flag) is that frame's, not the rest one's */
     const vt_pbody *const pb = PB_BASE(m, d);

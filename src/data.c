@@ -38,7 +38,8 @@ vt_data *vt_data_create(const vt_model *m) {
     d->dyn_f = calloc(6 * n + 1, sizeof(double));
     d->dyn_ic = calloc(n + 1, sizeof(sym6));
     d->qfact = calloc(nq, sizeof(double));
-    if (!d->qfact || !d->dyn_acc || !d->dyn_f || !d->dyn_ic || !d->q || !d->v || !d->tau || !d->qdd || !d->tau_eff || !d->El || !d->rl || !d->cs || !d->Ew || !d->rw || !d->gb ||
+    d->pwork = calloc(nv + 2 * (size_t)m->nrows + 1, sizeof(double));
+    if (!d->pwork || !d->qfact || !d->dyn_acc || !d->dyn_f || !d->dyn_ic || !d->q || !d->v || !d->tau || !d->qdd || !d->tau_eff || !d->El || !d->rl || !d->cs || !d->Ew || !d->rw || !d->gb ||
         !d->vel || !d->bias || !d->pcon || !d->con || !d->acc || !d->fext || !d->xfrc || !d->xout || !d->S || !d->U || !d->L ||
         !d->apr) {
         vt_data_free(d);
@@ -79,7 +80,7 @@ void vt_data_free(vt_data *d) {
     free(d->q); free(d->v); free(d->tau); free(d->qdd); free(d->tau_eff);
     free(d->El); free(d->rl); free(d->cs); free(d->Ew); free(d->rw); free(d->gb); free(d->vel); free(d->bias);
     free(d->pcon); free(d->con); free(d->acc); free(d->fext); free(d->xfrc); free(d->xout); free(d->S); free(d->U); free(d->L);
-    free(d->apr); free(d->qfact); free(d->dyn_acc); free(d->dyn_f); free(d->dyn_ic); free(d->task_bad); free(d->pbl); free(d->mws); free(d->acc_out);
+    free(d->apr); free(d->qfact); free(d->pwork); free(d->dyn_acc); free(d->dyn_f); free(d->dyn_ic); free(d->task_bad); free(d->pbl); free(d->mws); free(d->acc_out);
     for (int w = 0; w < d->m->nws; w++) {
         void *p;
         memcpy(&p, (char *)d + d->m->ws[w].field, sizeof p);

@@ -399,3 +399,48 @@ vt_status vt_body_jacobian(const vt_model *m, vt_data *d, int body, const double
     }
     return VT_OK;
 }
+
+/* A correction onto the constraint manifold, x = -M^-1 C^T K^+ e, by the forward call's own stages
+ * with y = 0 (minv mode 2): step 1 (positions, world poses for the loop ends), step 2 (the factors;
+ * a'_i = 0), steps 3-7 with d = -e (K = C M^-1 C^T, its rank and minimum-norm solve, least squares
+ * where e is outside K's range), step 8 (x = M^-1 C^T lambda). O(n + rows^3), serial, no allocation;
+ * the dense reference's manifold step (integrate.c) computes the same. */
+vt_status vt__constraint_correction(const vt_model *m, vt_data *d, const double *e, double *x, vt_error *err) {
+    if (m->flex_locked) vt__flex_lock(m, d);
+    memset(d->tau_eff, 0, sizeof(double) * (size_t)m->nv);
+    locked_modal(m, NULL, x);
+    double *qdd = d->qdd, *acc = d->acc;
+    d->qdd = x;
+    d->acc = d->dyn_acc;
+    d->minv = 2;
+    d->proj_e = e;
+    vt__factors_at_q(m, d, 0);
+    vt__kin_range(m, d, 0, m->n, 0, 1, 0);
+    const int bad = vt__back_range(m, d, 0, m->n);
+    vt_status st = VT_OK;
+    if (bad >= 0) {
+        const int i = m->scene_of_pass[bad];
+        st = !vt__modal_mass_ok(m, d, bad)
+                 ? vt__fail(err, VT_E_SINGULAR, "projection: body '%s': the modal mass matrix M_i(eta) is not positive definite",
+                            m->body_name[i])
+                 : vt__fail(err, VT_E_SINGULAR, "projection: joint '%s' (body '%s'): the articulated inertia is singular",
+                            m->joint_name[i], m->body_name[i]);
+    }
+    if (st == VT_OK) st = vt__loop_ends(m, d, err);
+    if (st == VT_OK) {
+        for (int q = m->npath - 1; q >= 0; q--) vt__loop_h_body(m, d, m->path_bodies[q], 1);
+        st = vt__loop_solve(m, d, err);
+    }
+    if (st == VT_OK) {
+        for (int q = 0; q < m->nfpath; q++) vt__loop_f_body(m, d, m->fpath_bodies[q]);
+        vt__fwd_range(m, d, 0, m->n);
+        vt__factors_at_q(m, d, 1);
+    }
+    d->minv = 0;
+    d->proj_e = NULL;
+    d->qdd = qdd;
+    d->acc = acc;
+    for (int k = 0; st == VT_OK && k < m->nv; k++)
+        if (!isfinite(x[k])) st = vt__fail(err, VT_E_NUMERIC, "projection: the correction is not finite");
+    return st;
+}

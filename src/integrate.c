@@ -42,8 +42,9 @@ struct vt_sim {
 
 /* One mass-weighted least-squares correction onto the constraint manifold: with J = C^Gamma T
  * and H the mass matrix at the data's q, x = -H^-1 J^T (J H^-1 J^T)^+ e (minimum norm over K's
- * eigenvalues above the rank tolerance). Dense, O(nv^3): for the looped mechanisms one integrates. */
-static vt_status manifold_step(const vt_model *m, vt_data *d, const double *e, double *x, vt_error *err) {
+ * eigenvalues above the rank tolerance). Dense, O(nv^3), allocating: the reference that the O(n)
+ * correction through the loop stage (vt__constraint_correction) is tested against. */
+static vt_status manifold_step_dense(const vt_model *m, vt_data *d, const double *e, double *x, vt_error *err) {
     const int nv = m->nv, r = m->nrows;
     double *H = malloc(sizeof(double) * (size_t)nv * nv), *J = malloc(sizeof(double) * (size_t)r * nv);
     double *X = malloc(sizeof(double) * (size_t)nv * r), *K = malloc(sizeof(double) * (size_t)r * r);
@@ -86,31 +87,47 @@ out:
     return st;
 }
 
-/* positions by Gauss-Newton onto phi(q) = 0, then velocities onto phi_dot = J v = 0; returns the
- * largest corrections */
-static vt_status project(const vt_model *m, vt_data *d, double *dq_out, double *dv_out, vt_error *err) {
+/* positions by Gauss-Newton onto phi(q) = 0 (until |phi| <= 1e-12 or it decreases no more than 4x
+ * in an iteration: the floor of rounding), then velocities onto phi_dot = J v = 0, each step
+ * x = -H^-1 J^T K^+ e: through the loop stage (O(n) per iteration, no allocation: the data's pwork)
+ * or, dense, by the reference; returns the largest corrections */
+static vt_status project_with(const vt_model *m, vt_data *d, int dense, double *dq_out, double *dv_out, vt_error *err) {
     const int nv = m->nv, r = m->nrows;
-    double *phi = malloc(sizeof(double) * (size_t)(r + 1)), *x = malloc(sizeof(double) * (size_t)(nv + 1));
-    double dq = 0, dv = 0;
+    double *phi = d->pwork, *phidot = d->pwork + r, *x = d->pwork + 2 * r + 1;
+    double dq = 0, dv = 0, e_prev = INFINITY;
     vt_status st = VT_OK;
     for (int it = 0; it < 20 && st == VT_OK; it++) {
-        vt_loop_rates(m, d, phi, NULL);
+        vt_loop_rates(m, d, phi, phidot); /* phi_dot too: where the loop ends, it is that of the final q */
         double e = 0;
         for (int i = 0; i < r; i++) e = fmax(e, fabs(phi[i]));
-        if (e <= 1e-14) break;
-        if ((st = manifold_step(m, d, phi, x, err)) != VT_OK) break;
+        /* converged, or at the floor of rounding: Gauss-Newton's quadratic decrease has stopped */
+        if (e <= 1e-12 || e > 0.25 * e_prev) break;
+        e_prev = e;
+        st = dense ? manifold_step_dense(m, d, phi, x, err) : vt__constraint_correction(m, d, phi, x, err);
+        if (st != VT_OK) break;
         for (int i = 0; i < nv; i++) dq = fmax(dq, fabs(x[i]));
         vt_integrate_q(m, d->q, x, 1.0);
+        if (it == 19) vt_loop_rates(m, d, NULL, phidot);
     }
     if (st == VT_OK) {
-        vt_loop_rates(m, d, NULL, phi);
-        st = manifold_step(m, d, phi, x, err);
+        st = dense ? manifold_step_dense(m, d, phidot, x, err) : vt__constraint_correction(m, d, phidot, x, err);
         for (int i = 0; st == VT_OK && i < nv; i++) { d->v[i] += x[i]; dv = fmax(dv, fabs(x[i])); }
     }
-    free(phi); free(x);
     if (dq_out) *dq_out = dq;
     if (dv_out) *dv_out = dv;
     return st;
+}
+static vt_status project(const vt_model *m, vt_data *d, double *dq_out, double *dv_out, vt_error *err) {
+    return project_with(m, d, 0, dq_out, dv_out, err);
+}
+
+vt_status vt_project_state(const vt_model *m, vt_data *d, int dense, double *dq, double *dv, vt_error *err) {
+    if (!m || !d) return vt__fail(err, VT_E_INPUT, "vt_project_state: NULL %s", m ? "data" : "model");
+    if (d->m != m) return vt__fail(err, VT_E_INPUT, "vt_project_state: the data was made for another model");
+    if (dq) *dq = 0;
+    if (dv) *dv = 0;
+    if (!m->nloops || !(m->plan & VT_EFFECT_LOOPS)) return VT_OK;
+    return project_with(m, d, dense != 0, dq, dv, err);
 }
 
 /* the power of the non-conservative forces: applied joint forces and body loads minus dampers */

@@ -351,8 +351,12 @@ struct vt_data {
     int threads;         /* 1: serial */
     int *task_bad;       /* per task: largest singular body it met, -1 */
     /* dynamics.c: M^-1 y runs steps 1, 2 and 8 with tau_eff = y and nothing else (no velocity
-     * products, gravity, loads, strain or loops), into the caller's x and dyn_acc */
+     * products, gravity, loads, strain or loops), into the caller's x and dyn_acc (minv 1); a
+     * constraint correction -M^-1 C^T K^+ e runs them with y = 0 and the loop stage, whose d is -e
+     * (minv 2, proj_e) */
     int minv;
+    const double *proj_e;
+    double *pwork;       /* the projection's phi and correction (integrate.c): nv + 2 rows */
     /* the articulated factors (U, L of step 2) are those of q = qfact when fact_ok; recorded only once
      * a host has asked for H^-1 y (want_fact), so that nobody else pays for the copy */
     int want_fact, fact_ok;
@@ -461,6 +465,10 @@ static inline void vt__factors_at_q(const vt_model *m, vt_data *d, int ok) {
     if (ok) memcpy(d->qfact, d->q, sizeof(double) * (size_t)m->nq);
 }
 VT_HIDDEN vt_status vt__forward_impl(const vt_model *m, vt_data *d, int allow_parallel, vt_error *err);
+/* dynamics.c: x = -M^-1 C^T K^+ e (nv) for constraint errors e (rows): one mass-weighted
+ * least-squares correction onto the manifold, through the loop stage (K's rank and minimum-norm
+ * solve), O(n + rows^3) */
+VT_HIDDEN vt_status vt__constraint_correction(const vt_model *m, vt_data *d, const double *e, double *x, vt_error *err);
 VT_HIDDEN vt_status vt__mass_and_constraint_jacobian(const vt_model *m, const vt_data *d, double *H, double *J,
                                                      vt_error *err);
 

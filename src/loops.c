@@ -276,7 +276,7 @@ static void end_of(const vt_model *m, const vt_data *d, int k, loop_end *X) {
     }
     memcpy(X->E, d->Ew + 9 * k, sizeof X->E);
     memcpy(X->r, d->rw + 3 * k, sizeof X->r);
-    if (m->plan & VT_EFFECT_VELOCITY) memcpy(X->v, d->vel + 6 * k, sizeof X->v);
+    if ((m->plan & VT_EFFECT_VELOCITY) && !d->minv) memcpy(X->v, d->vel + 6 * k, sizeof X->v);
     else memset(X->v, 0, sizeof X->v);
 }
 
@@ -400,7 +400,7 @@ static void residual_upper(const double *K, int r, const double *x, const double
  * third sweep whose every body waits on its parent. acc: 6, plus the body's modes on a modal one.
  * (1-DOF joints: h_body_onedof forms its a_i itself.) */
 static void own_acc(const vt_model *m, vt_data *d, int k) {
-    const int vel = (m->plan & VT_EFFECT_VELOCITY) != 0;
+    const int vel = (m->plan & VT_EFFECT_VELOCITY) && !d->minv;
     const vt_pbody *P = &m->pb[k];
     double *w = d->wacc + 6 * k;
     if (P->kind == VT_K_MODAL) {
@@ -567,7 +567,7 @@ VT_INLINE void h_body_onedof(const vt_model *m, vt_data *d, int k, const int ax,
     { /* a_i (own_acc) for T_ii = the axis: b_i + a qa'_i */
         const double qa = d->apr[P->dof];
         const double *b = d->bias + 6 * k;
-        if (m->plan & VT_EFFECT_VELOCITY) memcpy(o.w, b, sizeof o.w);
+        if ((m->plan & VT_EFFECT_VELOCITY) && !d->minv) memcpy(o.w, b, sizeof o.w);
         else memset(o.w, 0, sizeof o.w);
         if (ax >= 0) o.w[o.off + ax] += qa;
         else for (int c = 0; c < 3; c++) o.w[o.off + c] += o.a[c] * qa;
@@ -677,7 +677,7 @@ void vt__loop_f_body(const vt_model *m, vt_data *d, int k) {
  * d's velocity and Baumgarte terms); K cleared for steps 4-5's sums. Step 3 (w_dot) is folded into
  * steps 4-5 (own_acc). */
 vt_status vt__loop_ends(const vt_model *m, vt_data *d, vt_error *err) {
-    const int r = m->nrows, vel = (m->plan & VT_EFFECT_VELOCITY) != 0;
+    const int r = m->nrows, vel = (m->plan & VT_EFFECT_VELOCITY) && !d->minv;
     char lab[160];
     for (int l = 0; l < m->nloops; l++) {
         const vt_mloop *L = &m->loops[l];
@@ -689,7 +689,8 @@ vt_status vt__loop_ends(const vt_model *m, vt_data *d, vt_error *err) {
                        d->phi + L->row, CA, CB, d->cdv + L->row))
             return vt__fail(err, VT_E_SINGULAR, "%s: a distance loop with its two ends at one point has no direction",
                             loop_label(m, l, lab, sizeof lab));
-        for (int i = 0; i < L->rows; i++) {
+        for (int i = 0; i < L->rows && d->minv; i++) d->dvec[L->row + i] = -d->proj_e[L->row + i]; /* a correction */
+        for (int i = 0; i < L->rows && !d->minv; i++) {
             double s = -d->cdv[L->row + i];
             if (d->baum_alpha != 0 || d->baum_beta != 0) { /* phi_ddot + 2 alpha phi_dot + beta^2 phi = 0 */
                 double pd = 0;
@@ -789,10 +790,11 @@ vt_status vt__loop_solve(const vt_model *m, vt_data *d, vt_error *err) {
             dn = fmax(dn, fabs(d->dvec[i]));
             ln = fmax(ln, fabs(d->lambda[i]));
         }
-        if (res > 1e-8 * dn + 1e-14 * emax * ln + 1e-300) {
+        if (res > 1e-8 * dn + 1e-14 * emax * ln + 1e-300 && !d->minv) { /* a correction: least squares */
             return vt__fail(err, VT_E_SINGULAR,
                             "%s: the cut-joint constraints are inconsistent at this state (K is singular, rank %d of %d, "
-                            "and d is not in its range)",
+                            "and d is not in its range): the state is off the constraint manifold; project it first "
+                            "(vtdyn simulate --stabilization projection, or vt_project_state)",
                             loop_label(m, loop_of_row(m, worst), lab, sizeof lab), rank, r);
         }
         d->loop_rank = rank;

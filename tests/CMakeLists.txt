@@ -4,7 +4,7 @@ target_link_libraries(vt_testutil PUBLIC vtdyn_static ${CMOCKA_LIB} PkgConfig::C
 target_include_directories(vt_testutil PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_definitions(vt_testutil PRIVATE VTDYN_CLI="$<TARGET_FILE:vtdyn_cli>")
 
-set(VT_TESTS test_random_trees test_analytic test_reference_scenes test_scene_errors test_generate test_parallel test_loops test_urdf test_api test_simulate test_modal test_host test_dynamics)
+set(VT_TESTS test_random_trees test_analytic test_reference_scenes test_scene_errors test_generate test_parallel test_loops test_urdf test_api test_simulate test_modal test_host test_dynamics test_projection)
 foreach(t ${VT_TESTS})
   add_executable(${t} ${t}.c)
   target_link_libraries(${t} PRIVATE vt_testutil)

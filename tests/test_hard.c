@@ -492,6 +492,73 @@ static void test_stiff_modal_implicit(void **s) {
     vt_model_free(m);
 }
 
+/* A 1000-body spatial chain (revolute joints about alternating x and y axes, coiled by 0.2 rad per
+ * joint) closed to the world by a ball at its tip, moving for 10 s in zero gravity with light joint
+ * dampers: RK4 at dt 1e-3 with projection after every step (through the loop stage, O(n) per
+ * iteration) keeps phi and C v at rounding level, and the energy balance closes. */
+static void test_long_looped_chain(void **st) {
+    (void)st;
+    const int n = 1000;
+    const double l = 0.05;
+    vt_builder *b = vt_builder_create();
+    vt_error err;
+    char nm[32], par[32];
+    for (int k = 0; k < n; k++) {
+        vt_body_desc d;
+        vt_body_desc_init(&d);
+        snprintf(nm, sizeof nm, "b%d", k);
+        snprintf(par, sizeof par, "b%d", k - 1);
+        d.name = nm;
+        d.parent = k ? par : "world";
+        d.joint = VT_JOINT_REVOLUTE;
+        d.mass = 0.1;
+        d.com[2] = -l / 2;
+        d.inertia[0] = d.inertia[1] = 0.1 * l * l / 12;
+        d.inertia[2] = 1e-6;
+        d.origin_xyz[2] = k ? -l : 0;
+        d.axis[0] = k % 2; d.axis[1] = 1 - k % 2; d.axis[2] = 0;
+        d.q[0] = 0.2 + 0.05 * sin(0.1 * k);
+        d.v[0] = 0.005 * sin(M_PI * k / n);
+        d.spring_d[0] = 1e-3;
+        assert_true(vt_builder_add_body(b, &d, &err) >= 0);
+    }
+    const double g0[3] = {0, 0, 0};
+    vt_builder_set_gravity(b, g0);
+    vt_model *m0 = compile_ok(b);
+    vt_data *d0 = vt_data_create(m0);
+    const double *X = vt_data_xpos(d0) + 3 * (n - 1), *E = vt_data_xmat(d0) + 9 * (n - 1);
+    const double tip[3] = {0, 0, -l}, at[3] = {X[0] - l * E[2], X[1] - l * E[5], X[2] - l * E[8]};
+    snprintf(nm, sizeof nm, "b%d", n - 1);
+    assert_true(vt_builder_add_loop(b, "tip", "ball", nm, tip, NULL, "world", at, NULL, 1, &err) >= 0);
+    vt_data_free(d0);
+    vt_model_free(m0);
+    vt_model *m = compile_ok(b);
+    vt_builder_free(b);
+    vt_data *d = vt_data_create(m);
+    vt_data_set_threads(d, 1);
+    vt_sim_options o;
+    vt_sim_options_init(&o);
+    o.stabilization = 2;
+    vt_sim *s = vt_sim_create(m, d, &o, &err);
+    if (!s) fail_msg("%s", err.msg);
+    double T0, V0, T1, V1, phi[3], pd[3], worst = 0;
+    vt_energy(m, d, &T0, &V0);
+    for (int i = 1; i <= 100; i++) {
+        if (vt_sim_advance(s, 0.1 * i, &err) != VT_OK) fail_msg("%s", err.msg);
+        vt_loop_rates(m, d, phi, pd);
+        for (int k = 0; k < 3; k++) worst = fmax(worst, fmax(fabs(phi[k]), fabs(pd[k])));
+    }
+    vt_energy(m, d, &T1, &V1);
+    const double balance = (T1 + V1) - (T0 + V0) - vt_sim_work(s);
+    print_message("1000-body chain closed by a ball, 10 s, RK4 1e-3 with projection: max |phi|, |C v| %.1e; energy %.4f J, "
+                  "balance %.1e J\n", worst, T0 + V0, balance);
+    assert_true(worst <= 1e-10);
+    assert_true(fabs(balance) <= 1e-3 * (T0 + V0));
+    vt_sim_free(s);
+    vt_data_free(d);
+    vt_model_free(m);
+}
+
 int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_long_chains),
@@ -502,6 +569,7 @@ int main(void) {
         cmocka_unit_test(test_loops_near_singular),
         cmocka_unit_test(test_output_guard),
         cmocka_unit_test(test_stiff_modal_implicit),
+        cmocka_unit_test(test_long_looped_chain),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -308,7 +308,8 @@ typedef struct {
     double dt;          /* the step (euler, rk4) or the first step (adaptive) */
     double rtol, atol;  /* adaptive methods */
     int stabilization;  /* 0 none, 1 Baumgarte, 2 projection onto phi = 0 and J v = 0 after each step
-                           (fixed-step methods) or each output time (adaptive ones; dense, O(nv^3)) */
+                           (fixed-step methods) or each output time (adaptive ones): vt_project_state,
+                           O(n) per Gauss-Newton iteration */
     double alpha, beta;
 } vt_sim_options;
 typedef struct vt_sim vt_sim;
@@ -339,6 +340,14 @@ VT_API long vt_sim_evaluations(const vt_sim *s);
  * integration (the energy balance) */
 VT_API double vt_sim_work(const vt_sim *s);
 VT_API void vt_sim_free(vt_sim *s);
+/* Projects the data's state onto the cut joints' constraint manifold: q by Gauss-Newton on phi(q) = 0
+ * (at most 20 iterations, to |phi| <= 1e-12 or until rounding stops its decrease), then v onto
+ * phi_dot = C v = 0, each correction the
+ * mass-weighted least-squares one, -H^-1 C^T K^+ e with K = C H^-1 C^T (its rank and minimum-norm
+ * solve as in vt_forward). dense 0: through the loop stage, O(n) per iteration, no allocation (what
+ * stabilization 2 runs); 1: the dense O(nv^3) reference (allocates). dq, dv (may be NULL): the
+ * largest corrections. Nothing to do without loops. */
+VT_API vt_status vt_project_state(const vt_model *m, vt_data *d, int dense, double *dq, double *dv, vt_error *err);
 /* with projection: the largest corrections made to q and v when the initial state was projected */
 VT_API void vt_sim_initial_correction(const vt_sim *s, double *dq, double *dv);
 /* the scene's `simulate` section (scene.md), defaults where absent: rk4, dt 1e-3, t_end 1,

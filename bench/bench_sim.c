@@ -1,0 +1,161 @@
+/* What a simulation step costs against n, with loops: ns per body per step of euler and rk4 without
+ * stabilisation, with Baumgarte and with projection (through the loop stage), beside forward
+ * dynamics, and the projection's own cost in forward calls. One thread.
+ *   bench_sim [NMAX] [SECONDS]   CSV on stdout: case,n,loops,method,ns_per_body_step,fd_per_step */
+#include "bench_util.h"
+#include <math.h>
+#ifndef M_PI
+#define M_PI 3.14159265358979323846
+#endif
+
+static void die(const char *what, const vt_error *err) {
+    fprintf(stderr, "bench_sim: %s: %s\n", what, err ? err->msg : "failed");
+    exit(1);
+}
+
+/* a chain coiled by 0.2 rad per joint about alternating x and y axes, in zero gravity, its tip
+ * closed to the world by a ball where it is (tests/test_hard.c's) */
+static vt_builder *coiled_chain(int n) {
+    const double l = 0.05;
+    vt_builder *b = vt_builder_create();
+    vt_error err;
+    char nm[32], par[32];
+    for (int k = 0; k < n; k++) {
+        vt_body_desc d;
+        vt_body_desc_init(&d);
+        snprintf(nm, sizeof nm, "b%d", k);
+        snprintf(par, sizeof par, "b%d", k - 1);
+        d.name = nm;
+        d.parent = k ? par : "world";
+        d.joint = VT_JOINT_REVOLUTE;
+        d.mass = 0.1;
+        d.com[2] = -l / 2;
+        d.inertia[0] = d.inertia[1] = 0.1 * l * l / 12;
+        d.inertia[2] = 1e-6;
+        d.origin_xyz[2] = k ? -l : 0;
+        d.axis[0] = k % 2; d.axis[1] = 1 - k % 2; d.axis[2] = 0;
+        d.q[0] = 0.2 + 0.05 * sin(0.1 * k);
+        d.v[0] = 0.005 * sin(M_PI * k / n);
+        d.spring_d[0] = 1e-3;
+        if (vt_builder_add_body(b, &d, &err) < 0) die("chain", &err);
+    }
+    const double g0[3] = {0, 0, 0};
+    vt_builder_set_gravity(b, g0);
+    return b;
+}
+
+/* nloops balls from bodies spread over the tree to the world, each at the body's origin where it is
+ * now: closed at the initial state */
+static void anchor_loops(vt_builder *b, int nloops) {
+    vt_error err;
+    vt_model *m = vt_compile(b, &err);
+    if (!m) die("anchors", &err);
+    vt_data *d = vt_data_create(m);
+    const int n = vt_model_nbodies(m);
+    const double *X = vt_data_xpos(d);
+    for (int l = 0; l < nloops; l++) {
+        const int k = n - 1 - (int)((long)l * n / nloops);
+        const double zero[3] = {0, 0, 0};
+        char name[32], body[32];
+        snprintf(name, sizeof name, "anchor%d", l);
+        snprintf(body, sizeof body, "%s", vt_model_body_name(m, k));
+        if (vt_builder_add_loop(b, name, "ball", body, zero, NULL, "world", X + 3 * k, NULL, 1, &err) < 0) die("anchor", &err);
+    }
+    vt_data_free(d);
+    vt_model_free(m);
+}
+
+typedef struct {
+    const char *name;
+    vt_integrator method;
+    int stab;
+} variant;
+static const variant variants[] = {{"euler", VT_INT_EULER, 0},          {"rk4", VT_INT_RK4, 0},
+                                   {"rk4+baumgarte", VT_INT_RK4, 1},     {"rk4+projection", VT_INT_RK4, 2},
+                                   {"euler+projection", VT_INT_EULER, 2}};
+enum { NVAR = sizeof variants / sizeof variants[0] };
+
+/* ns per step of one variant, fastest of 3 runs of `steps` steps from the initial state; NAN when
+ * a step fails (printed) */
+static double step_ns(const vt_model *m, const variant *V, int steps, double dt) {
+    double best = INFINITY;
+    for (int rep = 0; rep < 3; rep++) {
+        vt_data *d = vt_data_create(m);
+        vt_data_set_threads(d, 1);
+        vt_error perr;
+        /* the velocities onto C v = 0 first (redundant anchors make K singular: off the manifold, d
+         * would be outside its range) */
+        if (vt_project_state(m, d, 0, NULL, NULL, &perr) != VT_OK) die("initial projection", &perr);
+        vt_sim_options o;
+        vt_sim_options_init(&o);
+        o.method = V->method;
+        o.dt = dt;
+        o.stabilization = V->stab;
+        vt_error err;
+        vt_sim *s = vt_sim_create(m, d, &o, &err);
+        if (!s) die(V->name, &err);
+        double t = now();
+        for (int i = 0; i < steps; i++)
+            if (vt_sim_step(s, &err) != VT_OK) {
+                fprintf(stderr, "bench_sim: %s failed: %s\n", V->name, err.msg);
+                vt_sim_free(s);
+                vt_data_free(d);
+                return NAN;
+            }
+        t = (now() - t) * 1e9 / steps;
+        if (t < best) best = t;
+        vt_sim_free(s);
+        vt_data_free(d);
+    }
+    return best;
+}
+
+static void run(const char *kind, vt_builder *b, int nloops, double seconds) {
+    vt_error err;
+    vt_model *m = vt_compile(b, &err);
+    if (!m) die(kind, &err);
+    const int n = vt_model_nbodies(m);
+    vt_data *d = vt_data_create(m);
+    vt_data_set_threads(d, 1);
+    if (vt_project_state(m, d, 0, NULL, NULL, &err) != VT_OK) die("initial projection", &err);
+    long calls = (long)fmax(3, 2e6 / n * seconds);
+    double fd = INFINITY;
+    for (int rep = 0; rep < 3; rep++) { const double t = forward_ns(m, d, calls); if (t < fd) fd = t; }
+    const int steps = (int)fmax(3, 2e5 / n * seconds);
+    double ns[NVAR];
+    for (int v = 0; v < NVAR; v++) ns[v] = step_ns(m, &variants[v], steps, 1e-4);
+    printf("%s,%d,%d,forward,%.1f,1.00\n", kind, n, nloops, fd / n);
+    for (int v = 0; v < NVAR; v++)
+        if (isnan(ns[v])) printf("%s,%d,%d,%s,failed,\n", kind, n, nloops, variants[v].name);
+        else printf("%s,%d,%d,%s,%.1f,%.2f\n", kind, n, nloops, variants[v].name, ns[v] / n, ns[v] / fd);
+    fprintf(stderr, "%-7s n %-6d loops %-2d  rk4 %.2f FD, projection adds %.2f FD per step (rk4), %.2f (euler)\n", kind, n,
+            nloops, ns[1] / fd, (ns[3] - ns[1]) / fd, (ns[4] - ns[0]) / fd);
+    fflush(stdout);
+    vt_data_free(d);
+    vt_model_free(m);
+}
+
+int main(int argc, char **argv) {
+    single_thread_blas(argv);
+    const int nmax = argc > 1 ? atoi(argv[1]) : 100000;
+    const double seconds = argc > 2 ? atof(argv[2]) : 1;
+    printf("# bench_sim on %s, one thread, dt 1e-4\n", cpu_label());
+    printf("case,n,loops,method,ns_per_body_step,fd_per_step\n");
+    for (int n = 100; n <= nmax; n *= 10) {
+        vt_builder *b = coiled_chain(n);
+        anchor_loops(b, 1);
+        run("chain", b, 1, seconds);
+        vt_builder_free(b);
+        for (int nl = 1; nl <= 10; nl += 9) {
+            vt_generate_options g = {.kind = "random", .n = n, .joint = "mixed", .seed = 7};
+            char *json = vt_generate(&g, &(vt_error){0});
+            vt_error err;
+            if (!json || vt_scene_parse(json, strlen(json), "random", &b, &err) != VT_OK) die("random", &err);
+            free(json);
+            anchor_loops(b, nl);
+            run("random", b, nl, seconds);
+            vt_builder_free(b);
+        }
+    }
+    return 0;
+}
