@@ -21,9 +21,63 @@ static void rotvec_quat(const double r[3], double q[4]) {
     q[0] = cos(th / 2); q[1] = r[0] * s; q[2] = r[1] * s; q[3] = r[2] * s;
 }
 
-/* --loops K: ball loops from tips (x = 0.1 in a leaf's frame; spaced bodies of a chain) to another
- * tip or, every other one, to the world, each placed where its tip is, so that the initial state
- * satisfies it (phi = 0). The bodies are compiled once to find the tips. */
+/* whether the scene text evaluates with its velocities projected onto the loops (phi = 0 by
+ * placement), and with K of full rank (no redundant rows) */
+static int loops_evaluate(const char *text, size_t len, int *full_rank) {
+    vt_builder *bl;
+    vt_error err;
+    *full_rank = 0;
+    if (vt_scene_parse(text, len, "generate", &bl, &err) != VT_OK) return 0;
+    vt_model *m = vt_compile(bl, &err);
+    vt_builder_free(bl);
+    if (!m) return 0;
+    vt_data *d = vt_data_create(m);
+    int ok = d && vt_project_state(m, d, 0, NULL, NULL, &err) == VT_OK && vt_forward(m, d, &err) == VT_OK;
+    if (ok) *full_rank = vt_data_loop_rank(d) == vt_model_loop_rows(m);
+    vt_data_free(d);
+    vt_model_free(m);
+    return ok;
+}
+
+/* one loop entry (index `index`) from tip ia to body ib, or to the world (ib < 0), placed where the tip
+ * is: a leaf's tip (x = 0.1); on a chain's spaced bodies 2 cm off it in y and z, since the next body's
+ * joint sits at the tip with its axis along y or z and a ball there would only repeat that joint.
+ * 0 (nothing written) for a candidate that is not one: a tip already used, the tip-to-tip loop of an odd
+ * k, ib = ia, or a point within 2 cm of ib's joint (a ball there barely moves with it). */
+static int write_loop(vt_strbuf *b, const vt_data *d, int index, int ia, int ib, int k, int leaves, const char *used) {
+    if (used[ia]) return 0;
+    double r[3], E[9], p[3], xa[3] = {0.1, leaves ? 0 : 0.02, leaves ? 0 : 0.02};
+    vt_data_body_pose(d, ia, r, E);
+    for (int i = 0; i < 3; i++) p[i] = r[i] + E[3 * i] * xa[0] + E[3 * i + 1] * xa[1] + E[3 * i + 2] * xa[2];
+    double x[3];
+    if (ib >= 0) {
+        double rb[3], Eb[9], t[3];
+        vt_data_body_pose(d, ib, rb, Eb);
+        for (int i = 0; i < 3; i++) t[i] = p[i] - rb[i];
+        if (k % 2 || ib == ia || sqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2]) < 0.02) return 0;
+        for (int i = 0; i < 3; i++) x[i] = Eb[i] * t[0] + Eb[3 + i] * t[1] + Eb[6 + i] * t[2];
+    }
+    vt__sput(b, "%s    {\"name\": \"loop%d\", \"type\": \"ball\", \"a\": {\"body\": \"b%d\", \"xyz\": ", index ? ",\n" : "",
+             index, ia);
+    vt__sputv(b, xa, 3);
+    if (ib >= 0) {
+        vt__sput(b, "}, \"b\": {\"body\": \"b%d\", \"xyz\": ", ib);
+        vt__sputv(b, x, 3);
+    } else {
+        vt__sput(b, "}, \"b\": {\"body\": \"world\", \"xyz\": ");
+        vt__sputv(b, p, 3);
+    }
+    vt__sput(b, "}}");
+    return 1;
+}
+
+/* --loops K: ball loops from tips (x = 0.1 in a leaf's frame; near the tips of spaced bodies of a
+ * chain) to another tip or, every other one, to the world, each placed where its tip is, so that the
+ * initial state satisfies it (phi = 0). Each loop is kept only where the scene with it evaluates at
+ * the projected velocities with K of full rank; else the next candidate is tried (write_loop), and
+ * where none has full rank, the first that evaluates stays: no redundant rows unless the tree leaves
+ * no other choice; a loop no candidate can close is left out. The bodies are compiled once to find
+ * the tips, and once per candidate. */
 static int add_loops(vt_strbuf *b, int K, int n, vt_error *err) {
     vt_builder *bl;
     if (vt_scene_parse(b->s, b->len, "generate", &bl, err) != VT_OK) return 0;
@@ -41,37 +95,49 @@ static int add_loops(vt_strbuf *b, int K, int n, vt_error *err) {
     }
     for (int i = 0; i < n; i++)
         if (!haschild[i]) tips[nt++] = i;
-    if (nt < 2 * K) { /* few leaves (a chain): spaced bodies along the tree instead */
+    const int leaves = nt >= 2 * K;
+    if (!leaves) { /* few leaves (a chain): spaced bodies along the tree instead */
         nt = 0;
         for (int k = 0; k < 2 * K && k < n; k++) tips[nt++] = (int)(((long long)(k + 1) * n) / (2 * K + 1));
     }
     b->len -= 3; /* reopen the document: drop "}\n" after "  ]\n" */
     vt__sput(b, ",\n  \"loops\": [\n");
-    for (int k = 0; k < K; k++) {
+    char *used = calloc((size_t)n, 1);
+    int written = 0;
+    for (int k = 0; k < K && !b->oom; k++) {
         /* 2K distinct tips, evenly spaced: loop k starts at the (2k)th and (even k) ends at the
          * (2k+1)th, so that no two loops join the same bodies */
-        int ia = tips[(int)(((long long)(2 * k) * nt) / (2 * K))];
-        double r[3], E[9], p[3];
-        vt_data_body_pose(d, ia, r, E);
-        for (int c = 0; c < 3; c++) p[c] = r[c] + E[3 * c] * 0.1;
-        double xa[3] = {0.1, 0, 0};
-        vt__sput(b, "    {\"name\": \"loop%d\", \"type\": \"ball\", \"a\": {\"body\": \"b%d\", \"xyz\": ", k, ia);
-        vt__sputv(b, xa, 3);
-        int ib = tips[(int)(((long long)(2 * k + 1) * nt) / (2 * K))];
-        if (k % 2 == 0 && ib != ia) { /* to another tip: the same point in that body's frame */
-            double rb[3], Eb[9], x[3], t[3];
-            vt_data_body_pose(d, ib, rb, Eb);
-            for (int c = 0; c < 3; c++) t[c] = p[c] - rb[c];
-            for (int c = 0; c < 3; c++) x[c] = Eb[c] * t[0] + Eb[3 + c] * t[1] + Eb[6 + c] * t[2];
-            vt__sput(b, "}, \"b\": {\"body\": \"b%d\", \"xyz\": ", ib);
-            vt__sputv(b, x, 3);
-        } else {
-            vt__sput(b, "}, \"b\": {\"body\": \"world\", \"xyz\": ");
-            vt__sputv(b, p, 3);
+        const int ja = (int)(((long long)(2 * k) * nt) / (2 * K));
+        const int ib = tips[(int)(((long long)(2 * k + 1) * nt) / (2 * K))];
+        /* candidates, in order: tip ja to ib, tip ja to the world, then each other tip not yet used
+         * to the world. The first that evaluates with K of full rank is kept, else the first that
+         * evaluates, else the loop is left out. */
+        const size_t at = b->len;
+        int chosen = -1, best = -1;
+        for (int c = 0; c <= nt && chosen < 0; c++) {
+            b->len = at;
+            if (!write_loop(b, d, written, tips[c <= 1 ? ja : (ja + c - 1) % nt], c == 0 ? ib : -1, k, leaves, used))
+                continue;
+            const size_t end = b->len;
+            vt__sput(b, "\n  ]\n}\n");
+            int full = 0;
+            const int evaluates = !b->oom && loops_evaluate(b->s, b->len, &full);
+            b->len = end;
+            if (evaluates && full) chosen = c;
+            else if (evaluates && best < 0) best = c;
         }
-        vt__sput(b, "}}%s\n", k + 1 < K ? "," : "");
+        if (chosen < 0) {
+            b->len = at;
+            if (best >= 0) write_loop(b, d, written, tips[best <= 1 ? ja : (ja + best - 1) % nt], best == 0 ? ib : -1, k, leaves, used);
+            chosen = best;
+        }
+        if (chosen >= 0) {
+            used[tips[chosen <= 1 ? ja : (ja + chosen - 1) % nt]] = 1;
+            written++;
+        }
     }
-    vt__sput(b, "  ]\n}\n");
+    free(used);
+    vt__sput(b, "\n  ]\n}\n");
     free(tips);
     free(haschild);
     vt_data_free(d);
@@ -161,6 +227,23 @@ static void beam_invariants(int nm, double mass, double L, double w1, double zet
     free(B); free(scale); free(I1); free(Ix); free(I2);
 }
 
+/* the generated scene's initial velocities projected onto C v = 0 (malloc'd, layout order), or NULL */
+static double *projected_v(const char *text, size_t len) {
+    vt_builder *bl;
+    vt_error err;
+    if (vt_scene_parse(text, len, "generate", &bl, &err) != VT_OK) return NULL;
+    vt_model *m = vt_compile(bl, &err);
+    vt_builder_free(bl);
+    if (!m) return NULL;
+    vt_data *d = vt_data_create(m);
+    double *v = d ? malloc(sizeof(double) * ((size_t)vt_model_nv(m) + 1)) : NULL;
+    if (v && vt_project_state(m, d, 0, NULL, NULL, &err) == VT_OK) memcpy(v, vt_data_v(d), sizeof(double) * (size_t)vt_model_nv(m));
+    else { free(v); v = NULL; }
+    vt_data_free(d);
+    vt_model_free(m);
+    return v;
+}
+
 static const vt_joint_type mixed_cycle[] = {VT_JOINT_REVOLUTE, VT_JOINT_REVOLUTE, VT_JOINT_SPHERICAL,
                                             VT_JOINT_PRISMATIC, VT_JOINT_UNIVERSAL, VT_JOINT_REVOLUTE,
                                             VT_JOINT_CYLINDRICAL, VT_JOINT_PLANAR};
@@ -206,6 +289,14 @@ char *vt_generate(const vt_generate_options *o, vt_error *err) {
     /* first clamped-beam frequency: 2000 rad/s, or flex_stiffness times the rigid scale sqrt(g / L) */
     const double w1 = o->flex_stiffness > 0 ? o->flex_stiffness * sqrt(9.81 / L) : 2000;
     if (nm) beam_invariants(nm, mass, L, w1, o->flex_damping, Pt, Pr, Mee, Kee, Dee, Phi, Psi);
+    /* Two passes where there are loops: the first writes the scene with its loops placed where their
+     * ends are (phi = 0); its state's velocities are then projected onto C v = 0 (vt_project_state)
+     * and the second pass writes the same scene with those velocities, so that the initial state
+     * is on the constraint manifold and every generated scene evaluates (redundant loops included:
+     * on the manifold d is in K's range). */
+    double *vproj = NULL;
+    for (int pass = 0; pass < 2; pass++) {
+    seed = o->seed;
     vt__sput(&b, "{\n  \"name\": \"%s %s n=%d%s seed=%llu\",\n  \"gravity\": [0, 0, -9.81],\n  \"bodies\": [\n", kind,
         joint, n, o->free_base ? " free-base" : "", seed);
     int kv = 0; /* velocity coordinates so far */
@@ -220,7 +311,8 @@ char *vt_generate(const vt_generate_options *o, vt_error *err) {
         if (i == 0 && o->free_base) t = VT_JOINT_FREE;
         int nv = vt_joint_type_nv(t, 0);
         double q[7], v[6];
-        for (int c = 0; c < nv; c++) v[c] = 0.2 * cos(kv + c + 1);
+        const int vo = kv + i * nm; /* the body's place in the layout's v (nm modes on every body) */
+        for (int c = 0; c < nv; c++) v[c] = vproj ? vproj[vo + c] : 0.2 * cos(kv + c + 1);
         if (t == VT_JOINT_SPHERICAL) {
             double r[3] = {0.1 * sin(kv + 1), 0.1 * sin(kv + 2), 0.1 * sin(kv + 3)};
             rotvec_quat(r, q);
@@ -276,7 +368,7 @@ char *vt_generate(const vt_generate_options *o, vt_error *err) {
             const int deformed = !(o->flex_stiffness > 0);
             for (int k = 0; k < nm; k++) {
                 eta[k] = deformed ? 1e-4 * sin(i + k + 1) : 0;
-                etad[k] = deformed ? 1e-2 * cos(i + k + 1) : 0;
+                etad[k] = vproj ? vproj[vo + nv + k] : deformed ? 1e-2 * cos(i + k + 1) : 0;
             }
             vt__sput(&b, ",\n     \"flex\": {\"Pt\": ");
             vt__sputm(&b, Pt, 3, nm);
@@ -297,11 +389,20 @@ char *vt_generate(const vt_generate_options *o, vt_error *err) {
         vt__sput(&b, "}%s\n", i + 1 < n ? "," : "");
     }
     vt__sput(&b, "  ]\n}\n");
-    free(fl);
     if (!b.oom && o->loops > 0 && !add_loops(&b, o->loops, n, err)) {
         free(b.s);
+        free(fl);
+        free(vproj);
         return NULL;
     }
+    if (b.oom || o->loops == 0 || pass == 1) break;
+    vproj = projected_v(b.s, b.len);
+    if (!vproj) break; /* the projection failed: the scene as placed */
+    free(b.s);
+    b = (vt_strbuf){0};
+    }
+    free(fl);
+    free(vproj);
     if (b.oom) {
         free(b.s);
         vt__fail(err, VT_E_NOMEM, "out of memory");

@@ -76,11 +76,50 @@ static void test_prescribed_state(void **s) {
     free(a);
 }
 
+/* --loops K: every generated looped scene evaluates, its initial state on the manifold (phi and C v
+ * below 1e-12): every kind and joint mix, n from 3 to 50, 1 to 3 loops, 20 seeds each */
+static void test_looped_scenes_evaluate(void **s) {
+    (void)s;
+    const char *kinds[] = {"chain", "binary", "random", "comb"}, *joints[] = {"revolute", "spherical", "prismatic", "mixed"};
+    const int ns[] = {3, 4, 6, 10, 17, 30, 50};
+    int count = 0, redundant = 0, by_joint[4] = {0, 0, 0, 0};
+    double worst = 0;
+    for (int k = 0; k < 4; k++)
+        for (int j = 0; j < 4; j++)
+            for (int a = 0; a < 7; a++)
+                for (int L = 1; L <= 3; L++)
+                    for (int seed = 1; seed <= 20; seed++) {
+                        if (strcmp(kinds[k], "random") && seed > 1) continue; /* only random trees have seeds */
+                        vt_generate_options o = {.kind = kinds[k], .n = ns[a], .joint = joints[j], .loops = L, .seed = (unsigned)seed,
+                                                 .free_base = seed % 2 == 0};
+                        vt_model *m = generated_model(&o, 0);
+                        vt_data *d = vt_data_create(m);
+                        vt_error err;
+                        if (vt_forward(m, d, &err) != VT_OK)
+                            fail_msg("generate %s --n %d --joint %s --loops %d --seed %d%s: %s", kinds[k], ns[a], joints[j], L, seed,
+                                     o.free_base ? " --free-base" : "", err.msg);
+                        const int r = vt_model_loop_rows(m);
+                        double phi[18], pd[18];
+                        vt_loop_rates(m, d, phi, pd);
+                        for (int i = 0; i < r; i++) worst = fmax(worst, fmax(fabs(phi[i]), fabs(pd[i])));
+                        redundant += vt_data_loop_rank(d) < r;
+                        by_joint[j] += vt_data_loop_rank(d) < r;
+                        count++;
+                        vt_data_free(d);
+                        vt_model_free(m);
+                    }
+    print_message("%d generated looped scenes evaluate (%d with redundant rows: revolute %d, spherical %d, prismatic %d, "
+                  "mixed %d); |phi|, |C v| at the start %.1e\n", count, redundant, by_joint[0], by_joint[1], by_joint[2],
+                  by_joint[3], worst);
+    assert_true(worst < 1e-12);
+}
+
 int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_deterministic_and_loadable),
         cmocka_unit_test(test_cli_bytes),
         cmocka_unit_test(test_prescribed_state),
+        cmocka_unit_test(test_looped_scenes_evaluate),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
