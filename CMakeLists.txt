@@ -85,7 +85,8 @@ set_target_properties(vtdyn_static PROPERTIES OUTPUT_NAME vtdyn)
 set_target_properties(vtdyn PROPERTIES EXPORT_NAME vtdyn)
 
 add_executable(vtdyn_cli src/cli/main.c src/cli/cli_options.c src/cli/cli_info.c src/cli/cli_accel.c src/cli/cli_bench.c
-               src/cli/cli_generate.c src/cli/cli_util.c src/cli/cli_demo.c src/cli/cli_simulate.c)
+               src/cli/cli_generate.c src/cli/cli_util.c src/cli/cli_demo.c src/cli/cli_simulate.c
+               src/cli/cli_project.c)
 set_target_properties(vtdyn_cli PROPERTIES OUTPUT_NAME vtdyn)
 target_link_libraries(vtdyn_cli PRIVATE vtdyn_static PkgConfig::CJSON PkgConfig::HWLOC PkgConfig::LIBXML2 OpenMP::OpenMP_C ${VTDYN_SUNDIALS_LIBS} ${LAPACKE_LIB} ${OPENBLAS_LIB} ${MATH_LIB})
 

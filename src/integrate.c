@@ -87,8 +87,8 @@ out:
     return st;
 }
 
-/* positions by Gauss-Newton onto phi(q) = 0 (until |phi| <= 1e-12 or it decreases no more than 4x
- * in an iteration: the floor of rounding), then velocities onto phi_dot = J v = 0, each step
+/* positions by Gauss-Newton onto phi(q) = 0 (until |phi| <= 1e-12, or an iteration that does not
+ * decrease it: the floor of rounding), then velocities onto phi_dot = J v = 0, each step
  * x = -H^-1 J^T K^+ e: through the loop stage (O(n) per iteration, no allocation: the data's pwork)
  * or, dense, by the reference; returns the largest corrections */
 static vt_status project_with(const vt_model *m, vt_data *d, int dense, double *dq_out, double *dv_out, vt_error *err) {
@@ -100,8 +100,8 @@ static vt_status project_with(const vt_model *m, vt_data *d, int dense, double *
         vt_loop_rates(m, d, phi, phidot); /* phi_dot too: where the loop ends, it is that of the final q */
         double e = 0;
         for (int i = 0; i < r; i++) e = fmax(e, fabs(phi[i]));
-        /* converged, or at the floor of rounding: Gauss-Newton's quadratic decrease has stopped */
-        if (e <= 1e-12 || e > 0.25 * e_prev) break;
+        /* converged, or at the floor of rounding: an iteration that did not decrease |phi| */
+        if (e <= 1e-12 || e >= e_prev) break;
         e_prev = e;
         st = dense ? manifold_step_dense(m, d, phi, x, err) : vt__constraint_correction(m, d, phi, x, err);
         if (st != VT_OK) break;

@@ -10,7 +10,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-static const char *const commands[] = {"info", "accel", "bench", "simulate", "generate", "demo"};
+static const char *const commands[] = {"info", "accel", "bench", "simulate", "generate", "demo", "project"};
 #define NCMD (int)(sizeof commands / sizeof commands[0])
 enum { BIG = 1 << 16 };
 
@@ -137,6 +137,53 @@ static void test_source_options_documented(void **s) {
     assert_true(found >= 25);
 }
 
+/* vtdyn project: a state pushed off a looped scene's manifold comes back onto it (both ways), and
+ * accel reads the written state */
+static void test_project(void **s) {
+    (void)s;
+    static char out[BIG], err[BIG];
+    char scene[512], st[128], pr[128], args[1024];
+    snprintf(scene, sizeof scene, "%s/reference/loop-chain6-ball.json", VTDYN_DATA_DIR);
+    snprintf(st, sizeof st, "/tmp/vt_cli_off_%d.json", (int)getpid());
+    snprintf(pr, sizeof pr, "/tmp/vt_cli_proj_%d.json", (int)getpid());
+    vt_builder *b;
+    vt_error e0;
+    assert_int_equal(vt_scene_load(scene, &b, &e0), VT_OK);
+    vt_model *m = compile_ok(b);
+    vt_builder_free(b);
+    vt_data *d = vt_data_create(m);
+    FILE *f = fopen(st, "w");
+    fputs("{\"q\": [", f);
+    for (int i = 0, k = 0; i < vt_model_nbodies(m); i++) { /* scalar coordinates moved by 0.1 */
+        vt_layout L;
+        vt_model_layout(m, i, &L);
+        for (int c = 0; c < L.nq; c++, k++)
+            fprintf(f, "%s%.17g", k ? ", " : "", vt_data_q(d)[k] + (L.type == VT_JOINT_SPHERICAL ? 0 : 0.1));
+    }
+    fputs("]}", f);
+    fclose(f);
+    vt_data_free(d);
+    vt_model_free(m);
+    for (int ref = 0; ref <= 1; ref++) {
+        snprintf(args, sizeof args, "project %s --state %s%s", scene, st, ref ? " --reference" : "");
+        assert_int_equal(run_cli(args, out, sizeof out, err, sizeof err), 0);
+        double dq = -1, dv, e = 1, ed = 1;
+        const char *line = strstr(err, "project: largest correction");
+        assert_non_null(line);
+        assert_int_equal(sscanf(line, "project: largest correction %lf in q, %lf in v; now |phi| %lf, |C v| %lf", &dq, &dv, &e, &ed), 4);
+        print_message("project%s: corrections %.3g (q), %.3g (v); |phi| %.1e, |C v| %.1e left\n", ref ? " --reference" : "", dq, dv,
+                      e, ed);
+        assert_true(dq > 1e-3 && e < 1e-10 && ed < 1e-10);
+        f = fopen(pr, "w");
+        fputs(out, f);
+        fclose(f);
+        snprintf(args, sizeof args, "accel %s --state %s", scene, pr);
+        assert_int_equal(run_cli(args, out, sizeof out, err, sizeof err), 0);
+    }
+    remove(st);
+    remove(pr);
+}
+
 /* each message names the command once; --version names the build */
 static void test_messages(void **s) {
     (void)s;
@@ -261,6 +308,8 @@ static const struct { const char *args, *expect; int status; } cli_cases[] = {
     {"simulate {M} --t-end 0.01", "vtdyn simulate: ", 1}, /* the file, then the singular joint */
     {"simulate {S} --t-end 0.002 --dt 1e-3 >/dev/full", "vtdyn simulate: cannot write the output", 1},
     {"simulate {L} --t-end 0.002 --stabilization projection --progress", "simulate: initial state projected onto the constraints", 0},
+    {"project {L}", "project: largest correction ", 0},
+    {"project {S} >/dev/full", "vtdyn: cannot write the output", 1},
 };
 static const struct { const char *format, *why; } cli_unreachable[] = {
     {"\n", "the end of the progress bar"},
@@ -373,6 +422,7 @@ int main(void) {
         cmocka_unit_test(test_messages),
         cmocka_unit_test(test_reference_loops),
         cmocka_unit_test(test_scene_integrators),
+        cmocka_unit_test(test_project),
         cmocka_unit_test(test_every_message_has_a_case),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);

@@ -19,8 +19,8 @@ typedef struct {
 } cli_common;
 
 /* The commands (bits, so that an option can belong to several) */
-enum { CMD_INFO = 1, CMD_ACCEL = 2, CMD_BENCH = 4, CMD_SIMULATE = 8, CMD_GENERATE = 16, CMD_DEMO = 32 };
-#define CLI_NCOMMANDS 6
+enum { CMD_INFO = 1, CMD_ACCEL = 2, CMD_BENCH = 4, CMD_SIMULATE = 8, CMD_GENERATE = 16, CMD_DEMO = 32, CMD_PROJECT = 64 };
+#define CLI_NCOMMANDS 7
 typedef struct {
     int id;
     const char *name, *operand, *summary;

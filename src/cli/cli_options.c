@@ -5,7 +5,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#define SCENE_CMDS (CMD_INFO | CMD_ACCEL | CMD_BENCH | CMD_SIMULATE)
+#define SCENE_CMDS (CMD_INFO | CMD_ACCEL | CMD_BENCH | CMD_SIMULATE | CMD_PROJECT)
 #define ALL_CMDS (SCENE_CMDS | CMD_GENERATE | CMD_DEMO)
 
 const cli_command cli_commands[CLI_NCOMMANDS] = {
@@ -23,6 +23,10 @@ const cli_command cli_commands[CLI_NCOMMANDS] = {
     {CMD_GENERATE, "generate", "KIND", "Write a generated scene to standard output. KIND is chain, binary, random (a "
      "random tree, see --seed), comb (a spine with short branches). Each body is a 1 kg rod 0.1 m long; the same "
      "options give the same bytes."},
+    {CMD_PROJECT, "project", "SCENE", "Move the scene's state onto its cut joints' constraint manifold and write it as a state "
+     "file ({\"q\", \"v\", \"tau\"}, 17 significant digits) for accel --state: q by Gauss-Newton on phi(q) = 0, then v "
+     "onto C v = 0, each correction the mass-weighted least-squares one, through the loop stage (O(n) per iteration). "
+     "The corrections and what is left go to standard error."},
     {CMD_DEMO, "demo", "", "Run a built-in random tree with mixed joints and a free base. It prints its topology, the O(n) passes "
      "against the dense reference, and the time per body."},
 };
@@ -42,9 +46,9 @@ const cli_option cli_options[] = {
     /* accel, bench */
     {OPT_STATE, "--state", NULL, "FILE", "the scene's state",
      "a JSON file {\"q\": [...], \"v\": [...], \"tau\": [...]} (each optional) replacing the state, in the layout's order",
-     CMD_ACCEL},
+     CMD_ACCEL | CMD_PROJECT},
     {OPT_REFERENCE, "--reference", NULL, NULL, "the O(n) passes",
-     "use the dense O(n^3) reference method instead (for checking)", CMD_ACCEL | CMD_BENCH},
+     "use the dense O(n^3) reference method instead (for checking)", CMD_ACCEL | CMD_BENCH | CMD_PROJECT},
     {OPT_CALLS, "--calls", NULL, "N", "chosen so that a round takes about S/20",
      "calls per timed round", CMD_BENCH},
     {OPT_MIN_TIME, "--min-time", NULL, "S", "0.5", "seconds of timed rounds (at least 5 rounds), up to 3600", CMD_BENCH},

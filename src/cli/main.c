@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 int cmd_demo(int argc, char **argv);
+int cmd_project(int argc, char **argv);
 /* OpenBLAS (the dense reference) would otherwise keep a spinning thread per core beside the
  * passes being timed */
 void openblas_set_num_threads(int);
@@ -37,6 +38,7 @@ int main(int argc, char **argv) {
     if (!strcmp(c, "generate")) return cmd_generate(argc - 1, argv + 1);
     if (!strcmp(c, "demo")) return cmd_demo(argc - 1, argv + 1);
     if (!strcmp(c, "simulate")) return cmd_simulate(argc - 1, argv + 1);
+    if (!strcmp(c, "project")) return cmd_project(argc - 1, argv + 1);
     fprintf(stderr, "vtdyn: unknown command '%s'\n", c);
     cli_print_usage(stderr);
     return EXIT_USAGE;
