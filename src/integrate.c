@@ -319,8 +319,8 @@ static void momentum(const vt_model *m, vt_data *d, double *hs, double *p) {
  *   p_{n+1} = p_n + h p_dot(q_n, v*),  v* = M(q_n)^-1 p_{n+1},  q_{n+1} = q_n (+) h v*,
  * with p_dot = M v_dot + M_dot v (the equations of motion, dampers and applied forces included).
  * Since v_n = M(q_n)^-1 p_n: v* = v_n + h a2(v*), a2 = M^-1 (M v_dot + M_dot v*) = the forward
- * dynamics at (q_n, v*) with M_dot v* added as a generalized force; three fixed-point sweeps. M_dot v
- * by central differences of M(q (+) e v) v (O(n) momentum passes). Then v_{n+1} = M(q_{n+1})^-1 p_{n+1}
+ * dynamics at (q_n, v*) with M_dot v* added as a generalized force, by fixed-point sweeps. M_dot v
+ * by central differences of M(q (+) e v) v (O(n) momentum passes); sweeps until v* settles. Then v_{n+1} = M(q_{n+1})^-1 p_{n+1}
  * as the difference of two forward dynamics. */
 static vt_status symplectic_step(vt_sim *s, double h, vt_error *err) {
     const vt_model *m = s->m;
@@ -330,7 +330,13 @@ static vt_status symplectic_step(vt_sim *s, double h, vt_error *err) {
     double *q = s->y, *v = s->y + nq, *vs = s->vs;
     memcpy(vs, v, sizeof(double) * (size_t)nv);
     vt_status st = VT_OK;
-    for (int it = 0; it < 3 && st == VT_OK; it++) {
+    /* the sweeps contract by about h |d a2 / d v*| each; they run until v* settles (to 1e-12 of its
+     * size, or to the noise of the differences for M_dot, 1e-6, where they stop contracting), and a
+     * step whose sweeps stall or diverge above that is refused by name: a long thin body on a
+     * spherical joint (M^-1 M_dot large) needs a small step here, where rk4 or euler do not */
+    double prev = INFINITY, dmax = INFINITY, smax = 0;
+    int settled = 0, it = 0;
+    for (; it < 40 && st == VT_OK && !settled; it++) {
         double vmax = 0;
         for (int k = 0; k < nv; k++) vmax = fmax(vmax, fabs(vs[k]));
         const double e = vmax > 0 ? 1e-5 / vmax : 0;
@@ -351,9 +357,29 @@ static vt_status symplectic_step(vt_sim *s, double h, vt_error *err) {
         st = vt_forward(m, d, err);
         d->tau_extra = NULL;
         s->evals++;
-        for (int k = 0; k < nv && st == VT_OK; k++) vs[k] = v[k] + h * d->qdd[k];
+        if (st != VT_OK) break;
+        dmax = 0;
+        smax = 0;
+        for (int k = 0; k < nv; k++) {
+            const double x = v[k] + h * d->qdd[k];
+            dmax = fmax(dmax, fabs(x - vs[k]));
+            smax = fmax(smax, fabs(x));
+            vs[k] = x;
+        }
+        settled = it > 0 && dmax <= 1e-12 * (1 + smax);
+        if (!settled && it >= 2 && dmax > 0.9 * prev) { /* no longer contracting: */
+            settled = dmax <= 1e-6 * (1 + smax); /* at the noise of M_dot's differences, or */
+            break;                                /* stalled or diverging */
+        }
+        prev = dmax;
     }
     if (st != VT_OK) return st;
+    if (!settled && dmax > 1e-6 * (1 + smax))
+        return vt__fail(err, VT_E_NUMERIC,
+                        "simulate: symplectic-euler: the fixed-point iteration for the step's velocity does not converge at "
+                        "t = %.9g (the change %.3g after %d sweeps): the step is too large for this system; reduce dt or use "
+                        "rk4 or euler",
+                        s->t, dmax, it);
     /* the work of the non-conservative forces over the step, at (q_n, v*) */
     memcpy(d->v, vs, sizeof(double) * (size_t)nv);
     if (!(m->plan & VT_EFFECT_VELOCITY) || m->napplied) vt_kinematics(m, d);

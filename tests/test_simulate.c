@@ -352,12 +352,52 @@ static void test_layout_invariance(void **s) {
     vt_model_free(a); vt_model_free(b);
 }
 
+/* symplectic Euler converges or says it does not: on a tree of thin rods on spherical joints (axial
+ * inertia 1e-5 against 8e-4: M^-1 M_dot large) its fixed-point sweeps diverge at dt 1e-3, and the
+ * step is refused by name (it used to run into "not finite" or a "massless subtree"); at dt 1e-5 it
+ * runs and agrees with RK4 to first order */
+static void test_symplectic_converges_or_says_so(void **st) {
+    (void)st;
+    vt_generate_options g = {.kind = "chain", .n = 5, .joint = "spherical"};
+    vt_builder *b = generated_builder(&g);
+    vt_builder_set_effect(b, VT_EFFECT_GRAVITY, 0);
+    vt_model *m = compile_ok(b);
+    vt_builder_free(b);
+    const int nq = vt_model_nq(m);
+    vt_error err;
+    double qr[64], qs[2][64];
+    for (int k = 0; k < 3; k++) {
+        vt_data *d = vt_data_create(m);
+        vt_sim_options o;
+        vt_sim_options_init(&o);
+        o.method = k == 0 ? VT_INT_RK4 : VT_INT_SYMPLECTIC;
+        o.dt = k == 0 ? 1e-4 : k == 1 ? 1e-3 : 2e-5;
+        vt_sim *s = vt_sim_create(m, d, &o, &err);
+        const vt_status r = vt_sim_advance(s, 0.1, &err);
+        if (k == 1) {
+            assert_int_equal(r, VT_E_NUMERIC);
+            assert_non_null(strstr(err.msg, "does not converge"));
+            print_message("symplectic-euler, thin spherical rods, dt 1e-3: '%.100s...'\n", err.msg);
+        } else {
+            if (r != VT_OK) fail_msg("%s", err.msg);
+            memcpy(k == 0 ? qr : qs[1], vt_data_q(d), sizeof(double) * (size_t)nq);
+        }
+        vt_sim_free(s);
+        vt_data_free(d);
+    }
+    const double e = rel_err(qs[1], qr, nq);
+    print_message("symplectic-euler at dt 2e-5 against rk4: %.1e\n", e);
+    assert_true(e < 1e-3);
+    vt_model_free(m);
+}
+
 int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_orders),
         cmocka_unit_test(test_dopri_meets_tolerance),
         cmocka_unit_test(test_stiff_modal_arm),
         cmocka_unit_test(test_symplectic_euler_bounded),
+        cmocka_unit_test(test_symplectic_converges_or_says_so),
         cmocka_unit_test(test_energy),
         cmocka_unit_test(test_loop_stabilization),
         cmocka_unit_test(test_intermediate_axis),
