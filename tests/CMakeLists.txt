@@ -26,7 +26,7 @@ endforeach()
 add_executable(test_cli test_cli.c)
 target_link_libraries(test_cli PRIVATE vt_testutil)
 target_compile_definitions(test_cli PRIVATE VTDYN_DATA_DIR="${VTDYN_DATA_DIR}" VTDYN_DOCS_DIR="${PROJECT_SOURCE_DIR}/docs"
-                           VTDYN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+                           VTDYN_SOURCE_DIR="${PROJECT_SOURCE_DIR}" VTDYN_CLI="$<TARGET_FILE:vtdyn_cli>")
 add_test(NAME test_cli COMMAND test_cli)
 # 8 host threads, each with its own data on one model: bit-identical to the same runs one after
 # another (scripts/test.sh runs it under ThreadSanitizer too)

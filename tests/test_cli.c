@@ -184,6 +184,62 @@ static void test_project(void **s) {
     remove(pr);
 }
 
+/* simulate's output for people: rows every N steps or every T seconds, columns named by joint, body
+ * positions; and a run stopped by a signal keeps its rows and says where it stopped */
+static void test_simulate_output(void **s) {
+    (void)s;
+    static char out[BIG], err[BIG];
+    char args[1024], urdf[512], path[128];
+    snprintf(urdf, sizeof urdf, "%s/urdf/solo12.urdf", VTDYN_DATA_DIR);
+    snprintf(args, sizeof args, "simulate %s --floating-base --t-end 0.02 --dt 1e-3 --every 5 --names --bodies FL_FOOT,base_link",
+             urdf);
+    assert_int_equal(run_cli(args, out, sizeof out, err, sizeof err), 0);
+    int rows = 0, fields0 = 0;
+    for (char *line = out; *line;) {
+        char *nl = strchr(line, '\n');
+        if (!nl) break;
+        int fields = 1;
+        for (char *p = line; p < nl; p++) fields += *p == ',';
+        if (rows == 0) {
+            fields0 = fields;
+            *nl = 0;
+            assert_non_null(strstr(line, "t,root_joint.q[0],root_joint.q[1],root_joint.q[2]"));
+            assert_non_null(strstr(line, ",root_joint.v[5],"));
+            assert_non_null(strstr(line, "FL_HAA.q,"));
+            assert_non_null(strstr(line, "constraint_error,FL_FOOT.x,FL_FOOT.y,FL_FOOT.z,base_link.x,base_link.y,base_link.z"));
+            *nl = '\n';
+        } else assert_int_equal(fields, fields0);
+        rows++;
+        line = nl + 1;
+    }
+    assert_int_equal(rows, 1 + 5); /* the header, t = 0 and every 5 ms to 20 ms */
+    assert_non_null(strstr(err, "ns per body per evaluation, final relative drift"));
+    /* --output-dt: the same rows */
+    snprintf(args, sizeof args, "simulate %s --floating-base --t-end 0.02 --dt 1e-3 --output-dt 0.005", urdf);
+    assert_int_equal(run_cli(args, out, sizeof out, err, sizeof err), 0);
+    rows = 0;
+    for (char *p = out; *p; p++) rows += *p == '\n';
+    assert_int_equal(rows, 6);
+    /* a long run stopped by SIGINT: its rows stay, status 130, the message names the time */
+    snprintf(path, sizeof path, "/tmp/vt_cli_sig_%d.csv", (int)getpid());
+    snprintf(args, sizeof args, "timeout --preserve-status -s INT 1 %s simulate %s --floating-base --t-end 1e4 -o %s --quiet 2>%s.err; echo $? > %s.rc",
+             VTDYN_CLI, urdf, path, path, path);
+    assert_int_equal(system(args), 0);
+    char rcp[160], errp[160];
+    snprintf(rcp, sizeof rcp, "%s.rc", path);
+    snprintf(errp, sizeof errp, "%s.err", path);
+    char *rc = slurp(rcp), *msg = slurp(errp), *csv = slurp(path);
+    assert_non_null(rc);
+    assert_int_equal(atoi(rc), 130);
+    assert_non_null(strstr(msg, "stopped by signal 2 at t = "));
+    int lines = 0;
+    for (char *p = csv; *p; p++) lines += *p == '\n';
+    print_message("simulate stopped by SIGINT: %d rows kept, '%.80s'\n", lines - 1, strstr(msg, "stopped"));
+    assert_true(lines > 10 && csv[strlen(csv) - 1] == '\n');
+    free(rc); free(msg); free(csv);
+    remove(path); remove(rcp); remove(errp);
+}
+
 /* each message names the command once; --version names the build */
 static void test_messages(void **s) {
     (void)s;
@@ -309,6 +365,8 @@ static const struct { const char *args, *expect; int status; } cli_cases[] = {
     {"simulate {S} --t-end 0.002 --dt 1e-3 >/dev/full", "vtdyn simulate: cannot write the output", 1},
     {"simulate {L} --t-end 0.002 --stabilization projection --progress", "simulate: initial state projected onto the constraints", 0},
     {"project {L}", "project: largest correction ", 0},
+    {"simulate {S} --every 1.5", "vtdyn simulate: --every: expected a whole number of steps in 1..1e9, got '1.5'", 2},
+    {"simulate {S} --bodies b1,nobody", "vtdyn simulate: --bodies: no body 'nobody' in the scene", 2},
     {"project {S} >/dev/full", "vtdyn: cannot write the output", 1},
 };
 static const struct { const char *format, *why; } cli_unreachable[] = {
@@ -316,6 +374,8 @@ static const struct { const char *format, *why; } cli_unreachable[] = {
     {"vtdyn: out of memory\n", "allocation failures"},
     {"vtdyn demo: %s\n", "the built-in scene failing to generate, parse or compile"},
     {"vtdyn generate: %s\n", "the library's refusal, covered by 'unknown kind' (the generic format)"},
+    {"vtdyn simulate: %s: stopped by signal %d at t = %.9g after %ld rows (the rows so far are written)\n",
+     "a signal: test_simulate_output sends one"},
 };
 
 static void expand(const char *args, char *out, size_t cap, const char *const subst[6]) {
@@ -423,6 +483,7 @@ int main(void) {
         cmocka_unit_test(test_reference_loops),
         cmocka_unit_test(test_scene_integrators),
         cmocka_unit_test(test_project),
+        cmocka_unit_test(test_simulate_output),
         cmocka_unit_test(test_every_message_has_a_case),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);

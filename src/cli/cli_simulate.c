@@ -2,6 +2,7 @@
 #include "cli.h"
 #include <errno.h>
 #include <math.h>
+#include <signal.h>
 #include <stdlib.h>
 #include <string.h>
 #include <unistd.h>
@@ -17,11 +18,46 @@ static int num_arg(const char *opt, const char *s, double *out) {
     return 0;
 }
 
+/* SIGINT / SIGTERM: the run stops after the row in progress, the rows so far stay */
+static volatile sig_atomic_t stop_signal;
+static void on_signal(int sig) { stop_signal = sig; }
+
+/* a CSV header field, quoted where the name holds a comma, a quote or a line break */
+static void csv_name(FILE *f, const char *name, const char *what, int k, int indexed) {
+    const int quote = strpbrk(name, ",\"\n\r") != NULL;
+    fputc(',', f);
+    if (quote) fputc('"', f);
+    for (const char *p = name; *p; p++) {
+        if (*p == '"') fputc('"', f);
+        fputc(*p, f);
+    }
+    if (indexed) fprintf(f, ".%s[%d]", what, k);
+    else fprintf(f, ".%s", what);
+    if (quote) fputc('"', f);
+}
+
+/* the header's coordinate columns: q0.. v0.., or named by joint (and body, for modal coordinates) */
+static void header_coords(FILE *f, const vt_model *m, int named, int velocity) {
+    const int n = vt_model_nbodies(m);
+    if (!named) {
+        const int c = velocity ? vt_model_nv(m) : vt_model_nq(m);
+        for (int k = 0; k < c; k++) fprintf(f, ",%s%d", velocity ? "v" : "q", k);
+        return;
+    }
+    for (int i = 0; i < n; i++) {
+        vt_layout L;
+        vt_model_layout(m, i, &L);
+        const int nj = velocity ? L.nv : L.nq;
+        for (int k = 0; k < nj; k++) csv_name(f, L.joint, velocity ? "v" : "q", k, nj > 1);
+        for (int k = 0; k < L.nm; k++) csv_name(f, L.body, velocity ? "etad" : "eta", k, 1);
+    }
+}
+
 int cmd_simulate(int argc, char **argv) {
     cli_common c = {.cmd = CMD_SIMULATE};
-    const char *out = NULL, *integ = NULL, *stab = NULL;
-    double t_end = -1, dt = -1, rtol = -1, atol = -1;
-    int progress = -1;
+    const char *out = NULL, *integ = NULL, *stab = NULL, *bodies = NULL;
+    double t_end = -1, dt = -1, rtol = -1, atol = -1, output_dt = -1, every = -1;
+    int progress = -1, named = 0;
     cli_args a = {CMD_SIMULATE, argc, argv, 0, NULL};
     int id;
     while ((id = cli_next_own(&c, &a)) > OPT_END) {
@@ -35,6 +71,15 @@ int cmd_simulate(int argc, char **argv) {
         else if (id == OPT_STABILIZATION) stab = v;
         else if (id == OPT_PROGRESS) progress = 1;
         else if (id == OPT_QUIET) progress = 0;
+        else if (id == OPT_OUTPUT_DT) { if (num_arg(opt, v, &output_dt)) return EXIT_USAGE; }
+        else if (id == OPT_EVERY) {
+            if (num_arg(opt, v, &every)) return EXIT_USAGE;
+            if (every != floor(every) || every > 1e9) {
+                fprintf(stderr, "vtdyn simulate: --every: expected a whole number of steps in 1..1e9, got '%s'\n", v);
+                return EXIT_USAGE;
+            }
+        } else if (id == OPT_NAMES) named = 1;
+        else if (id == OPT_BODIES) bodies = v;
     }
     if (id != OPT_END) return id == OPT_EXIT ? 0 : EXIT_USAGE;
     vt_model *m;
@@ -66,8 +111,29 @@ int cmd_simulate(int argc, char **argv) {
             return EXIT_USAGE;
         }
     }
+    /* --bodies: the names, checked before anything is written */
+    const int nbodies = vt_model_nbodies(m);
+    int *track = malloc(sizeof(int) * (size_t)(nbodies + 1)), ntrack = 0;
+    for (const char *p = bodies; p && *p && track;) {
+        const char *q = strchr(p, ',');
+        const size_t len = q ? (size_t)(q - p) : strlen(p);
+        char name[1100];
+        snprintf(name, sizeof name, "%.*s", (int)(len < 1024 ? len : 1024), p);
+        const int b = vt_model_body_index(m, name);
+        if (b < 0 || ntrack >= nbodies) { /* (a list longer than the bodies repeats one) */
+            fprintf(stderr, "vtdyn simulate: --bodies: no body '%s' in the scene\n", name);
+            free(track);
+            vt_model_free(m);
+            return EXIT_USAGE;
+        }
+        track[ntrack++] = b;
+        p = q ? q + 1 : p + len;
+    }
+    if (every > 0) c.output_every = (int)every;
     const int fixed_step = o.method != VT_INT_DOPRI5 && o.method != VT_INT_BDF;
-    double h_out = o.dt * c.output_every;
+    if (output_dt > 0) /* a whole number of steps on the fixed-step grid */
+        c.output_every = fixed_step ? (int)fmax(1, fmin(1e9, round(output_dt / o.dt))) : 1;
+    double h_out = output_dt > 0 && !fixed_step ? output_dt : o.dt * c.output_every;
     if (o.method == VT_INT_DOPRI5 || o.method == VT_INT_BDF) h_out = fmax(h_out, 1e-12);
     /* output rows counted before anything is written: a count past what a long holds (--dt 1e-300,
      * --t-end 1e308) is refused rather than converted */
@@ -79,12 +145,12 @@ int cmd_simulate(int argc, char **argv) {
         return EXIT_USAGE;
     }
     FILE *f = out ? fopen(out, "w") : stdout;
-    if (!f) { fprintf(stderr, "vtdyn simulate: %s: cannot write (%s)\n", out, strerror(errno)); vt_model_free(m); return EXIT_USAGE; }
+    if (!f) { fprintf(stderr, "vtdyn simulate: %s: cannot write (%s)\n", out, strerror(errno)); free(track); vt_model_free(m); return EXIT_USAGE; }
     vt_data *d = vt_data_create(m);
     vt_data_set_threads(d, c.threads ? c.threads : vt_model_default_threads(m));
     vt_error err;
     vt_sim *s = vt_sim_create(m, d, &o, &err);
-    if (!s) { fprintf(stderr, "vtdyn simulate: %s\n", err.msg); vt_data_free(d); vt_model_free(m); if (out) fclose(f); return EXIT_USAGE; }
+    if (!s) { fprintf(stderr, "vtdyn simulate: %s\n", err.msg); free(track); vt_data_free(d); vt_model_free(m); if (out) fclose(f); return EXIT_USAGE; }
     int nq = vt_model_nq(m), nv = vt_model_nv(m), nr = vt_model_loop_rows(m);
     if (o.stabilization == 2 && nr) {
         double dq, dv;
@@ -93,9 +159,18 @@ int cmd_simulate(int argc, char **argv) {
     }
     double *phi = malloc(sizeof(double) * (size_t)(nr + 1));
     fprintf(f, "t");
-    for (int k = 0; k < nq; k++) fprintf(f, ",q%d", k);
-    for (int k = 0; k < nv; k++) fprintf(f, ",v%d", k);
-    fprintf(f, ",energy,energy_drift,constraint_error\n");
+    header_coords(f, m, named, 0);
+    header_coords(f, m, named, 1);
+    fprintf(f, ",energy,energy_drift,constraint_error");
+    for (int b = 0; b < ntrack; b++) {
+        const char *name = vt_model_body_name(m, track[b]);
+        csv_name(f, name, "x", 0, 0);
+        csv_name(f, name, "y", 0, 0);
+        csv_name(f, name, "z", 0, 0);
+    }
+    fprintf(f, "\n");
+    stop_signal = 0;
+    void (*old_int)(int) = signal(SIGINT, on_signal), (*old_term)(int) = signal(SIGTERM, on_signal);
     double ke, pe;
     vt_energy(m, d, &ke, &pe);
     const double e0 = ke + pe, scale = fmax(1, fabs(e0));
@@ -108,7 +183,9 @@ int cmd_simulate(int argc, char **argv) {
         if (i > 0 && vt_sim_advance(s, t, &err) != VT_OK) {
             if (progress) fprintf(stderr, "\n");
             fprintf(stderr, "vtdyn simulate: %s: %s\n", c.scene, err.msg);
-            free(phi); vt_sim_free(s); vt_data_free(d); vt_model_free(m);
+            free(phi); free(track); vt_sim_free(s); vt_data_free(d); vt_model_free(m);
+            signal(SIGINT, old_int);
+            signal(SIGTERM, old_term);
             if (out) fclose(f);
             return EXIT_COMPUTE;
         }
@@ -122,16 +199,37 @@ int cmd_simulate(int argc, char **argv) {
         fprintf(f, "%.17g", vt_sim_time(s));
         for (int k = 0; k < nq; k++) fprintf(f, ",%.17g", vt_data_q(d)[k]);
         for (int k = 0; k < nv; k++) fprintf(f, ",%.17g", vt_data_v(d)[k]);
-        fprintf(f, ",%.17g,%.17g,%.17g\n", ke + pe, drift, cerr);
+        fprintf(f, ",%.17g,%.17g,%.17g", ke + pe, drift, cerr);
+        if (ntrack) {
+            const double *x = vt_data_xpos(d);
+            for (int b = 0; b < ntrack; b++) fprintf(f, ",%.17g,%.17g,%.17g", x[3 * track[b]], x[3 * track[b] + 1], x[3 * track[b] + 2]);
+        }
+        fputc('\n', f);
+        if (stop_signal && i < nout) { /* the rows so far are the run's; the status says how it ended */
+            if (progress) fprintf(stderr, "\n");
+            fflush(f);
+            fprintf(stderr, "vtdyn simulate: %s: stopped by signal %d at t = %.9g after %ld rows (the rows so far are written)\n",
+                    c.scene, (int)stop_signal, vt_sim_time(s), i + 1);
+            const int code = 128 + (int)stop_signal;
+            free(phi); free(track); vt_sim_free(s); vt_data_free(d); vt_model_free(m);
+            signal(SIGINT, old_int);
+            signal(SIGTERM, old_term);
+            if (out) fclose(f);
+            return code;
+        }
         if (progress && (i % 64 == 0 || i == nout)) {
             int w = (int)(40.0 * (double)i / (double)(nout ? nout : 1));
             fprintf(stderr, "\r[%-40.*s] t = %.4g / %.4g", w, "========================================", vt_sim_time(s), c.t_end);
         }
     }
     if (progress) fprintf(stderr, "\n");
-    fprintf(stderr, "simulate: %ld steps, %ld evaluations, %.3f s wall, final drift %.3g\n", vt_sim_steps(s),
-            vt_sim_evaluations(s), cli_now() - wall0, drift);
+    const double wall = cli_now() - wall0, evals = (double)vt_sim_evaluations(s);
+    fprintf(stderr, "simulate: %ld steps, %ld evaluations, %.3f s wall, %.0f ns per body per evaluation, final relative "
+            "drift %.3g\n", vt_sim_steps(s), vt_sim_evaluations(s), wall, evals > 0 ? 1e9 * wall / evals / nbodies : 0, drift);
+    signal(SIGINT, old_int);
+    signal(SIGTERM, old_term);
     free(phi);
+    free(track);
     vt_sim_free(s);
     vt_data_free(d);
     vt_model_free(m);
