@@ -640,6 +640,51 @@ vt_status vt_sim_set_time(vt_sim *s, double t, vt_error *err) {
     return VT_OK;
 }
 
+/* the checkpoint: [t, t0, W, kstep, steps, evaluations, restarts, last step, y (nq + nv + 1)]; the
+ * integers are exact as doubles (< 2^53) */
+#define VT_SIM_HEAD 8
+int vt_sim_state_size(const vt_sim *s) { return s ? VT_SIM_HEAD + s->ny : 0; }
+
+vt_status vt_sim_save(const vt_sim *s, double *buf) {
+    if (!s || !buf) return VT_E_INPUT;
+    double h = 0;
+    if (s->o.method == VT_INT_DOPRI5) ERKStepGetLastStep(s->mem, &h);
+    else if (s->o.method == VT_INT_BDF) CVodeGetLastStep(s->mem, &h);
+    const double head[VT_SIM_HEAD] = {s->t, s->t0, s->W, (double)s->kstep, (double)s->steps, (double)s->evals,
+                                      (double)s->restarts, h};
+    memcpy(buf, head, sizeof head);
+    memcpy(buf + VT_SIM_HEAD, s->y, sizeof(double) * (size_t)s->ny);
+    return VT_OK;
+}
+
+vt_status vt_sim_load(vt_sim *s, const double *buf, vt_error *err) {
+    if (!s || !buf) return vt__fail(err, VT_E_INPUT, "vt_sim_load: NULL %s", s ? "state" : "sim");
+    for (int k = 0; k < VT_SIM_HEAD + s->ny; k++)
+        if (!isfinite(buf[k])) return vt__fail(err, VT_E_INPUT, "vt_sim_load: entry %d is not finite", k);
+    if (buf[3] < 0 || buf[4] < 0 || buf[5] < 0 || buf[6] < 0 || buf[3] >= VT_MAX_STEPS || buf[4] >= VT_MAX_STEPS ||
+        buf[5] >= VT_MAX_STEPS || buf[6] >= VT_MAX_STEPS || buf[7] < 0)
+        return vt__fail(err, VT_E_INPUT, "vt_sim_load: the counts are not those of a saved state");
+    s->t = buf[0];
+    s->t0 = buf[1];
+    s->W = buf[2];
+    s->kstep = (long)buf[3];
+    s->steps = (long)buf[4];
+    s->evals = (long)buf[5];
+    s->restarts = (long)buf[6];
+    memcpy(s->y, buf + VT_SIM_HEAD, sizeof(double) * (size_t)s->ny);
+    write_back(s); /* the data as the run that saved it had it */
+    if (!fixed_step(s)) {
+        restart_adaptive(s);
+        s->steps = (long)buf[4]; /* restart_adaptive keeps the count as the base */
+        s->steps_base = s->steps;
+        if (buf[7] > 0) {
+            if (s->o.method == VT_INT_DOPRI5) ERKStepSetInitStep(s->mem, buf[7]);
+            else CVodeSetInitStep(s->mem, buf[7]);
+        }
+    }
+    return VT_OK;
+}
+
 long vt_sim_restarts(const vt_sim *s) { return s ? s->restarts : 0; }
 
 void vt_sim_options_init(vt_sim_options *o) {

@@ -213,7 +213,7 @@ static void test_simulate_output(void **s) {
         line = nl + 1;
     }
     assert_int_equal(rows, 1 + 5); /* the header, t = 0 and every 5 ms to 20 ms */
-    assert_non_null(strstr(err, "ns per body per evaluation, final relative drift"));
+    assert_non_null(strstr(err, "ns of it per body per evaluation, final relative drift"));
     /* --output-dt: the same rows */
     snprintf(args, sizeof args, "simulate %s --floating-base --t-end 0.02 --dt 1e-3 --output-dt 0.005", urdf);
     assert_int_equal(run_cli(args, out, sizeof out, err, sizeof err), 0);
@@ -238,6 +238,35 @@ static void test_simulate_output(void **s) {
     assert_true(lines > 10 && csv[strlen(csv) - 1] == '\n');
     free(rc); free(msg); free(csv);
     remove(path); remove(rcp); remove(errp);
+}
+
+/* --checkpoint / --resume: a run stopped by a signal and resumed from its checkpoint writes the same
+ * bytes as the uninterrupted run (rk4, a fixed step) */
+static void test_checkpoint_resume(void **s) {
+    (void)s;
+    char urdf[512], dir[128], cmd[4096];
+    snprintf(urdf, sizeof urdf, "%s/urdf/solo12.urdf --floating-base", VTDYN_DATA_DIR);
+    snprintf(dir, sizeof dir, "/tmp/vt_cli_ck_%d", (int)getpid());
+    snprintf(cmd, sizeof cmd,
+             "set -e; mkdir -p %s; cd %s; V=%s; "
+             "timeout --preserve-status -s INT 0.5 $V simulate %s --t-end 1e4 -o part.csv --checkpoint ck.json "
+             "--checkpoint-every 50 --quiet 2>/dev/null || test $? = 130; "
+             "R=$(sed -n 's/.*\"rows\": \\([0-9]*\\).*/\\1/p' ck.json); T=$(awk \"BEGIN{print ($R + 300) / 1000}\"); "
+             "$V simulate %s --t-end $T -o full.csv --quiet 2>/dev/null; "
+             "$V simulate %s --t-end $T -o part.csv --resume ck.json --quiet 2>/dev/null; "
+             "cmp full.csv part.csv; echo $R > rows",
+             dir, dir, VTDYN_CLI, urdf, urdf, urdf);
+    assert_int_equal(system(cmd), 0);
+    char rp[160];
+    snprintf(rp, sizeof rp, "%s/rows", dir);
+    char *rows = slurp(rp);
+    assert_non_null(rows);
+    print_message("stopped after %d rows by SIGINT, resumed from the checkpoint: the same bytes as the uninterrupted run\n",
+                  atoi(rows));
+    assert_true(atoi(rows) >= 50);
+    free(rows);
+    snprintf(cmd, sizeof cmd, "rm -rf %s", dir);
+    assert_int_equal(system(cmd), 0);
 }
 
 /* each message names the command once; --version names the build */
@@ -367,6 +396,9 @@ static const struct { const char *args, *expect; int status; } cli_cases[] = {
     {"project {L}", "project: largest correction ", 0},
     {"simulate {S} --every 1.5", "vtdyn simulate: --every: expected a whole number of steps in 1..1e9, got '1.5'", 2},
     {"simulate {S} --bodies b1,nobody", "vtdyn simulate: --bodies: no body 'nobody' in the scene", 2},
+    {"simulate {S} --checkpoint-every 0.5", "vtdyn simulate: --checkpoint-every: expected a whole number of rows in 1..1e9, got '0.5'", 2},
+    {"simulate {S} --resume {S}", "vtdyn simulate: --resume ", 2},
+    {"simulate {S} --t-end 0.01 --checkpoint /nonexistent/dir/ck.json --checkpoint-every 2", "vtdyn simulate: --checkpoint /nonexistent/dir/ck.json: cannot write", 1},
     {"project {S} >/dev/full", "vtdyn: cannot write the output", 1},
 };
 static const struct { const char *format, *why; } cli_unreachable[] = {
@@ -484,6 +516,7 @@ int main(void) {
         cmocka_unit_test(test_scene_integrators),
         cmocka_unit_test(test_project),
         cmocka_unit_test(test_simulate_output),
+        cmocka_unit_test(test_checkpoint_resume),
         cmocka_unit_test(test_every_message_has_a_case),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);

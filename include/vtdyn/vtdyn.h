@@ -332,6 +332,15 @@ VT_API vt_status vt_sim_step(vt_sim *s, vt_error *err);
 /* Sets the current time (the fixed-step grid starts again there) and restarts an adaptive method. */
 VT_API vt_status vt_sim_set_time(vt_sim *s, double t, vt_error *err);
 VT_API long vt_sim_restarts(const vt_sim *s);
+/* Checkpoints: vt_sim_save writes the integrator's whole state (time, step grid, work, counts, the
+ * state vector as it integrates it) into buf, vt_sim_state_size(s) doubles; vt_sim_load puts it back
+ * into a sim made with the same model and options, and the data's q and v with it. Fixed-step
+ * methods then continue bit for bit as the run that saved it; adaptive ones restart at the saved
+ * time with the saved last step size (their history is not saved). Written with 17 significant
+ * digits, the numbers round-trip exactly (vtdyn simulate --checkpoint). No allocation. */
+VT_API int vt_sim_state_size(const vt_sim *s);
+VT_API vt_status vt_sim_save(const vt_sim *s, double *buf);
+VT_API vt_status vt_sim_load(vt_sim *s, const double *buf, vt_error *err);
 VT_API double vt_sim_time(const vt_sim *s);
 VT_API long vt_sim_steps(const vt_sim *s);
 VT_API long vt_sim_evaluations(const vt_sim *s);

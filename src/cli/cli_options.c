@@ -73,6 +73,13 @@ const cli_option cli_options[] = {
      "name the columns by joint: b3.q, b3.v, root_joint.q[2], b5.eta[0] (a coordinate of several: [k])", CMD_SIMULATE},
     {OPT_BODIES, "--bodies", NULL, "LIST", "none",
      "also write these bodies' world positions, comma-separated names: columns b3.x, b3.y, b3.z at the end", CMD_SIMULATE},
+    {OPT_CHECKPOINT, "--checkpoint", NULL, "FILE", "none",
+     "write the run's whole state to FILE every --checkpoint-every rows (atomically: a temporary file, then rename)",
+     CMD_SIMULATE},
+    {OPT_CHECKPOINT_EVERY, "--checkpoint-every", NULL, "N", "100", "rows between checkpoints, 1 to 1e9", CMD_SIMULATE},
+    {OPT_RESUME, "--resume", NULL, "FILE", "from the scene's state",
+     "continue a run from its checkpoint: the same scene and options; -o FILE is cut back to the checkpoint's rows and "
+     "continued (fixed-step methods: the same bytes as the uninterrupted run)", CMD_SIMULATE},
     /* generate, demo */
     {OPT_N, "--n", NULL, "N", "required (demo: 1000)", "number of bodies (generate: 1 to 10^7; demo: 1 to 10^5)",
      CMD_GENERATE | CMD_DEMO},
