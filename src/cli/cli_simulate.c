@@ -226,6 +226,7 @@ int cmd_simulate(int argc, char **argv) {
     if (!(rows <= 1e9) || !(steps <= 1e15)) {
         fprintf(stderr, "vtdyn simulate: --t-end %g with --dt %g and output every %d step%s: %.3g rows and %.3g steps "
                 "(at most 1e9 rows and 1e15 steps)\n", c.t_end, o.dt, c.output_every, c.output_every == 1 ? "" : "s", rows, steps);
+        free(track);
         vt_model_free(m);
         return EXIT_USAGE;
     }
