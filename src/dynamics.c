@@ -141,11 +141,7 @@ static vt_status inverse(const vt_model *m, vt_data *d, const double *qdd, doubl
     vt__kin_range(m, d, 0, m->n, vel || host, m->napplied > 0 || loops || host, grav);
     /* the joint forces other than tau, into tau_eff (a forward call rebuilds it) */
     memset(d->tau_eff, 0, (size_t)m->nv * sizeof(double));
-    if (m->plan & VT_EFFECT_SPRINGS)
-        for (int s = 0; s < m->nsprings; s++) {
-            const vt_spring *sp = &m->springs[s];
-            d->tau_eff[sp->t] += -sp->k * (d->q[sp->q] - sp->qref) - sp->d * d->v[sp->v];
-        }
+    vt__spring_forces(m, d);
     if (host) memset(d->fext, 0, sizeof(double) * 6 * (size_t)m->n);
     if (m->napplied) vt__applied_loads(m, d);
     const double power = d->cb_power; /* the integrators' account of the host's forces stays theirs */

@@ -2,6 +2,15 @@
  * loads in body coordinates (after step 1, which gives the world rotations they need). */
 #include "body_ops.h"
 
+/* the joint spring-dampers that are on, added into tau_eff (pass order) */
+void vt__spring_forces(const vt_model *m, vt_data *d) {
+    if (m->plan & VT_EFFECT_SPRINGS)
+        for (int s = 0; s < m->nsprings; s++) {
+            const vt_spring *sp = &m->springs[s];
+            d->tau_eff[sp->t] += -sp->k * (d->q[sp->q] - sp->qref) - sp->d * d->v[sp->v];
+        }
+}
+
 /* step 0: (tau, q, v) => tau_eff: applied joint forces plus joint spring-dampers */
 void vt__joint_forces(const vt_model *m, vt_data *d) {
     /* gathered into pass order here, in one tight loop whose scattered reads overlap, rather than
@@ -10,11 +19,7 @@ void vt__joint_forces(const vt_model *m, vt_data *d) {
     if (m->plan & VT_EFFECT_APPLIED)
         for (int i = 0; i < m->nv; i++) d->tau_eff[i] = d->tau[src[i]];
     else memset(d->tau_eff, 0, (size_t)m->nv * sizeof(double));
-    if (m->plan & VT_EFFECT_SPRINGS)
-        for (int s = 0; s < m->nsprings; s++) {
-            const vt_spring *sp = &m->springs[s];
-            d->tau_eff[sp->t] += -sp->k * (d->q[sp->q] - sp->qref) - sp->d * d->v[sp->v];
-        }
+    vt__spring_forces(m, d);
     if (d->tau_extra)
         for (int i = 0; i < m->nv; i++) d->tau_eff[i] += d->tau_extra[src[i]];
 }

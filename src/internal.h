@@ -437,6 +437,7 @@ VT_HIDDEN void vt__modal_energy(const vt_model *m, vt_data *d, int k, double *T,
 /* ---- layer 4: the stages, over ranges of pass-order bodies ---- */
 /* forces.c: step 0, (tau, q, v) => tau_eff; applied loads, (Ew) => fext */
 VT_HIDDEN void vt__joint_forces(const vt_model *m, vt_data *d);
+VT_HIDDEN void vt__spring_forces(const vt_model *m, vt_data *d);
 VT_HIDDEN void vt__applied_loads(const vt_model *m, vt_data *d);
 VT_HIDDEN void vt__persistent_loads(const vt_model *m, vt_data *d);
 /* kinematics.c: step 1 */
