@@ -32,7 +32,7 @@ struct vt_sim {
     long restarts;    /* restarts after the host changed the state or the time */
     double *qv_out;   /* the q and v this sim last wrote into the data: a change is the host's edit */
     double *y_int, t_int; /* DOPRI: its last accepted (internal) state and time */
-    double *hs, *pp, *pm, *vs, *qs; /* symplectic Euler: subtree momenta, momenta, v*, a shifted q */
+    double *pp, *pm, *vs, *qs; /* symplectic Euler: momenta, v*, a shifted q */
     SUNContext ctx;
     N_Vector nv;
     void *mem;
@@ -207,7 +207,7 @@ void vt_sim_free(vt_sim *s) {
     if (s->nv) N_VDestroy(s->nv);
     if (s->ctx) SUNContext_Free(&s->ctx);
     free(s->y); free(s->k1); free(s->k2); free(s->k3); free(s->k4); free(s->tmp); free(s->y_int); free(s->qv_out);
-    free(s->hs); free(s->pp); free(s->pm); free(s->vs); free(s->qs);
+    free(s->pp); free(s->pm); free(s->vs); free(s->qs);
     free(s);
 }
 
@@ -238,12 +238,11 @@ vt_sim *vt_sim_create(const vt_model *m, vt_data *d, const vt_sim_options *o, vt
     s->y_int = calloc(n, sizeof(double));
     s->qv_out = calloc(n, sizeof(double));
     if (o->method == VT_INT_SYMPLECTIC) {
-        s->hs = calloc(6 * (size_t)m->n + 1, sizeof(double));
         s->pp = calloc((size_t)m->nv + 1, sizeof(double));
         s->pm = calloc((size_t)m->nv + 1, sizeof(double));
         s->vs = calloc((size_t)m->nv + 1, sizeof(double));
         s->qs = calloc((size_t)m->nq + 1, sizeof(double));
-        if (!s->hs || !s->pp || !s->pm || !s->vs || !s->qs) { vt_sim_free(s); vt__fail(err, VT_E_NOMEM, "out of memory"); return NULL; }
+        if (!s->pp || !s->pm || !s->vs || !s->qs) { vt_sim_free(s); vt__fail(err, VT_E_NOMEM, "out of memory"); return NULL; }
     }
     if (!s->y || !s->k1 || !s->k2 || !s->k3 || !s->k4 || !s->tmp || !s->y_int || !s->qv_out) { vt_sim_free(s); vt__fail(err, VT_E_NOMEM, "out of memory"); return NULL; }
     vt_data_set_baumgarte(d, o->stabilization == 1 ? o->alpha : 0, o->stabilization == 1 ? o->beta : 0);
@@ -293,27 +292,8 @@ vt_sim *vt_sim_create(const vt_model *m, vt_data *d, const vt_sim_options *o, vt
     return s;
 }
 
-/* p = M(q) v at the data's (q, v): body momenta M_i v_i summed up the tree, then T_ii^T (O(n)) */
-static void momentum(const vt_model *m, vt_data *d, double *hs, double *p) {
-    vt_kinematics(m, d);
-    memset(hs, 0, sizeof(double) * 6 * (size_t)m->n);
-    for (int k = m->n - 1; k >= 0; k--) {
-        const vt_pbody *P = &d->pb[k];
-        double h[6], S[36], t[6];
-        rb_momentum(P->mass, P->mc, P->Io, d->vel + 6 * k, h);
-        double *hk = hs + 6 * k;
-        for (int c = 0; c < 6; c++) hk[c] += h[c];
-        vt__body_S(m, d, k, S);
-        for (int j = 0; j < P->nv; j++) {
-            double x = 0;
-            for (int c = 0; c < 6; c++) x += S[6 * j + c] * hk[c];
-            p[P->voff + j] = x;
-        }
-        if (P->parent < 0) continue;
-        sv_xform_force_T(d->El + 9 * k, d->rl + 3 * k, hk, t);
-        for (int c = 0; c < 6; c++) hs[6 * P->parent + c] += t[c];
-    }
-}
+/* p = M(q) v at the data's (q, v), by Newton-Euler without H (vt_mass_matrix_mul; O(n)) */
+static void momentum(const vt_model *m, vt_data *d, double *p) { (void)vt_mass_matrix_mul(m, d, d->v, p); }
 
 /* One step of semi-implicit Euler in the momenta (symplectic for a q-dependent mass matrix):
  *   p_{n+1} = p_n + h p_dot(q_n, v*),  v* = M(q_n)^-1 p_{n+1},  q_{n+1} = q_n (+) h v*,
@@ -347,7 +327,7 @@ static vt_status symplectic_step(vt_sim *s, double h, vt_error *err) {
                 vt_integrate_q(m, s->qs, vs, sg * e);
                 memcpy(d->q, s->qs, sizeof(double) * (size_t)nq);
                 memcpy(d->v, vs, sizeof(double) * (size_t)nv);
-                momentum(m, d, s->hs, sg > 0 ? s->pp : s->pm);
+                momentum(m, d, sg > 0 ? s->pp : s->pm);
             }
             for (int k = 0; k < nv; k++) s->tmp[k] = (s->pp[k] - s->pm[k]) / (2 * e);
         }
@@ -385,11 +365,11 @@ static vt_status symplectic_step(vt_sim *s, double h, vt_error *err) {
     if (!(m->plan & VT_EFFECT_VELOCITY) || m->napplied) vt_kinematics(m, d);
     s->W += h * power(m, d);
     /* p_{n+1} = M(q_n) v*, q_{n+1} = q_n (+) h v*, v_{n+1} = M(q_{n+1})^-1 p_{n+1} */
-    momentum(m, d, s->hs, s->pp);
+    momentum(m, d, s->pp);
     vt_integrate_q(m, q, vs, h);
     memcpy(d->q, q, sizeof(double) * (size_t)nq);
     memcpy(d->v, vs, sizeof(double) * (size_t)nv);
-    momentum(m, d, s->hs, s->pm);
+    momentum(m, d, s->pm);
     for (int k = 0; k < nv; k++) s->tmp[k] = s->pp[k] - s->pm[k]; /* p_{n+1} - M(q_{n+1}) v* */
     if ((st = vt_forward(m, d, err)) != VT_OK) return st;
     memcpy(s->k1, d->qdd, sizeof(double) * (size_t)nv);
