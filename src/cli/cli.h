@@ -79,6 +79,9 @@ int cli_operand(const cli_args *a, const char **slot);
 int cli_load_model(cli_common *c, vt_model **out_model);
 /* --state FILE: replaces q, v, tau. Returns 0 or an exit code (message printed). */
 int cli_apply_state(const vt_model *m, vt_data *d, const char *path);
+/* cli_load_model, then a data with --threads' count (else the model's default) and, when state is
+ * given, that state file applied. 0, or an exit code (message printed, nothing left allocated). */
+int cli_load(cli_common *c, const char *state, vt_model **out_model, vt_data **out_data);
 const char *cli_command_name(int cmd);
 void cli_json_string(FILE *f, const char *s);
 void cli_json_numbers(FILE *f, const double *x, int n);

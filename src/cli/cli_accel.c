@@ -15,12 +15,9 @@ int cmd_accel(int argc, char **argv) {
     }
     if (id != OPT_END) return id == OPT_EXIT ? 0 : EXIT_USAGE;
     vt_model *m;
-    int rc = cli_load_model(&c, &m);
+    vt_data *d;
+    int rc = cli_load(&c, state, &m, &d);
     if (rc) return rc;
-    vt_data *d = vt_data_create(m);
-    if (d) vt_data_set_threads(d, c.threads ? c.threads : vt_model_default_threads(m));
-    if (!d) { vt_model_free(m); fprintf(stderr, "vtdyn: out of memory\n"); return EXIT_COMPUTE; }
-    if (state && (rc = cli_apply_state(m, d, state))) { vt_data_free(d); vt_model_free(m); return rc; }
     int n = vt_model_nbodies(m), nv = vt_model_nv(m);
     /* body_acc: 6 numbers per body, 6 + modes for a modal body ([v_dot; w_dot; eta_ddot]) */
     int *aoff = malloc(sizeof(int) * (size_t)(n + 1)), *alen = malloc(sizeof(int) * (size_t)(n + 1));

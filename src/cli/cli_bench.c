@@ -81,10 +81,9 @@ int cmd_bench(int argc, char **argv) {
     }
     if (id != OPT_END) return id == OPT_EXIT ? 0 : EXIT_USAGE;
     vt_model *m;
-    int rc = cli_load_model(&c, &m);
+    vt_data *d;
+    int rc = cli_load(&c, NULL, &m, &d);
     if (rc) return rc;
-    vt_data *d = vt_data_create(m);
-    if (d) vt_data_set_threads(d, c.threads ? c.threads : vt_model_default_threads(m));
     bench_result r;
     rc = bench_run(m, d, reference, min_time, calls, &r);
     if (!rc) {

@@ -17,12 +17,9 @@ int cmd_project(int argc, char **argv) {
     }
     if (id != OPT_END) return id == OPT_EXIT ? 0 : EXIT_USAGE;
     vt_model *m;
-    int rc = cli_load_model(&c, &m);
+    vt_data *d;
+    const int rc = cli_load(&c, state, &m, &d);
     if (rc) return rc;
-    vt_data *d = vt_data_create(m);
-    if (!d) { vt_model_free(m); fprintf(stderr, "vtdyn: out of memory\n"); return EXIT_COMPUTE; }
-    vt_data_set_threads(d, c.threads ? c.threads : vt_model_default_threads(m));
-    if (state && (rc = cli_apply_state(m, d, state))) { vt_data_free(d); vt_model_free(m); return rc; }
     vt_error err;
     double dq = 0, dv = 0;
     if (vt_project_state(m, d, reference, &dq, &dv, &err) != VT_OK) {

@@ -122,6 +122,19 @@ int cli_load_model(cli_common *c, vt_model **out) {
     return 0;
 }
 
+int cli_load(cli_common *c, const char *state, vt_model **out_model, vt_data **out_data) {
+    vt_model *m;
+    int rc = cli_load_model(c, &m);
+    if (rc) return rc;
+    vt_data *d = vt_data_create(m);
+    if (!d) { vt_model_free(m); fprintf(stderr, "vtdyn: out of memory\n"); return EXIT_COMPUTE; }
+    vt_data_set_threads(d, c->threads ? c->threads : vt_model_default_threads(m));
+    if (state && (rc = cli_apply_state(m, d, state))) { vt_data_free(d); vt_model_free(m); return rc; }
+    *out_model = m;
+    *out_data = d;
+    return 0;
+}
+
 int cli_apply_state(const vt_model *m, vt_data *d, const char *path) {
     vt_error err;
     if (vt_state_load(m, d, path, &err) == VT_OK) return 0;
