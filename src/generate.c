@@ -248,6 +248,119 @@ static const vt_joint_type mixed_cycle[] = {VT_JOINT_REVOLUTE, VT_JOINT_REVOLUTE
                                             VT_JOINT_PRISMATIC, VT_JOINT_UNIVERSAL, VT_JOINT_REVOLUTE,
                                             VT_JOINT_CYLINDRICAL, VT_JOINT_PLANAR};
 
+/* what the bodies of a generated scene are made of (vt_generate's checked options) */
+typedef struct {
+    const vt_generate_options *o;
+    const char *kind, *joint;
+    int n, nm, k_chain, k_bin, k_rand, j_rev, j_sph, j_pri;
+    double L, Iy;
+    const double *Pt, *Pr, *Mee, *Kee, *Dee, *Phi, *Psi; /* the modes' invariants (nm > 0) */
+} gen_scene;
+
+/* the scene's document up to and including its bodies, with the state cli.md prescribes; with vproj
+ * (layout order) its velocities instead of the prescribed ones */
+static void write_bodies(vt_strbuf *b, const gen_scene *g, const double *vproj) {
+    const vt_generate_options *o = g->o;
+    const char *kind = g->kind, *joint = g->joint;
+    const int n = g->n, nm = g->nm, k_chain = g->k_chain, k_bin = g->k_bin, k_rand = g->k_rand;
+    const int j_rev = g->j_rev, j_sph = g->j_sph, j_pri = g->j_pri;
+    const double L = g->L, Iy = g->Iy;
+    const double *Pt = g->Pt, *Pr = g->Pr, *Mee = g->Mee, *Kee = g->Kee, *Dee = g->Dee, *Phi = g->Phi, *Psi = g->Psi;
+    unsigned long long seed = o->seed;
+    vt__sput(b, "{\n  \"name\": \"%s %s n=%d%s seed=%llu\",\n  \"gravity\": [0, 0, -9.81],\n  \"bodies\": [\n", kind,
+        joint, n, o->free_base ? " free-base" : "", seed);
+    int kv = 0; /* velocity coordinates so far */
+    for (int i = 0; i < n && !b->oom; i++) {
+        int parent;
+        if (k_chain) parent = i - 1;
+        else if (k_bin) parent = i == 0 ? -1 : (i - 1) / 2;
+        else if (k_rand) parent = i == 0 ? -1 : (int)(splitmix(&seed) % (unsigned long long)i);
+        else parent = (i % 3 == 0) ? (i >= 3 ? i - 3 : -1) : i - 1; /* comb: spine every third body */
+        vt_joint_type t = j_rev ? VT_JOINT_REVOLUTE : j_sph ? VT_JOINT_SPHERICAL : j_pri ? VT_JOINT_PRISMATIC
+                                                                                     : mixed_cycle[i % 8];
+        if (i == 0 && o->free_base) t = VT_JOINT_FREE;
+        int nv = vt_joint_type_nv(t, 0);
+        double q[7], v[6];
+        const int vo = kv + i * nm; /* the body's place in the layout's v (nm modes on every body) */
+        for (int c = 0; c < nv; c++) v[c] = vproj ? vproj[vo + c] : 0.2 * cos(kv + c + 1);
+        if (t == VT_JOINT_SPHERICAL) {
+            double r[3] = {0.1 * sin(kv + 1), 0.1 * sin(kv + 2), 0.1 * sin(kv + 3)};
+            rotvec_quat(r, q);
+        } else if (t == VT_JOINT_FREE) {
+            for (int c = 0; c < 3; c++) q[c] = 0.1 * sin(kv + c + 1);
+            double r[3] = {0.1 * sin(kv + 4), 0.1 * sin(kv + 5), 0.1 * sin(kv + 6)};
+            rotvec_quat(r, q + 3);
+        } else {
+            for (int c = 0; c < nv; c++) q[c] = 0.1 * sin(kv + c + 1);
+        }
+        kv += nv;
+        double com[3] = {L / 2, 0, 0}, inertia[6] = {1e-5, Iy, Iy, 0, 0, 0};
+        double xyz[3] = {parent < 0 ? 0 : L, 0, 0};
+        vt__sput(b, "    {\"name\": \"b%d\", \"mass\": 1, \"com\": ", i);
+        vt__sputv(b, com, 3);
+        vt__sput(b, ", \"inertia\": ");
+        vt__sputv(b, inertia, 6);
+        vt__sput(b, ",\n     \"joint\": {\"type\": \"%s\", \"parent\": ", vt_joint_type_name(t));
+        if (parent < 0) vt__sput(b, "\"world\"");
+        else vt__sput(b, "\"b%d\"", parent);
+        vt__sput(b, ", \"origin\": {\"xyz\": ");
+        vt__sputv(b, xyz, 3);
+        vt__sput(b, "}");
+        static const double ey[3] = {0, 1, 0}, ez[3] = {0, 0, 1}, ex[3] = {1, 0, 0};
+        if (t == VT_JOINT_REVOLUTE || t == VT_JOINT_CYLINDRICAL) {
+            vt__sput(b, ", \"axis\": ");
+            vt__sputv(b, i % 2 == 0 ? ey : ez, 3);
+        } else if (t == VT_JOINT_PRISMATIC) {
+            vt__sput(b, ", \"axis\": ");
+            vt__sputv(b, ex, 3);
+        } else if (t == VT_JOINT_UNIVERSAL) {
+            vt__sput(b, ", \"axis1\": ");
+            vt__sputv(b, ey, 3);
+            vt__sput(b, ", \"axis2\": ");
+            vt__sputv(b, ez, 3);
+        }
+        vt__sput(b, ", \"q\": ");
+        vt__sputv(b, q, vt_joint_type_nq(t, 0));
+        vt__sput(b, ", \"v\": ");
+        vt__sputv(b, v, nv);
+        if (nm && parent >= 0) { /* the parent's tip node */
+            vt__sput(b, ",\n      \"node\": {\"Phi\": ");
+            vt__sputm(b, Phi, 3, nm);
+            vt__sput(b, ", \"Psi\": ");
+            vt__sputm(b, Psi, 3, nm);
+            vt__sput(b, "}");
+        }
+        vt__sput(b, "}");
+        if (nm) { /* a small deformation (the model is a small-deformation one: M_i(eta) stays positive definite
+                    * only while Pt eta is small against the slender beam's axial inertia) and rate */
+            double eta[VT_MAX_MODES], etad[VT_MAX_MODES];
+            /* with a given stiffness the modes start at rest (their energy would swamp the rigid one) */
+            const int deformed = !(o->flex_stiffness > 0);
+            for (int k = 0; k < nm; k++) {
+                eta[k] = deformed ? 1e-4 * sin(i + k + 1) : 0;
+                etad[k] = vproj ? vproj[vo + nv + k] : deformed ? 1e-2 * cos(i + k + 1) : 0;
+            }
+            vt__sput(b, ",\n     \"flex\": {\"Pt\": ");
+            vt__sputm(b, Pt, 3, nm);
+            vt__sput(b, ", \"Pr\": ");
+            vt__sputm(b, Pr, 3, nm);
+            vt__sput(b, ", \"Mee\": ");
+            vt__sputm(b, Mee, nm, nm);
+            vt__sput(b, ", \"Kee\": ");
+            vt__sputm(b, Kee, nm, nm);
+            vt__sput(b, ", \"Dee\": ");
+            vt__sputm(b, Dee, nm, nm);
+            vt__sput(b, ", \"eta\": ");
+            vt__sputv(b, eta, nm);
+            vt__sput(b, ", \"etad\": ");
+            vt__sputv(b, etad, nm);
+            vt__sput(b, "}");
+        }
+        vt__sput(b, "}%s\n", i + 1 < n ? "," : "");
+    }
+    vt__sput(b, "  ]\n}\n");
+}
+
 char *vt_generate(const vt_generate_options *o, vt_error *err) {
     const char *kind = o->kind ? o->kind : "chain";
     const char *joint = o->joint ? o->joint : "revolute";
@@ -277,7 +390,6 @@ char *vt_generate(const vt_generate_options *o, vt_error *err) {
         fl = malloc(sizeof(double) * (size_t)(12 * nm + 3 * nm * nm));
         if (!fl) { vt__fail(err, VT_E_NOMEM, "out of memory"); return NULL; }
     }
-    unsigned long long seed = o->seed;
     vt_strbuf b = {0};
     const double L = 0.1, mass = 1.0, Iy = mass * L * L / 12;
     /* the invariants' places in fl; none without modes (no offsets added to a NULL pointer) */
@@ -289,117 +401,30 @@ char *vt_generate(const vt_generate_options *o, vt_error *err) {
     /* first clamped-beam frequency: 2000 rad/s, or flex_stiffness times the rigid scale sqrt(g / L) */
     const double w1 = o->flex_stiffness > 0 ? o->flex_stiffness * sqrt(9.81 / L) : 2000;
     if (nm) beam_invariants(nm, mass, L, w1, o->flex_damping, Pt, Pr, Mee, Kee, Dee, Phi, Psi);
-    /* Two passes where there are loops: the first writes the scene with its loops placed where their
-     * ends are (phi = 0); its state's velocities are then projected onto C v = 0 (vt_project_state)
-     * and the second pass writes the same scene with those velocities, so that the initial state
-     * is on the constraint manifold and every generated scene evaluates (redundant loops included:
-     * on the manifold d is in K's range). */
-    double *vproj = NULL;
-    for (int pass = 0; pass < 2; pass++) {
-    seed = o->seed;
-    vt__sput(&b, "{\n  \"name\": \"%s %s n=%d%s seed=%llu\",\n  \"gravity\": [0, 0, -9.81],\n  \"bodies\": [\n", kind,
-        joint, n, o->free_base ? " free-base" : "", seed);
-    int kv = 0; /* velocity coordinates so far */
-    for (int i = 0; i < n && !b.oom; i++) {
-        int parent;
-        if (k_chain) parent = i - 1;
-        else if (k_bin) parent = i == 0 ? -1 : (i - 1) / 2;
-        else if (k_rand) parent = i == 0 ? -1 : (int)(splitmix(&seed) % (unsigned long long)i);
-        else parent = (i % 3 == 0) ? (i >= 3 ? i - 3 : -1) : i - 1; /* comb: spine every third body */
-        vt_joint_type t = j_rev ? VT_JOINT_REVOLUTE : j_sph ? VT_JOINT_SPHERICAL : j_pri ? VT_JOINT_PRISMATIC
-                                                                                     : mixed_cycle[i % 8];
-        if (i == 0 && o->free_base) t = VT_JOINT_FREE;
-        int nv = vt_joint_type_nv(t, 0);
-        double q[7], v[6];
-        const int vo = kv + i * nm; /* the body's place in the layout's v (nm modes on every body) */
-        for (int c = 0; c < nv; c++) v[c] = vproj ? vproj[vo + c] : 0.2 * cos(kv + c + 1);
-        if (t == VT_JOINT_SPHERICAL) {
-            double r[3] = {0.1 * sin(kv + 1), 0.1 * sin(kv + 2), 0.1 * sin(kv + 3)};
-            rotvec_quat(r, q);
-        } else if (t == VT_JOINT_FREE) {
-            for (int c = 0; c < 3; c++) q[c] = 0.1 * sin(kv + c + 1);
-            double r[3] = {0.1 * sin(kv + 4), 0.1 * sin(kv + 5), 0.1 * sin(kv + 6)};
-            rotvec_quat(r, q + 3);
-        } else {
-            for (int c = 0; c < nv; c++) q[c] = 0.1 * sin(kv + c + 1);
-        }
-        kv += nv;
-        double com[3] = {L / 2, 0, 0}, inertia[6] = {1e-5, Iy, Iy, 0, 0, 0};
-        double xyz[3] = {parent < 0 ? 0 : L, 0, 0};
-        vt__sput(&b, "    {\"name\": \"b%d\", \"mass\": 1, \"com\": ", i);
-        vt__sputv(&b, com, 3);
-        vt__sput(&b, ", \"inertia\": ");
-        vt__sputv(&b, inertia, 6);
-        vt__sput(&b, ",\n     \"joint\": {\"type\": \"%s\", \"parent\": ", vt_joint_type_name(t));
-        if (parent < 0) vt__sput(&b, "\"world\"");
-        else vt__sput(&b, "\"b%d\"", parent);
-        vt__sput(&b, ", \"origin\": {\"xyz\": ");
-        vt__sputv(&b, xyz, 3);
-        vt__sput(&b, "}");
-        static const double ey[3] = {0, 1, 0}, ez[3] = {0, 0, 1}, ex[3] = {1, 0, 0};
-        if (t == VT_JOINT_REVOLUTE || t == VT_JOINT_CYLINDRICAL) {
-            vt__sput(&b, ", \"axis\": ");
-            vt__sputv(&b, i % 2 == 0 ? ey : ez, 3);
-        } else if (t == VT_JOINT_PRISMATIC) {
-            vt__sput(&b, ", \"axis\": ");
-            vt__sputv(&b, ex, 3);
-        } else if (t == VT_JOINT_UNIVERSAL) {
-            vt__sput(&b, ", \"axis1\": ");
-            vt__sputv(&b, ey, 3);
-            vt__sput(&b, ", \"axis2\": ");
-            vt__sputv(&b, ez, 3);
-        }
-        vt__sput(&b, ", \"q\": ");
-        vt__sputv(&b, q, vt_joint_type_nq(t, 0));
-        vt__sput(&b, ", \"v\": ");
-        vt__sputv(&b, v, nv);
-        if (nm && parent >= 0) { /* the parent's tip node */
-            vt__sput(&b, ",\n      \"node\": {\"Phi\": ");
-            vt__sputm(&b, Phi, 3, nm);
-            vt__sput(&b, ", \"Psi\": ");
-            vt__sputm(&b, Psi, 3, nm);
-            vt__sput(&b, "}");
-        }
-        vt__sput(&b, "}");
-        if (nm) { /* a small deformation (the model is a small-deformation one: M_i(eta) stays positive definite
-                    * only while Pt eta is small against the slender beam's axial inertia) and rate */
-            double eta[VT_MAX_MODES], etad[VT_MAX_MODES];
-            /* with a given stiffness the modes start at rest (their energy would swamp the rigid one) */
-            const int deformed = !(o->flex_stiffness > 0);
-            for (int k = 0; k < nm; k++) {
-                eta[k] = deformed ? 1e-4 * sin(i + k + 1) : 0;
-                etad[k] = vproj ? vproj[vo + nv + k] : deformed ? 1e-2 * cos(i + k + 1) : 0;
-            }
-            vt__sput(&b, ",\n     \"flex\": {\"Pt\": ");
-            vt__sputm(&b, Pt, 3, nm);
-            vt__sput(&b, ", \"Pr\": ");
-            vt__sputm(&b, Pr, 3, nm);
-            vt__sput(&b, ", \"Mee\": ");
-            vt__sputm(&b, Mee, nm, nm);
-            vt__sput(&b, ", \"Kee\": ");
-            vt__sputm(&b, Kee, nm, nm);
-            vt__sput(&b, ", \"Dee\": ");
-            vt__sputm(&b, Dee, nm, nm);
-            vt__sput(&b, ", \"eta\": ");
-            vt__sputv(&b, eta, nm);
-            vt__sput(&b, ", \"etad\": ");
-            vt__sputv(&b, etad, nm);
-            vt__sput(&b, "}");
-        }
-        vt__sput(&b, "}%s\n", i + 1 < n ? "," : "");
-    }
-    vt__sput(&b, "  ]\n}\n");
+    const gen_scene g = {o, kind, joint, n, nm, k_chain, k_bin, k_rand, j_rev, j_sph, j_pri, L, Iy,
+                         Pt, Pr, Mee, Kee, Dee, Phi, Psi};
+    write_bodies(&b, &g, NULL);
+    /* With loops: they are placed where their ends are (phi = 0); the state's velocities are then
+     * projected onto C v = 0 (vt_project_state) and the bodies written again with them, the same
+     * loops after them, so that the initial state is on the constraint manifold and every generated
+     * scene evaluates (redundant loops included: on the manifold d is in K's range). */
+    const size_t bodies_len = b.len;
     if (!b.oom && o->loops > 0 && !add_loops(&b, o->loops, n, err)) {
         free(b.s);
         free(fl);
-        free(vproj);
         return NULL;
     }
-    if (b.oom || o->loops == 0 || pass == 1) break;
-    vproj = projected_v(b.s, b.len);
-    if (!vproj) break; /* the projection failed: the scene as placed */
-    free(b.s);
-    b = (vt_strbuf){0};
+    double *vproj = !b.oom && o->loops > 0 ? projected_v(b.s, b.len) : NULL;
+    if (vproj) { /* (without it, where the projection failed, the scene stays as placed) */
+        char *loops = vt__strdup(b.s + bodies_len - 3); /* from where add_loops reopened the document */
+        free(b.s);
+        b = (vt_strbuf){0};
+        write_bodies(&b, &g, vproj);
+        if (loops && !b.oom) {
+            b.len -= 3;
+            vt__sput(&b, "%s", loops);
+        } else b.oom = 1;
+        free(loops);
     }
     free(fl);
     free(vproj);
