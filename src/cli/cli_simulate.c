@@ -280,16 +280,14 @@ int cmd_simulate(int argc, char **argv) {
     double drift = 0;
     if (progress < 0) progress = isatty(2);
     double wall0 = cli_now();
-    for (long i = first; i <= nout; i++) {
+    int status = -1; /* an exit status where the run stops early; -1: it ran to t_end */
+    for (long i = first; i <= nout && status < 0; i++) {
         double t = i == nout ? c.t_end : i * h_out;
         if (i > 0 && vt_sim_advance(s, t, &err) != VT_OK) {
             if (progress) fprintf(stderr, "\n");
             fprintf(stderr, "vtdyn simulate: %s: %s\n", c.scene, err.msg);
-            free(phi); free(track); vt_sim_free(s); vt_data_free(d); vt_model_free(m);
-            signal(SIGINT, old_int);
-            signal(SIGTERM, old_term);
-            if (out) fclose(f);
-            return EXIT_COMPUTE;
+            status = EXIT_COMPUTE;
+            break;
         }
         vt_energy(m, d, &ke, &pe);
         double cerr = 0;
@@ -312,11 +310,8 @@ int cmd_simulate(int argc, char **argv) {
             const long bytes = out ? ftell(f) : -1;
             if (write_checkpoint(ckpt, s, i + 1, bytes, e0) != 0) {
                 fprintf(stderr, "vtdyn simulate: --checkpoint %s: cannot write (%s)\n", ckpt, strerror(errno));
-                free(phi); free(track); vt_sim_free(s); vt_data_free(d); vt_model_free(m);
-                signal(SIGINT, old_int);
-                signal(SIGTERM, old_term);
-                if (out) fclose(f);
-                return EXIT_COMPUTE;
+                status = EXIT_COMPUTE;
+                break;
             }
         }
         if (stop_signal && i < nout) { /* the rows so far are the run's; the status says how it ended */
@@ -324,22 +319,21 @@ int cmd_simulate(int argc, char **argv) {
             fflush(f);
             fprintf(stderr, "vtdyn simulate: %s: stopped by signal %d at t = %.9g after %ld rows (the rows so far are written)\n",
                     c.scene, (int)stop_signal, vt_sim_time(s), i + 1);
-            const int code = 128 + (int)stop_signal;
-            free(phi); free(track); vt_sim_free(s); vt_data_free(d); vt_model_free(m);
-            signal(SIGINT, old_int);
-            signal(SIGTERM, old_term);
-            if (out) fclose(f);
-            return code;
+            status = 128 + (int)stop_signal;
+            break;
         }
         if (progress && (i % 64 == 0 || i == nout)) {
             int w = (int)(40.0 * (double)i / (double)(nout ? nout : 1));
             fprintf(stderr, "\r[%-40.*s] t = %.4g / %.4g", w, "========================================", vt_sim_time(s), c.t_end);
         }
     }
-    if (progress) fprintf(stderr, "\n");
-    const double wall = cli_now() - wall0, evals = (double)vt_sim_evaluations(s);
-    fprintf(stderr, "simulate: %ld steps, %ld evaluations, %.3f s wall, %.0f ns of it per body per evaluation, final relative "
-            "drift %.3g\n", vt_sim_steps(s), vt_sim_evaluations(s), wall, evals > 0 ? 1e9 * wall / evals / nbodies : 0, drift);
+    if (status < 0) {
+        if (progress) fprintf(stderr, "\n");
+        const double wall = cli_now() - wall0, evals = (double)vt_sim_evaluations(s);
+        fprintf(stderr, "simulate: %ld steps, %ld evaluations, %.3f s wall, %.0f ns of it per body per evaluation, final "
+                "relative drift %.3g\n", vt_sim_steps(s), vt_sim_evaluations(s), wall, evals > 0 ? 1e9 * wall / evals / nbodies : 0,
+                drift);
+    }
     signal(SIGINT, old_int);
     signal(SIGTERM, old_term);
     free(phi);
@@ -347,6 +341,10 @@ int cmd_simulate(int argc, char **argv) {
     vt_sim_free(s);
     vt_data_free(d);
     vt_model_free(m);
+    if (status >= 0) { /* stopped early: the rows so far are in f, the message said why */
+        if (out) fclose(f);
+        return status;
+    }
     int bad = fflush(f) != 0 || ferror(f);
     if (out && fclose(f) != 0) bad = 1;
     if (bad) { fprintf(stderr, "vtdyn simulate: cannot write the output\n"); return EXIT_COMPUTE; }
