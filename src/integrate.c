@@ -95,6 +95,8 @@ static vt_status project_with(const vt_model *m, vt_data *d, int dense, double *
     const int nv = m->nv, r = m->nrows;
     double *phi = d->pwork, *phidot = d->pwork + r, *x = d->pwork + 2 * r + 1;
     double dq = 0, dv = 0, e_prev = INFINITY;
+    vt_status (*const correction)(const vt_model *, vt_data *, const double *, double *, vt_error *) =
+        dense ? manifold_step_dense : vt__constraint_correction;
     vt_status st = VT_OK;
     for (int it = 0; it < 20 && st == VT_OK; it++) {
         vt_loop_rates(m, d, phi, phidot); /* phi_dot too: where the loop ends, it is that of the final q */
@@ -103,14 +105,14 @@ static vt_status project_with(const vt_model *m, vt_data *d, int dense, double *
         /* converged, or at the floor of rounding: an iteration that did not decrease |phi| */
         if (e <= 1e-12 || e >= e_prev) break;
         e_prev = e;
-        st = dense ? manifold_step_dense(m, d, phi, x, err) : vt__constraint_correction(m, d, phi, x, err);
+        st = correction(m, d, phi, x, err);
         if (st != VT_OK) break;
         for (int i = 0; i < nv; i++) dq = fmax(dq, fabs(x[i]));
         vt_integrate_q(m, d->q, x, 1.0);
         if (it == 19) vt_loop_rates(m, d, NULL, phidot);
     }
     if (st == VT_OK) {
-        st = dense ? manifold_step_dense(m, d, phidot, x, err) : vt__constraint_correction(m, d, phidot, x, err);
+        st = correction(m, d, phidot, x, err);
         for (int i = 0; st == VT_OK && i < nv; i++) { d->v[i] += x[i]; dv = fmax(dv, fabs(x[i])); }
     }
     if (dq_out) *dq_out = dq;
