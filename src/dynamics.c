@@ -137,21 +137,12 @@ static vt_status inverse(const vt_model *m, vt_data *d, const double *qdd, doubl
     if (m->flex_locked) vt__flex_lock(m, d);
     const int vel = (m->plan & VT_EFFECT_VELOCITY) != 0, grav = (m->plan & VT_EFFECT_GRAVITY) != 0;
     const int loops = (m->plan & VT_EFFECT_LOOPS) != 0, host = vt__host_loads(m, d);
-    const int cb = d->cb != NULL && (m->plan & VT_EFFECT_APPLIED);
     vt__kin_range(m, d, 0, m->n, vel || host, m->napplied > 0 || loops || host, grav);
     /* the joint forces other than tau, into tau_eff (a forward call rebuilds it) */
     memset(d->tau_eff, 0, (size_t)m->nv * sizeof(double));
     vt__spring_forces(m, d);
-    if (host) memset(d->fext, 0, sizeof(double) * 6 * (size_t)m->n);
-    if (m->napplied) vt__applied_loads(m, d);
     const double power = d->cb_power; /* the integrators' account of the host's forces stays theirs */
-    if (host && d->has_xfrc) vt__persistent_loads(m, d);
-    if (cb) {
-        d->have_world_pos = 1;
-        d->in_cb = 1;
-        d->cb(m, d, d->cb_user);
-        d->in_cb = 0;
-    }
+    vt__body_loads(m, d);
     d->cb_power = power;
     if (loops) {
         memset(d->dyn_f, 0, sizeof(double) * 6 * (size_t)m->n);

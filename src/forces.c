@@ -49,3 +49,20 @@ void vt__persistent_loads(const vt_model *m, vt_data *d) {
         }
     }
 }
+
+/* The body loads of one evaluation into fext, after step 1 (world poses and velocities): the scene's
+ * applied loads and, where the host adds loads (vt__host_loads), fext cleared first, the persistent
+ * loads and then the callback's forces (into fext and tau_eff). The order a forward call and inverse
+ * dynamics both apply them in. */
+void vt__body_loads(const vt_model *m, vt_data *d) {
+    const int host = vt__host_loads(m, d);
+    if (host) memset(d->fext, 0, sizeof(double) * 6 * (size_t)m->n);
+    if (m->napplied) vt__applied_loads(m, d);
+    if (host && d->has_xfrc) vt__persistent_loads(m, d);
+    if (d->cb && (m->plan & VT_EFFECT_APPLIED)) {
+        d->have_world_pos = 1;
+        d->in_cb = 1;
+        d->cb(m, d, d->cb_user);
+        d->in_cb = 0;
+    }
+}

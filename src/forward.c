@@ -73,18 +73,9 @@ static vt_status loop_stage(const vt_model *m, vt_data *d, int tasks, vt_error *
 /* steps 1, 2, (3-7), 8 over [0, n) on this thread; the largest singular body, or -1 */
 static int serial_passes(const vt_model *m, vt_data *d, vt_status *st, vt_error *err) {
     const int vel = (m->plan & VT_EFFECT_VELOCITY) != 0, grav = (m->plan & VT_EFFECT_GRAVITY) != 0;
-    const int loops = (m->plan & VT_EFFECT_LOOPS) != 0, cb = d->cb != NULL && (m->plan & VT_EFFECT_APPLIED);
-    const int host = vt__host_loads(m, d);
+    const int loops = (m->plan & VT_EFFECT_LOOPS) != 0, host = vt__host_loads(m, d);
     vt__kin_range(m, d, 0, m->n, vel || host, m->napplied > 0 || loops || host, grav);
-    if (host) memset(d->fext, 0, sizeof(double) * 6 * (size_t)m->n);
-    if (m->napplied) vt__applied_loads(m, d);
-    if (host && d->has_xfrc) vt__persistent_loads(m, d);
-    if (cb) { /* the host's forces, into fext and tau_eff */
-        d->have_world_pos = 1;
-        d->in_cb = 1;
-        d->cb(m, d, d->cb_user);
-        d->in_cb = 0;
-    }
+    vt__body_loads(m, d); /* the scene's, the persistent and the host's callback forces */
     const int bad = vt__back_range(m, d, 0, m->n);
     if (bad >= 0) return bad;
     if (loops && (*st = loop_stage(m, d, 0, err)) != VT_OK) return -1;

@@ -440,6 +440,7 @@ VT_HIDDEN void vt__joint_forces(const vt_model *m, vt_data *d);
 VT_HIDDEN void vt__spring_forces(const vt_model *m, vt_data *d);
 VT_HIDDEN void vt__applied_loads(const vt_model *m, vt_data *d);
 VT_HIDDEN void vt__persistent_loads(const vt_model *m, vt_data *d);
+VT_HIDDEN void vt__body_loads(const vt_model *m, vt_data *d);
 /* kinematics.c: step 1 */
 VT_HIDDEN void vt__kin_range(const vt_model *m, vt_data *d, int b, int e, int want_vel, int want_world, int want_grav);
 VT_HIDDEN void vt__kinematics_pass(const vt_model *m, vt_data *d, int want_vel, int want_world, int want_grav);
