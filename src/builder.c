@@ -307,3 +307,124 @@ int vt_builder_sim_options(const vt_builder *b, vt_sim_options *o, double *t_end
     *output_every = s->output_every;
     return 1;
 }
+
+/* ---- named parameters (ensemble overrides, docs/sweep.md) -------------------------------------
+ * "gravity[k]", "BODY.mass", "BODY.com[k]", "BODY.inertia[k]", "JOINT.spring_k[k]",
+ * "JOINT.spring_d[k]", "JOINT.spring_qref[k]"; [k] may be left off for a joint of one coordinate.
+ * The name splits at its last '.', so body and joint names may hold dots. */
+vt_status vt__param_resolve(const vt_builder *b, const char *name, vt_param *p, vt_error *err) {
+    if (!b || !name || !p) return vt__fail(err, VT_E_INPUT, "vt_builder_set_param: NULL %s", !b ? "builder" : !name ? "name" : "parameter");
+    static const char *const fields[] = {"mass", "com", "inertia", "spring_k", "spring_d", "spring_qref", NULL};
+    static const int sizes[] = {1, 3, 6, 0, 0, 0};
+    memset(p, 0, sizeof *p);
+    const char *dot = strrchr(name, '.');
+    const char *field = dot ? dot + 1 : name;
+    char fname[32];
+    size_t flen = strcspn(field, "[");
+    if (flen >= sizeof fname) flen = sizeof fname - 1;
+    memcpy(fname, field, flen);
+    fname[flen] = 0;
+    int index = -1;
+    if (field[flen] == '[') {
+        char *end;
+        long k = strtol(field + flen + 1, &end, 10);
+        if (end == field + flen + 1 || strcmp(end, "]") != 0 || k < 0 || k > 5)
+            return vt__fail(err, VT_E_INPUT, "parameter '%s': expected an index [0..5] after '%s'", name, fname);
+        index = (int)k;
+    } else if (field[flen]) {
+        return vt__fail(err, VT_E_INPUT, "parameter '%s': unexpected text after '%s'", name, fname);
+    }
+    if (!dot) {
+        if (strcmp(fname, "gravity") != 0)
+            return vt__fail(err, VT_E_INPUT, "parameter '%s': unknown (gravity[k], BODY.mass, BODY.com[k], BODY.inertia[k], "
+                            "JOINT.spring_k[k], JOINT.spring_d[k], JOINT.spring_qref[k])", name);
+        if (index < 0 || index > 2) return vt__fail(err, VT_E_INPUT, "parameter '%s': gravity needs an index [0..2]", name);
+        p->field = VT_PARAM_GRAVITY;
+        p->body = -1;
+        p->k = index;
+        return VT_OK;
+    }
+    int f = 0;
+    while (fields[f] && strcmp(fields[f], fname) != 0) f++;
+    if (!fields[f])
+        return vt__fail(err, VT_E_INPUT, "parameter '%s': unknown field '%s' (mass, com[k], inertia[k], spring_k[k], "
+                        "spring_d[k], spring_qref[k])", name, fname);
+    char owner[1100];
+    snprintf(owner, sizeof owner, "%.*s", (int)(dot - name < 1024 ? dot - name : 1024), name);
+    int body = -1;
+    if (sizes[f]) { /* a body's field */
+        body = vt__builder_find(b, owner);
+        if (body < 0) return vt__fail(err, VT_E_INPUT, "parameter '%s': no body '%s' in the scene", name, owner);
+        if (sizes[f] == 1 && index > 0) return vt__fail(err, VT_E_INPUT, "parameter '%s': mass takes no index", name);
+        if (sizes[f] > 1 && (index < 0 || index >= sizes[f]))
+            return vt__fail(err, VT_E_INPUT, "parameter '%s': %s needs an index [0..%d]", name, fname, sizes[f] - 1);
+        if (index < 0) index = 0;
+    } else { /* a joint's: the first body whose joint has that name */
+        for (int i = 0; i < b->nbodies && body < 0; i++)
+            if (strcmp(b->bodies[i].d.joint_name, owner) == 0) body = i;
+        if (body < 0) return vt__fail(err, VT_E_INPUT, "parameter '%s': no joint '%s' in the scene", name, owner);
+        const vt_body_desc *d = &b->bodies[body].d;
+        const int nc = d->joint == VT_JOINT_SPHERICAL || d->joint == VT_JOINT_FREE ? 0 : vt_joint_type_nq(d->joint, d->nprim);
+        if (nc == 0)
+            return vt__fail(err, VT_E_INPUT, "parameter '%s': joint '%s' (%s) has no scalar coordinates for a spring", name,
+                            owner, vt_joint_type_name(d->joint));
+        if (index < 0 && nc > 1)
+            return vt__fail(err, VT_E_INPUT, "parameter '%s': joint '%s' has %d coordinates: name one ([0..%d])", name, owner,
+                            nc, nc - 1);
+        if (index < 0) index = 0;
+        if (index >= nc)
+            return vt__fail(err, VT_E_INPUT, "parameter '%s': joint '%s' has %d coordinate%s", name, owner, nc, nc == 1 ? "" : "s");
+    }
+    p->field = f + 1;
+    p->body = body;
+    p->k = index;
+    return VT_OK;
+}
+
+static double *param_slot(vt_builder *b, const vt_param *p) {
+    if (p->field == VT_PARAM_GRAVITY) return &b->gravity[p->k];
+    vt_body_desc *d = &b->bodies[p->body].d;
+    switch (p->field) {
+    case VT_PARAM_MASS: return &d->mass;
+    case VT_PARAM_COM: return &d->com[p->k];
+    case VT_PARAM_INERTIA: return &d->inertia[p->k];
+    case VT_PARAM_SPRING_K: return &d->spring_k[p->k];
+    case VT_PARAM_SPRING_D: return &d->spring_d[p->k];
+    default: return &d->spring_qref[p->k];
+    }
+}
+
+double vt__param_get(const vt_builder *b, const vt_param *p) { return *param_slot((vt_builder *)b, p); }
+void vt__param_set_raw(vt_builder *b, const vt_param *p, double value) { *param_slot(b, p) = value; }
+
+vt_status vt__param_set(vt_builder *b, const vt_param *p, double value, const char *name, vt_error *err) {
+    if (!isfinite(value)) return vt__fail(err, VT_E_INPUT, "parameter '%s': %g is not a finite number", name, value);
+    double *slot = param_slot(b, p);
+    const double old = *slot;
+    *slot = value;
+    if (p->field == VT_PARAM_GRAVITY) return VT_OK;
+    char where[1200];
+    snprintf(where, sizeof where, "parameter '%.1100s'", name);
+    if (vt__validate_body(&b->bodies[p->body].d, where, b->lenient, err) != VT_OK) {
+        *slot = old;
+        return err->code;
+    }
+    return VT_OK;
+}
+
+vt_status vt_builder_set_param(vt_builder *b, const char *name, double value, vt_error *err) {
+    vt_error local;
+    if (!err) err = &local;
+    vt_param p;
+    if (vt__param_resolve(b, name, &p, err) != VT_OK) return err->code;
+    return vt__param_set(b, &p, value, name, err);
+}
+
+vt_status vt_builder_get_param(const vt_builder *b, const char *name, double *value, vt_error *err) {
+    vt_error local;
+    if (!err) err = &local;
+    vt_param p;
+    if (vt__param_resolve(b, name, &p, err) != VT_OK) return err->code;
+    if (value) *value = vt__param_get(b, &p);
+    return VT_OK;
+}

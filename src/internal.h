@@ -117,6 +117,17 @@ VT_HIDDEN int vt__builder_add_body_at(vt_builder *b, const vt_body_desc *d, cons
 VT_HIDDEN vt_status vt__builder_set_flex_at(vt_builder *b, int body, int m, const double *Pt, const double *Pr,
                                             const double *Mee, const double *Kee, const double *Dee,
                                             const double *eta, const double *etad, const char *where, vt_error *err);
+/* A named parameter resolved against a builder (vt_builder_set_param): the field, the body (scene
+ * index; -1 for gravity) and the component. */
+enum { VT_PARAM_GRAVITY = 0, VT_PARAM_MASS, VT_PARAM_COM, VT_PARAM_INERTIA, VT_PARAM_SPRING_K, VT_PARAM_SPRING_D,
+       VT_PARAM_SPRING_QREF };
+typedef struct { int field, body, k; } vt_param;
+VT_HIDDEN vt_status vt__param_resolve(const vt_builder *b, const char *name, vt_param *p, vt_error *err);
+VT_HIDDEN double vt__param_get(const vt_builder *b, const vt_param *p);
+/* no checks (a case sets several, then validates the bodies once) */
+VT_HIDDEN void vt__param_set_raw(vt_builder *b, const vt_param *p, double value);
+/* sets and validates the body (the old value stays on a refusal); name for messages */
+VT_HIDDEN vt_status vt__param_set(vt_builder *b, const vt_param *p, double value, const char *name, vt_error *err);
 VT_HIDDEN vt_status vt__builder_set_node_at(vt_builder *b, int body, int m, const double *Phi, const double *Psi,
                                             const char *where, vt_error *err);
 

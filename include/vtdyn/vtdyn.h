@@ -156,6 +156,13 @@ VT_API vt_status vt_builder_set_node(vt_builder *b, int body, int m, const doubl
 /* The rank tolerance of K: singular values above tol times the largest count (default 1e-10). */
 VT_API void vt_builder_set_rank_tol(vt_builder *b, double tol);
 VT_API int vt_builder_nbodies(const vt_builder *b);
+/* Named scene parameters, for ensembles that vary a model (docs/sweep.md): "gravity[k]",
+ * "BODY.mass", "BODY.com[k]", "BODY.inertia[k]" ([Ixx, Iyy, Izz, Ixy, Ixz, Iyz]),
+ * "JOINT.spring_k[k]", "JOINT.spring_d[k]", "JOINT.spring_qref[k]" ([k] may be left off for a joint
+ * of one coordinate). Set validates the body as vt_builder_add_body does and keeps the old value on
+ * a refusal; the message names the parameter. A model compiled before is not changed. */
+VT_API vt_status vt_builder_set_param(vt_builder *b, const char *name, double value, vt_error *err);
+VT_API vt_status vt_builder_get_param(const vt_builder *b, const char *name, double *value, vt_error *err);
 
 /* Resolves parents (cycles and unknown parents are errors naming the bodies), numbers the bodies
  * by paths (the seed's Fig. 2), splits the tree into branches and plans the kernels. */
@@ -549,6 +556,77 @@ typedef struct {
     double flex_damping;     /* modal damping ratio (Dee = 2 zeta omega Mee), default 0 */
 } vt_generate_options;
 VT_API char *vt_generate(const vt_generate_options *o, vt_error *err);
+
+/* ---- Ensembles: `vtdyn sweep` (docs/sweep.md) ---------------------------------------------------
+ * A sweep runs many cases of one scene: each case sets q, v, tau (each optional: the scene's) and
+ * named parameters (vt_builder_set_param), then makes one forward evaluation or one simulation. A
+ * case's output line depends only on the case, so any deal of the cases to ranks and threads gives
+ * the same bytes. The MPI driver is vt_sweep_run in vtdyn_mpi.h; vt_sweep_run_local is the same
+ * without MPI. */
+typedef struct vt_sweep vt_sweep;
+typedef struct {
+    int simulate;           /* 0: one forward evaluation per case (qdd); 1: one simulation (final row) */
+    vt_sim_options sim;     /* simulate: from vt_builder_sim_options, then the caller's changes */
+    double t_end;           /* simulate: > 0 */
+    int output_every;       /* simulate: steps between rows of `vtdyn simulate` (the grid the run stops on) */
+    double output_dt;       /* simulate: > 0 replaces output_every as in `vtdyn simulate --output-dt` */
+    int threads;            /* OpenMP threads inside one process (0: the model's default) */
+    int block;              /* cases per block of the deal (0: from the count, the ranks and the threads) */
+    volatile int *stop;     /* non-NULL: a driver stops between blocks once *stop is non-zero (a signal
+                               handler's flag; *stop is reported as the signal) */
+} vt_sweep_options;
+/* the scene's simulate section (or its defaults) into o, forward evaluations */
+VT_API void vt_sweep_options_init(vt_sweep_options *o, const vt_builder *b);
+/* b is borrowed, not copied: cases that set parameters change it while they compile their model and
+ * put every value back; the caller keeps it alive and unused while the sweep runs. */
+VT_API vt_sweep *vt_sweep_create(vt_builder *b, const vt_sweep_options *o, vt_error *err);
+VT_API void vt_sweep_free(vt_sweep *s);
+/* A case file (CSV with a header, or JSON lines; docs/sweep.md), read and checked whole before any
+ * work: an error names the file, the line and the field. Replaces the cases held. */
+VT_API vt_status vt_sweep_load_cases(vt_sweep *s, const char *path, vt_error *err);
+VT_API vt_status vt_sweep_parse_cases(vt_sweep *s, const char *text, size_t len, const char *source, vt_error *err);
+VT_API int vt_sweep_ncases(const vt_sweep *s);
+/* the options' stop flag (0: go on) */
+VT_API int vt_sweep_stopped(const vt_sweep *s);
+VT_API const char *vt_sweep_case_id(const vt_sweep *s, int i);
+/* the output's first line (CSV header, with its line break) */
+VT_API const char *vt_sweep_header(const vt_sweep *s);
+/* Runs cases idx[0..count) with the sweep's threads (parallel across cases, each case serial) and
+ * gives each one's output line (malloc'd, ending in a line break; free() them). A case that fails
+ * gives a line with status "error" and the message; the call fails only out of memory. */
+VT_API vt_status vt_sweep_run_cases(vt_sweep *s, const int *idx, int count, char **lines, vt_error *err);
+/* What a driver did (vt_sweep_run_local, vt_sweep_run): cases in the file, run now, taken from
+ * the journal of an earlier run (resume), failed (in the output with status "error"). */
+typedef struct {
+    long cases, run, reused, failed;
+    int stopped_by;         /* a signal that stopped the run (SIGINT, SIGTERM), else 0 */
+    int ranks_lost;         /* MPI driver: ranks found gone */
+} vt_sweep_report;
+/* Every case, in blocks, with the output written to out_path: completed lines go to the journal
+ * out_path.partial as they come (flushed after each block), and at the end the whole output, in case
+ * order, goes to out_path.tmp, renamed to out_path, and the journal is removed. resume: the journal
+ * of an earlier run of the same scene, cases and options is read and only the cases it lacks run.
+ * SIGINT / SIGTERM stop it after the block in progress (report->stopped_by; the journal stays). */
+VT_API vt_status vt_sweep_run_local(vt_sweep *s, const char *out_path, int resume, vt_sweep_report *report,
+                                    vt_error *err);
+/* The output, for drivers (vt_sweep_run_local, the MPI driver): open (out_path NULL: stdout, no
+ * journal; resume: read the journal, cut off a torn last line), put case i's line (any order; for
+ * stdout, written once the lines before it are there), flush the journal, finish (every case there:
+ * the output file written and the journal removed) or abandon (the journal kept for --resume). */
+VT_API vt_status vt_sweep_output_open(vt_sweep *s, const char *out_path, int resume, vt_error *err);
+VT_API int vt_sweep_output_has(const vt_sweep *s, int i);
+VT_API vt_status vt_sweep_output_put(vt_sweep *s, int i, const char *line, vt_error *err);
+VT_API vt_status vt_sweep_output_flush(vt_sweep *s, vt_error *err);
+VT_API vt_status vt_sweep_output_finish(vt_sweep *s, vt_error *err);
+VT_API void vt_sweep_output_abandon(vt_sweep *s);
+/* lines in the output so far (the journal's and those put), and those of them with status "error" */
+VT_API long vt_sweep_output_done(const vt_sweep *s);
+VT_API long vt_sweep_output_failed(const vt_sweep *s);
+/* the cases the open output lacks, in case order (malloc'd; count out) */
+VT_API int *vt_sweep_todo(const vt_sweep *s, int *count);
+/* cases per block for todo cases over `ranks` processes: the option, else at least 8 blocks per
+ * rank, at least the threads, at most 1024 */
+VT_API int vt_sweep_block(const vt_sweep *s, int todo, int ranks);
 
 #ifdef __cplusplus
 }
