@@ -15,6 +15,7 @@ option(VTDYN_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitize
 option(VTDYN_TESTS "Build the tests" ON)
 option(VTDYN_BENCH "Build the benchmarks" ON)
 option(VTDYN_FUZZ "Build the libFuzzer targets in fuzz/ (clang; instruments the whole build)" OFF)
+set(VTDYN_MPI AUTO CACHE STRING "Build vtdyn_mpi and MPI sweeps in the CLI (ON, OFF, AUTO: where an MPI is found)")
 option(VTDYN_MODAL "Compile the modal-body kernels (OFF: rigid bodies only, for measuring what modal support costs)" ON)
 set(VTDYN_DATA_DIR "${CMAKE_CURRENT_SOURCE_DIR}/data" CACHE PATH
     "The data the tests and benchmarks read (reference scenes, URDF robots)")
@@ -63,7 +64,7 @@ set(VTDYN_SOURCES
   src/error.c src/strbuf.c src/namemap.c src/hw.c src/integrators.c src/joints.c src/model.c src/builder.c src/schedule.c
   src/exec.c src/data.c src/body_ops.c src/modal.c src/forces.c src/kinematics.c src/articulated.c src/loops.c
   src/forward.c src/quantities.c src/dynamics.c src/reference.c src/topology.c src/integrate.c src/io/readfile.c src/io/scene.c src/io/urdf.c
-  src/generate.c)
+  src/generate.c src/io/cases.c src/sweep.c)
 
 add_library(vtdyn_obj OBJECT ${VTDYN_SOURCES})
 target_include_directories(vtdyn_obj PUBLIC
@@ -84,10 +85,38 @@ set_target_properties(vtdyn PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${PR
 set_target_properties(vtdyn_static PROPERTIES OUTPUT_NAME vtdyn)
 set_target_properties(vtdyn PROPERTIES EXPORT_NAME vtdyn)
 
+# MPI (docs/sweep.md): the vtdyn_mpi library for hosts, and `mpirun vtdyn sweep` in the CLI
+set(VTDYN_HAVE_MPI OFF)
+if(NOT VTDYN_MPI STREQUAL "OFF")
+  if(VTDYN_MPI STREQUAL "ON")
+    find_package(MPI REQUIRED COMPONENTS C)
+  else()
+    find_package(MPI QUIET COMPONENTS C)
+  endif()
+  if(MPI_C_FOUND)
+    set(VTDYN_HAVE_MPI ON)
+  endif()
+endif()
+if(VTDYN_HAVE_MPI)
+  add_library(vtdyn_mpi SHARED src/mpi/sweep_mpi.c)
+  target_include_directories(vtdyn_mpi PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+                                              $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+  target_link_libraries(vtdyn_mpi PUBLIC vtdyn MPI::MPI_C)
+  set_target_properties(vtdyn_mpi PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR})
+  install(TARGETS vtdyn_mpi EXPORT vtdyn_mpiTargets LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
+endif()
+message(STATUS "vtdyn: MPI sweeps ${VTDYN_HAVE_MPI}")
+
 add_executable(vtdyn_cli src/cli/main.c src/cli/cli_options.c src/cli/cli_info.c src/cli/cli_accel.c src/cli/cli_bench.c
                src/cli/cli_generate.c src/cli/cli_util.c src/cli/cli_demo.c src/cli/cli_simulate.c
-               src/cli/cli_project.c)
+               src/cli/cli_project.c src/cli/cli_sweep.c)
 set_target_properties(vtdyn_cli PROPERTIES OUTPUT_NAME vtdyn)
+if(VTDYN_HAVE_MPI)
+  # the driver compiled into the CLI itself, so that it uses the CLI's one copy of the library
+  target_sources(vtdyn_cli PRIVATE src/mpi/sweep_mpi.c)
+  target_compile_definitions(vtdyn_cli PRIVATE VTDYN_HAVE_MPI)
+  target_link_libraries(vtdyn_cli PRIVATE MPI::MPI_C)
+endif()
 target_link_libraries(vtdyn_cli PRIVATE vtdyn_static PkgConfig::CJSON PkgConfig::HWLOC PkgConfig::LIBXML2 OpenMP::OpenMP_C ${VTDYN_SUNDIALS_LIBS} ${LAPACKE_LIB} ${OPENBLAS_LIB} ${MATH_LIB})
 
 include(GNUInstallDirs)
@@ -108,6 +137,9 @@ install(FILES README.md data/urdf/LICENSE.example-robot-data data/urdf/LICENSE.r
         DESTINATION ${CMAKE_INSTALL_DOCDIR})
 install(DIRECTORY include/vtdyn DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 install(EXPORT vtdynTargets NAMESPACE vtdyn:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/vtdyn)
+if(VTDYN_HAVE_MPI) # vtdyn::vtdyn_mpi, where the installed vtdyn was built with MPI
+  install(EXPORT vtdyn_mpiTargets NAMESPACE vtdyn:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/vtdyn)
+endif()
 configure_package_config_file(cmake/vtdynConfig.cmake.in ${CMAKE_CURRENT_BINARY_DIR}/vtdynConfig.cmake
                               INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/vtdyn)
 write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/vtdynConfigVersion.cmake

@@ -47,6 +47,8 @@ cat <<'EOF'
 7 scene       scene files (cJSON)
 7 urdf        URDF files (libxml2)
 8 generate    generated scenes
+8 cases       sweep case files
+9 sweep       ensembles: cases run in blocks, the output through a journal
 EOF
 }
 

@@ -4,7 +4,7 @@ target_link_libraries(vt_testutil PUBLIC vtdyn_static ${CMOCKA_LIB} PkgConfig::C
 target_include_directories(vt_testutil PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_definitions(vt_testutil PRIVATE VTDYN_CLI="$<TARGET_FILE:vtdyn_cli>")
 
-set(VT_TESTS test_random_trees test_analytic test_reference_scenes test_scene_errors test_generate test_parallel test_loops test_urdf test_api test_simulate test_modal test_host test_dynamics test_projection)
+set(VT_TESTS test_random_trees test_analytic test_reference_scenes test_scene_errors test_generate test_parallel test_loops test_urdf test_api test_simulate test_modal test_host test_dynamics test_projection test_sweep)
 foreach(t ${VT_TESTS})
   add_executable(${t} ${t}.c)
   target_link_libraries(${t} PRIVATE vt_testutil)
@@ -73,3 +73,13 @@ add_test(NAME install_tree COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/check_instal
 add_test(NAME layers COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/check_layers.sh $<TARGET_OBJECTS:vtdyn_obj>)
 add_test(NAME layers_catch_upward_calls COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/check_layers_test.sh
          ${CMAKE_C_COMPILER} $<TARGET_OBJECTS:vtdyn_obj>)
+
+# sweeps under mpirun (np 1, 2, 4; a killed rank; resume): where the build has MPI, not under the
+# sanitizers (Open MPI's own allocations would be reported)
+if(VTDYN_HAVE_MPI AND NOT VTDYN_SANITIZE)
+  find_program(VTDYN_MPIRUN mpirun)
+  if(VTDYN_MPIRUN)
+    add_test(NAME sweep_mpi COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/check_sweep_mpi.sh $<TARGET_FILE:vtdyn_cli> ${VTDYN_DATA_DIR})
+    set_tests_properties(sweep_mpi PROPERTIES RUN_SERIAL TRUE TIMEOUT 600)
+  endif()
+endif()
