@@ -17,6 +17,11 @@ export LD_LIBRARY_PATH="$(dirname "$LIB")"
 "$T/cmake-consumer/embed" | tail -n 1
 "$T/cmake-consumer/urdf_arm" data/urdf/ur5_robot.urdf 2>/dev/null | head -n 2
 "$T/cmake-consumer/host_sim" data/urdf/solo12.urdf # exits 1 when its energy balance or inverse dynamics fail
+if [ -x "$T/cmake-consumer/sweep_host" ] && command -v mpirun >/dev/null; then
+  # a host MPI code: the sweep on a sub-communicator of its own (examples/sweep_host.c)
+  mpirun --oversubscribe --allow-run-as-root -np 3 "$T/cmake-consumer/sweep_host" data/reference/tree-free-base-n20.json \
+    data/sweep/tree-free-base-n20.cases.jsonl "$T/sweep.csv"
+fi
 cp -r examples "$T/ex"
 PKG_CONFIG_PATH="$(dirname "$LIB")/pkgconfig" make -s -C "$T/ex/consumer" >/dev/null
 "$T/ex/consumer/embed_pc" | tail -n 1

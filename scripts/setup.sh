@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
 # Installs the Debian packages vtdyn needs (only those missing), then configures and builds
-# build/ (Release, portable flags). Usage: scripts/setup.sh [--peers] [--fuzz] [extra cmake arguments]
+# build/ (Release, portable flags). Usage: scripts/setup.sh [--peers] [--fuzz] [--mpi] [extra cmake arguments]
 # --peers also installs MuJoCo, Bullet and Simbody (Debian's libmujoco-dev, libbullet-dev,
 # libsimbody-dev), which only the peer benchmarks (bench/bench_peer_*) use.
 # --fuzz also installs clang, its runtime (libFuzzer, sanitizers) and LLVM's OpenMP, which the fuzz
 # targets (scripts/fuzz.sh) and scripts/tsan.sh use.
+# --mpi also installs Open MPI (libopenmpi-dev, openmpi-bin), for vtdyn_mpi and `mpirun vtdyn sweep`
+# (docs/sweep.md); without it the build has MPI only where Open MPI is already there.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -14,6 +16,7 @@ while [ $# -gt 0 ]; do
   case "$1" in
     --peers) PKGS="$PKGS g++ libmujoco-dev libbullet-dev libsimbody-dev" ;;
     --fuzz) PKGS="$PKGS clang libclang-rt-14-dev libomp-14-dev" ;;
+    --mpi) PKGS="$PKGS libopenmpi-dev openmpi-bin" ;;
     *) break ;;
   esac
   shift

@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
 # The whole test suite: set-up and Release build, every test under ctest (with the thread-count
-# matrix), the same suite under AddressSanitizer + UndefinedBehaviorSanitizer, a build without modal
+# matrix; sweeps under mpirun), the same suite under AddressSanitizer + UndefinedBehaviorSanitizer, a build without modal
 # kernels, the installed consumers, valgrind, a fuzzing smoke run, and a fresh clone on its own.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash scripts/setup.sh --fuzz
+bash scripts/setup.sh --fuzz --mpi -DVTDYN_MPI=ON
 JOBS=$(nproc 2>/dev/null || echo 2)
 echo "== tests (Release)"
 ctest --test-dir build --output-on-failure -j "$JOBS"

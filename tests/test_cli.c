@@ -10,7 +10,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-static const char *const commands[] = {"info", "accel", "bench", "simulate", "generate", "demo", "project"};
+static const char *const commands[] = {"info", "accel", "bench", "simulate", "generate", "demo", "project", "sweep"};
 #define NCMD (int)(sizeof commands / sizeof commands[0])
 enum { BIG = 1 << 16 };
 
@@ -356,7 +356,7 @@ static void test_scene_integrators(void **s) {
 /* ---- every message of the command line has its case: one table of invocations (exit status and
  * message), and a check that each fprintf(stderr, ...) format in src/cli/ matches the message of some
  * case, so that a message cannot be added without its test. {S}: a tree scene, {L}: a looped one,
- * {U}: a URDF robot, {M}: a massless leaf, {C}: a joint cycle, {B}: a bad state file. ---- */
+ * {U}: a URDF robot, {M}: a massless leaf, {C}: a joint cycle, {B}: a bad state file, {K}: a case file of {S}. ---- */
 static const struct { const char *args, *expect; int status; } cli_cases[] = {
     {"frobnicate", "vtdyn: unknown command 'frobnicate'", 2},
     {"help frobnicate", "vtdyn help: unknown command 'frobnicate'", 2},
@@ -400,6 +400,12 @@ static const struct { const char *args, *expect; int status; } cli_cases[] = {
     {"simulate {S} --resume {S}", "vtdyn simulate: --resume ", 2},
     {"simulate {S} --t-end 0.01 --checkpoint /nonexistent/dir/ck.json --checkpoint-every 2", "vtdyn simulate: --checkpoint /nonexistent/dir/ck.json: cannot write", 1},
     {"project {S} >/dev/full", "vtdyn: cannot write the output", 1},
+    {"sweep {S}", "vtdyn sweep: --cases FILE is required", 2},
+    {"sweep {S} --cases {K} --block 0", "vtdyn sweep: --block: expected a whole number of cases in 1..1e6, got '0'", 2},
+    {"sweep {S} --cases {K} --resume /tmp/a.csv -o /tmp/b.csv",
+     "vtdyn sweep: --resume /tmp/a.csv and -o /tmp/b.csv: the run resumed writes the output it started", 2},
+    {"sweep {S} --cases {B}", "vtdyn sweep: /tmp/vt_cli_state_", 2},
+    {"sweep {S} --cases {K} --simulate --t-end 0.001", "sweep: 12 cases (12 run now, 0 from the journal), 1 failed", 0},
 };
 static const struct { const char *format, *why; } cli_unreachable[] = {
     {"\n", "the end of the progress bar"},
@@ -408,10 +414,12 @@ static const struct { const char *format, *why; } cli_unreachable[] = {
     {"vtdyn generate: %s\n", "the library's refusal, covered by 'unknown kind' (the generic format)"},
     {"vtdyn simulate: %s: stopped by signal %d at t = %.9g after %ld rows (the rows so far are written)\n",
      "a signal: test_simulate_output sends one"},
+    {"vtdyn sweep: this vtdyn was built without MPI (VTDYN_MPI): every rank would run every case\n",
+     "a build without MPI started by mpirun (the MPI builds are tested by tests/check_sweep_mpi.sh)"},
 };
 
-static void expand(const char *args, char *out, size_t cap, const char *const subst[6]) {
-    static const char keys[] = "SLUMCB";
+static void expand(const char *args, char *out, size_t cap, const char *const subst[7]) {
+    static const char keys[] = "SLUMCBK";
     size_t k = 0;
     for (const char *p = args; *p && k + 1 < cap; p++) {
         const char *key = p[0] == '{' && p[1] && p[2] == '}' ? strchr(keys, p[1]) : NULL;
@@ -447,7 +455,9 @@ static void test_every_message_has_a_case(void **s) {
     f = fopen(b, "w");
     fputs("{\"q\": [1, 2]}", f);
     fclose(f);
-    const char *subst[6] = {sp, lp, up, m, c, b};
+    char kp[512];
+    snprintf(kp, sizeof kp, "%s/sweep/tree-free-base-n20.cases.csv", VTDYN_DATA_DIR);
+    const char *subst[7] = {sp, lp, up, m, c, b, kp};
     enum { NC = sizeof cli_cases / sizeof cli_cases[0] };
     static char out[BIG], err[NC][4096];
     for (int k = 0; k < NC; k++) {

@@ -19,8 +19,8 @@ typedef struct {
 } cli_common;
 
 /* The commands (bits, so that an option can belong to several) */
-enum { CMD_INFO = 1, CMD_ACCEL = 2, CMD_BENCH = 4, CMD_SIMULATE = 8, CMD_GENERATE = 16, CMD_DEMO = 32, CMD_PROJECT = 64 };
-#define CLI_NCOMMANDS 7
+enum { CMD_INFO = 1, CMD_ACCEL = 2, CMD_BENCH = 4, CMD_SIMULATE = 8, CMD_GENERATE = 16, CMD_DEMO = 32, CMD_PROJECT = 64, CMD_SWEEP = 128 };
+#define CLI_NCOMMANDS 8
 typedef struct {
     int id;
     const char *name, *operand, *summary;
@@ -35,7 +35,7 @@ enum {
     OPT_THREADS, OPT_EFFECT, OPT_FLOATING_BASE, OPT_JSON, OPT_DIAGNOSTICS, OPT_STATE, OPT_REFERENCE,
     OPT_CALLS, OPT_MIN_TIME, OPT_OUTPUT, OPT_T_END, OPT_DT, OPT_INTEGRATOR, OPT_RTOL, OPT_ATOL,
     OPT_STABILIZATION, OPT_PROGRESS, OPT_QUIET, OPT_EVERY, OPT_OUTPUT_DT, OPT_NAMES, OPT_BODIES, OPT_CHECKPOINT, OPT_CHECKPOINT_EVERY, OPT_RESUME, OPT_N, OPT_JOINT, OPT_FREE_BASE, OPT_SEED, OPT_LOOPS,
-    OPT_FLEX, OPT_FLEX_STIFFNESS, OPT_FLEX_DAMPING, OPT_HELP, OPT_VERSION
+    OPT_FLEX, OPT_FLEX_STIFFNESS, OPT_FLEX_DAMPING, OPT_CASES, OPT_SIMULATE, OPT_BLOCK, OPT_HELP, OPT_VERSION
 };
 typedef struct {
     int id;
@@ -77,6 +77,21 @@ int cli_next_own(cli_common *c, cli_args *a);
 int cli_operand(const cli_args *a, const char **slot);
 /* Loads the scene, applies --effect, compiles. Prints the error and returns the exit code on failure. */
 int cli_load_model(cli_common *c, vt_model **out_model);
+/* the first half of cli_load_model: the builder, with --effect applied and c->sim filled */
+int cli_load_builder(cli_common *c, vt_builder **out);
+/* prints a vt_compile failure as cli_load_model does; the exit code */
+int cli_compile_error(const cli_common *c, const vt_error *err);
+/* The integrator options of simulate and sweep --simulate, -1 / NULL where not given */
+typedef struct {
+    double t_end, dt, rtol, atol, output_dt, every;
+    const char *integ, *stab;
+} cli_sim_args;
+void cli_sim_args_init(cli_sim_args *s);
+/* 1: an integrator option (taken), 0: not one, -1: a bad value (printed) */
+int cli_sim_arg(int cmd, cli_sim_args *s, int id, const char *opt, const char *value);
+/* the scene's options (c->sim, c->t_end, c->output_every) with the given ones applied into *o;
+ * -1: a bad name (printed) */
+int cli_sim_apply(int cmd, const cli_sim_args *s, cli_common *c, vt_sim_options *o);
 /* --state FILE: replaces q, v, tau. Returns 0 or an exit code (message printed). */
 int cli_apply_state(const vt_model *m, vt_data *d, const char *path);
 /* cli_load_model, then a data with --threads' count (else the model's default) and, when state is
@@ -93,4 +108,5 @@ int cmd_accel(int argc, char **argv);
 int cmd_bench(int argc, char **argv);
 int cmd_generate(int argc, char **argv);
 int cmd_simulate(int argc, char **argv);
+int cmd_sweep(int argc, char **argv);
 #endif

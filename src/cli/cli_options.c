@@ -5,7 +5,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#define SCENE_CMDS (CMD_INFO | CMD_ACCEL | CMD_BENCH | CMD_SIMULATE | CMD_PROJECT)
+#define SCENE_CMDS (CMD_INFO | CMD_ACCEL | CMD_BENCH | CMD_SIMULATE | CMD_PROJECT | CMD_SWEEP)
+#define SIM_CMDS (CMD_SIMULATE | CMD_SWEEP)
 #define ALL_CMDS (SCENE_CMDS | CMD_GENERATE | CMD_DEMO)
 
 const cli_command cli_commands[CLI_NCOMMANDS] = {
@@ -27,6 +28,11 @@ const cli_command cli_commands[CLI_NCOMMANDS] = {
      "file ({\"q\", \"v\", \"tau\"}, 17 significant digits) for accel --state: q by Gauss-Newton on phi(q) = 0, then v "
      "onto C v = 0, each correction the mass-weighted least-squares one, through the loop stage (O(n) per iteration). "
      "The corrections and what is left go to standard error."},
+    {CMD_SWEEP, "sweep", "SCENE", "Run many cases of one scene and write one CSV, in case order. Each case (a line of the "
+     "--cases file: an id, q, v, tau and named parameters such as b3.mass) is one forward evaluation (columns id, status, "
+     "qdd...) or, with --simulate, one simulation (its final row: t, q..., v..., energy, energy_drift, "
+     "constraint_error); a case that fails has status error and its message. Under mpirun (a build with MPI) the cases "
+     "are dealt to the ranks; the output is the same bytes for every rank and thread count (docs/sweep.md)."},
     {CMD_DEMO, "demo", "", "Run a built-in random tree with mixed joints and a free base. It prints its topology, the O(n) passes "
      "against the dense reference, and the time per body."},
 };
@@ -46,7 +52,7 @@ const cli_option cli_options[] = {
     /* accel, bench */
     {OPT_STATE, "--state", NULL, "FILE", "the scene's state",
      "a JSON file {\"q\": [...], \"v\": [...], \"tau\": [...]} (each optional) replacing the state, in the layout's order",
-     CMD_ACCEL | CMD_PROJECT},
+     CMD_ACCEL | CMD_PROJECT | CMD_SIMULATE},
     {OPT_REFERENCE, "--reference", NULL, NULL, "the O(n) passes",
      "use the dense O(n^3) reference method instead (for checking)", CMD_ACCEL | CMD_BENCH | CMD_PROJECT},
     {OPT_CALLS, "--calls", NULL, "N", "chosen so that a round takes about S/20",
@@ -54,21 +60,21 @@ const cli_option cli_options[] = {
     {OPT_MIN_TIME, "--min-time", NULL, "S", "0.5", "seconds of timed rounds (at least 5 rounds), up to 3600", CMD_BENCH},
     /* simulate */
     {OPT_OUTPUT, "--output", "-o", "FILE", "standard output", "write the CSV to FILE", CMD_SIMULATE},
-    {OPT_T_END, "--t-end", NULL, "T", "the scene's, else 1", "end time in seconds", CMD_SIMULATE},
+    {OPT_T_END, "--t-end", NULL, "T", "the scene's, else 1", "end time in seconds", SIM_CMDS},
     {OPT_DT, "--dt", NULL, "H", "the scene's, else 1e-3",
-     "the step of fixed-step methods, the first step of adaptive ones (seconds)", CMD_SIMULATE},
+     "the step of fixed-step methods, the first step of adaptive ones (seconds)", SIM_CMDS},
     {OPT_INTEGRATOR, "--integrator", NULL, "NAME", "the scene's, else rk4",
-     "euler (semi-implicit), symplectic-euler, rk4, dopri5 (adaptive) or implicit (BDF; also 'bdf')", CMD_SIMULATE},
-    {OPT_RTOL, "--rtol", NULL, "R", "the scene's, else 1e-8", "relative tolerance of the adaptive methods", CMD_SIMULATE},
-    {OPT_ATOL, "--atol", NULL, "A", "the scene's, else 1e-10", "absolute tolerance of the adaptive methods", CMD_SIMULATE},
+     "euler (semi-implicit), symplectic-euler, rk4, dopri5 (adaptive) or implicit (BDF; also 'bdf')", SIM_CMDS},
+    {OPT_RTOL, "--rtol", NULL, "R", "the scene's, else 1e-8", "relative tolerance of the adaptive methods", SIM_CMDS},
+    {OPT_ATOL, "--atol", NULL, "A", "the scene's, else 1e-10", "absolute tolerance of the adaptive methods", SIM_CMDS},
     {OPT_STABILIZATION, "--stabilization", NULL, "METHOD", "the scene's, else none",
-     "loop stabilisation: none, baumgarte (alpha and beta from the scene, else 10 and 10) or projection", CMD_SIMULATE},
+     "loop stabilisation: none, baumgarte (alpha and beta from the scene, else 10 and 10) or projection", SIM_CMDS},
     {OPT_PROGRESS, "--progress", NULL, NULL, "when standard error is a terminal", "show a progress bar", CMD_SIMULATE},
     {OPT_QUIET, "--quiet", NULL, NULL, "", "no progress bar", CMD_SIMULATE},
     {OPT_EVERY, "--every", NULL, "N", "the scene's output_every, else 1",
-     "a row every N steps (fixed-step methods) or every N dt (adaptive ones), 1 to 1e9", CMD_SIMULATE},
+     "a row every N steps (fixed-step methods) or every N dt (adaptive ones), 1 to 1e9", SIM_CMDS},
     {OPT_OUTPUT_DT, "--output-dt", NULL, "T", "dt times --every", "a row every T seconds instead (a multiple of dt for fixed steps)",
-     CMD_SIMULATE},
+     SIM_CMDS},
     {OPT_NAMES, "--names", NULL, NULL, "q0, q1, ..., v0, v1, ...",
      "name the columns by joint: b3.q, b3.v, root_joint.q[2], b5.eta[0] (a coordinate of several: [k])", CMD_SIMULATE},
     {OPT_BODIES, "--bodies", NULL, "LIST", "none",
@@ -80,6 +86,20 @@ const cli_option cli_options[] = {
     {OPT_RESUME, "--resume", NULL, "FILE", "from the scene's state",
      "continue a run from its checkpoint: the same scene and options; -o FILE is cut back to the checkpoint's rows and "
      "continued (fixed-step methods: the same bytes as the uninterrupted run)", CMD_SIMULATE},
+    /* sweep */
+    {OPT_CASES, "--cases", NULL, "FILE", "required",
+     "the cases: CSV with a header (id, q0.., v0.., tau0.., parameter names) or JSON lines {\"id\", \"q\", \"v\", \"tau\", "
+     "\"set\"}, checked whole before any work", CMD_SWEEP},
+    {OPT_OUTPUT, "--output", "-o", "FILE", "standard output",
+     "write the CSV to FILE, through the journal FILE.partial (flushed after each block) and FILE.tmp renamed at the end",
+     CMD_SWEEP},
+    {OPT_RESUME, "--resume", NULL, "OUT", "a fresh run",
+     "complete a run that stopped: the cases OUT.partial lacks are run, and OUT is written as the uninterrupted run would "
+     "have written it (the same scene, cases and options)", CMD_SWEEP},
+    {OPT_SIMULATE, "--simulate", NULL, NULL, "one forward evaluation per case",
+     "one simulation per case, with the integrator options of simulate", CMD_SWEEP},
+    {OPT_BLOCK, "--block", NULL, "N", "at least 8 blocks per rank, at least the threads, at most 1024",
+     "cases per block: the unit dealt to a rank, run by its threads, and flushed", CMD_SWEEP},
     /* generate, demo */
     {OPT_N, "--n", NULL, "N", "required (demo: 1000)", "number of bodies (generate: 1 to 10^7; demo: 1 to 10^5)",
      CMD_GENERATE | CMD_DEMO},

@@ -131,33 +131,26 @@ static void header_coords(FILE *f, const vt_model *m, int named, int velocity) {
 
 int cmd_simulate(int argc, char **argv) {
     cli_common c = {.cmd = CMD_SIMULATE};
-    const char *out = NULL, *integ = NULL, *stab = NULL, *bodies = NULL, *ckpt = NULL, *resume = NULL;
-    double t_end = -1, dt = -1, rtol = -1, atol = -1, output_dt = -1, every = -1, ck_every = 100;
+    const char *out = NULL, *bodies = NULL, *ckpt = NULL, *resume = NULL, *state = NULL;
+    double ck_every = 100;
     int progress = -1, named = 0;
+    cli_sim_args sa;
+    cli_sim_args_init(&sa);
     cli_args a = {CMD_SIMULATE, argc, argv, 0, NULL};
     int id;
     while ((id = cli_next_own(&c, &a)) > OPT_END) {
         const char *opt = argv[a.i - 1], *v = a.value;
+        const int taken = cli_sim_arg(CMD_SIMULATE, &sa, id, opt, v);
+        if (taken < 0) return EXIT_USAGE;
+        if (taken) continue;
         if (id == OPT_OUTPUT) out = v;
-        else if (id == OPT_T_END) { if (num_arg(opt, v, &t_end)) return EXIT_USAGE; }
-        else if (id == OPT_DT) { if (num_arg(opt, v, &dt)) return EXIT_USAGE; }
-        else if (id == OPT_RTOL) { if (num_arg(opt, v, &rtol)) return EXIT_USAGE; }
-        else if (id == OPT_ATOL) { if (num_arg(opt, v, &atol)) return EXIT_USAGE; }
-        else if (id == OPT_INTEGRATOR) integ = v;
-        else if (id == OPT_STABILIZATION) stab = v;
         else if (id == OPT_PROGRESS) progress = 1;
         else if (id == OPT_QUIET) progress = 0;
-        else if (id == OPT_OUTPUT_DT) { if (num_arg(opt, v, &output_dt)) return EXIT_USAGE; }
-        else if (id == OPT_EVERY) {
-            if (num_arg(opt, v, &every)) return EXIT_USAGE;
-            if (every != floor(every) || every > 1e9) {
-                fprintf(stderr, "vtdyn simulate: --every: expected a whole number of steps in 1..1e9, got '%s'\n", v);
-                return EXIT_USAGE;
-            }
-        } else if (id == OPT_NAMES) named = 1;
+        else if (id == OPT_NAMES) named = 1;
         else if (id == OPT_BODIES) bodies = v;
         else if (id == OPT_CHECKPOINT) ckpt = v;
         else if (id == OPT_RESUME) resume = v;
+        else if (id == OPT_STATE) state = v;
         else if (id == OPT_CHECKPOINT_EVERY) {
             if (num_arg(opt, v, &ck_every)) return EXIT_USAGE;
             if (ck_every != floor(ck_every) || ck_every > 1e9) {
@@ -170,32 +163,9 @@ int cmd_simulate(int argc, char **argv) {
     vt_model *m;
     int rc = cli_load_model(&c, &m);
     if (rc) return rc;
-    vt_sim_options o = c.sim;
-    if (t_end > 0) c.t_end = t_end;
-    if (dt > 0) o.dt = dt;
-    if (rtol > 0) o.rtol = rtol;
-    if (atol > 0) o.atol = atol;
-    if (integ) {
-        int k = vt_integrator_from_name(integ);
-        if (k < 0) {
-            fprintf(stderr, "vtdyn simulate: --integrator: unknown '%s' (euler, symplectic-euler, rk4, dopri5, implicit)\n", integ);
-            vt_model_free(m);
-            return EXIT_USAGE;
-        }
-        o.method = (vt_integrator)k;
-    }
-    if (stab) {
-        if (!strcmp(stab, "none")) o.stabilization = 0;
-        else if (!strcmp(stab, "baumgarte")) {
-            o.stabilization = 1;
-            if (o.alpha == 0 && o.beta == 0) o.alpha = o.beta = 10; /* the scene's, else 10 and 10 */
-        } else if (!strcmp(stab, "projection")) o.stabilization = 2;
-        else {
-            fprintf(stderr, "vtdyn simulate: --stabilization: unknown '%s' (none, baumgarte, projection)\n", stab);
-            vt_model_free(m);
-            return EXIT_USAGE;
-        }
-    }
+    vt_sim_options o;
+    if (cli_sim_apply(CMD_SIMULATE, &sa, &c, &o)) { vt_model_free(m); return EXIT_USAGE; }
+    const double output_dt = sa.output_dt;
     /* --bodies: the names, checked before anything is written */
     const int nbodies = vt_model_nbodies(m);
     int *track = malloc(sizeof(int) * (size_t)(nbodies + 1)), ntrack = 0;
@@ -214,7 +184,6 @@ int cmd_simulate(int argc, char **argv) {
         track[ntrack++] = b;
         p = q ? q + 1 : p + len;
     }
-    if (every > 0) c.output_every = (int)every;
     const int fixed_step = o.method != VT_INT_DOPRI5 && o.method != VT_INT_BDF;
     if (output_dt > 0) /* a whole number of steps on the fixed-step grid */
         c.output_every = fixed_step ? (int)fmax(1, fmin(1e9, round(output_dt / o.dt))) : 1;
@@ -230,11 +199,18 @@ int cmd_simulate(int argc, char **argv) {
         vt_model_free(m);
         return EXIT_USAGE;
     }
+    /* --state: checked before the output is touched */
+    vt_data *d = vt_data_create(m);
+    if (state && (rc = cli_apply_state(m, d, state)) != 0) {
+        free(track);
+        vt_data_free(d);
+        vt_model_free(m);
+        return rc;
+    }
     /* resuming into -o FILE: the file is kept and cut back to the checkpoint's rows below */
     FILE *f = out ? fopen(out, resume ? "r+" : "w") : stdout;
     if (!f && out && resume) f = fopen(out, "w");
-    if (!f) { fprintf(stderr, "vtdyn simulate: %s: cannot write (%s)\n", out, strerror(errno)); free(track); vt_model_free(m); return EXIT_USAGE; }
-    vt_data *d = vt_data_create(m);
+    if (!f) { fprintf(stderr, "vtdyn simulate: %s: cannot write (%s)\n", out, strerror(errno)); free(track); vt_data_free(d); vt_model_free(m); return EXIT_USAGE; }
     vt_data_set_threads(d, c.threads ? c.threads : vt_model_default_threads(m));
     vt_error err;
     vt_sim *s = vt_sim_create(m, d, &o, &err);

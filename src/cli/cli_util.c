@@ -2,6 +2,7 @@
 #define _POSIX_C_SOURCE 200809L
 #include "cli.h"
 #include <errno.h>
+#include <math.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
@@ -86,7 +87,7 @@ int cli_common_option(cli_common *c, const cli_args *a, int id) {
     return 0;
 }
 
-int cli_load_model(cli_common *c, vt_model **out) {
+int cli_load_builder(cli_common *c, vt_builder **out) {
     vt_error err;
     vt_builder *b = NULL;
     *out = NULL;
@@ -111,14 +112,94 @@ int cli_load_model(cli_common *c, vt_model **out) {
     vt_builder_sim_options(b, &c->sim, &c->t_end, &c->output_every);
     if (c->effect_on) vt_builder_set_effect(b, c->effect_on, 1);
     if (c->effect_off) vt_builder_set_effect(b, c->effect_off, 0);
+    *out = b;
+    return 0;
+}
+
+int cli_compile_error(const cli_common *c, const vt_error *err) {
+    fprintf(stderr, "vtdyn %s: %s%s%s\n", cli_command_name(c->cmd), err->code == VT_E_INPUT ? c->scene : "",
+            err->code == VT_E_INPUT ? ": " : "", err->msg);
+    return err->code == VT_E_INPUT ? EXIT_USAGE : (err->code == VT_E_UNSUPPORTED ? EXIT_USAGE : EXIT_COMPUTE);
+}
+
+int cli_load_model(cli_common *c, vt_model **out) {
+    vt_error err;
+    vt_builder *b;
+    *out = NULL;
+    int rc = cli_load_builder(c, &b);
+    if (rc) return rc;
     vt_model *m = vt_compile(b, &err);
     vt_builder_free(b);
-    if (!m) {
-        fprintf(stderr, "vtdyn %s: %s%s%s\n", cmd, err.code == VT_E_INPUT ? c->scene : "", err.code == VT_E_INPUT ? ": " : "",
-                err.msg);
-        return err.code == VT_E_INPUT ? EXIT_USAGE : (err.code == VT_E_UNSUPPORTED ? EXIT_USAGE : EXIT_COMPUTE);
-    }
+    if (!m) return cli_compile_error(c, &err);
     *out = m;
+    return 0;
+}
+
+/* ---- the integrator options (simulate, sweep --simulate) ---- */
+void cli_sim_args_init(cli_sim_args *s) {
+    memset(s, 0, sizeof *s);
+    s->t_end = s->dt = s->rtol = s->atol = s->output_dt = s->every = -1;
+}
+
+static int num_arg(int cmd, const char *opt, const char *s, double *out) {
+    char *end;
+    double v = strtod(s, &end);
+    if (!*s || *end || !isfinite(v) || !(v > 0)) {
+        fprintf(stderr, "vtdyn %s: %s: expected a number > 0, got '%s'\n", cli_command_name(cmd), opt, s);
+        return -1;
+    }
+    *out = v;
+    return 0;
+}
+
+int cli_sim_arg(int cmd, cli_sim_args *s, int id, const char *opt, const char *v) {
+    switch (id) {
+    case OPT_T_END: return num_arg(cmd, opt, v, &s->t_end) ? -1 : 1;
+    case OPT_DT: return num_arg(cmd, opt, v, &s->dt) ? -1 : 1;
+    case OPT_RTOL: return num_arg(cmd, opt, v, &s->rtol) ? -1 : 1;
+    case OPT_ATOL: return num_arg(cmd, opt, v, &s->atol) ? -1 : 1;
+    case OPT_OUTPUT_DT: return num_arg(cmd, opt, v, &s->output_dt) ? -1 : 1;
+    case OPT_INTEGRATOR: s->integ = v; return 1;
+    case OPT_STABILIZATION: s->stab = v; return 1;
+    case OPT_EVERY:
+        if (num_arg(cmd, opt, v, &s->every)) return -1;
+        if (s->every != floor(s->every) || s->every > 1e9) {
+            fprintf(stderr, "vtdyn %s: --every: expected a whole number of steps in 1..1e9, got '%s'\n", cli_command_name(cmd), v);
+            return -1;
+        }
+        return 1;
+    default: return 0;
+    }
+}
+
+int cli_sim_apply(int cmd, const cli_sim_args *s, cli_common *c, vt_sim_options *o) {
+    *o = c->sim;
+    if (s->t_end > 0) c->t_end = s->t_end;
+    if (s->dt > 0) o->dt = s->dt;
+    if (s->rtol > 0) o->rtol = s->rtol;
+    if (s->atol > 0) o->atol = s->atol;
+    if (s->integ) {
+        int k = vt_integrator_from_name(s->integ);
+        if (k < 0) {
+            fprintf(stderr, "vtdyn %s: --integrator: unknown '%s' (euler, symplectic-euler, rk4, dopri5, implicit)\n",
+                    cli_command_name(cmd), s->integ);
+            return -1;
+        }
+        o->method = (vt_integrator)k;
+    }
+    if (s->stab) {
+        if (!strcmp(s->stab, "none")) o->stabilization = 0;
+        else if (!strcmp(s->stab, "baumgarte")) {
+            o->stabilization = 1;
+            if (o->alpha == 0 && o->beta == 0) o->alpha = o->beta = 10; /* the scene's, else 10 and 10 */
+        } else if (!strcmp(s->stab, "projection")) o->stabilization = 2;
+        else {
+            fprintf(stderr, "vtdyn %s: --stabilization: unknown '%s' (none, baumgarte, projection)\n", cli_command_name(cmd),
+                    s->stab);
+            return -1;
+        }
+    }
+    if (s->every > 0) c->output_every = (int)s->every;
     return 0;
 }
 

@@ -39,6 +39,7 @@ int main(int argc, char **argv) {
     if (!strcmp(c, "demo")) return cmd_demo(argc - 1, argv + 1);
     if (!strcmp(c, "simulate")) return cmd_simulate(argc - 1, argv + 1);
     if (!strcmp(c, "project")) return cmd_project(argc - 1, argv + 1);
+    if (!strcmp(c, "sweep")) return cmd_sweep(argc - 1, argv + 1);
     fprintf(stderr, "vtdyn: unknown command '%s'\n", c);
     cli_print_usage(stderr);
     return EXIT_USAGE;
