@@ -193,11 +193,12 @@ static char *line_error(const vt_sweep *s, int i, const char *msg) {
 }
 
 static void set_state(const vt_sweep *s, int i, const vt_model *m, vt_data *d) {
-    const double *x = s->cases.state + (size_t)i * (size_t)s->cases.stride;
-    vt_data_reset(m, d);
-    memcpy(vt_data_q(d), x, sizeof(double) * (size_t)s->cases.nq);
-    memcpy(vt_data_v(d), x + s->cases.nq, sizeof(double) * (size_t)s->cases.nv);
-    memcpy(vt_data_tau(d), x + s->cases.nq + s->cases.nv, sizeof(double) * (size_t)s->cases.nv);
+    const vt_cases *c = &s->cases;
+    const long *off = c->off + 3 * (size_t)i;
+    vt_data_reset(m, d); /* the scene's state where the case gives none */
+    if (off[0] >= 0) memcpy(vt_data_q(d), c->pool + off[0], sizeof(double) * (size_t)c->nq);
+    if (off[1] >= 0) memcpy(vt_data_v(d), c->pool + off[1], sizeof(double) * (size_t)c->nv);
+    if (off[2] >= 0) memcpy(vt_data_tau(d), c->pool + off[2], sizeof(double) * (size_t)c->nv);
 }
 
 /* one simulation, stopping on the grid of `vtdyn simulate` (its rows' times, cli_simulate.c), so

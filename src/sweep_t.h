@@ -5,9 +5,13 @@
 
 typedef struct {
     int n;                  /* cases */
-    int nq, nv, stride;     /* stride = nq + 2 nv: q, v, tau of case i at state + i * stride */
+    int nq, nv, stride;     /* stride = nq + 2 nv (a whole state) */
     char **id;              /* unique, printable */
-    double *state;
+    /* the vectors a case gives: q, v, tau of case i at pool + off[3 i + 0, 1, 2], -1 where the case
+     * leaves it to the scene (a case that sets only parameters costs no state) */
+    double *pool;
+    size_t npool, poolcap;
+    long *off;
     /* named parameters: the distinct names met, and each case's (pbegin[i] .. pbegin[i + 1]) */
     int nnames;
     char **pname;

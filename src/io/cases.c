@@ -37,7 +37,8 @@ void vt__cases_free(vt_cases *c) {
     for (int i = 0; i < c->n; i++) free(c->id[i]);
     for (int k = 0; k < c->nnames; k++) free(c->pname[k]);
     free(c->id);
-    free(c->state);
+    free(c->pool);
+    free(c->off);
     free(c->pname);
     free(c->param);
     free(c->pbegin);
@@ -92,25 +93,38 @@ static int add_param(reader *r, int line, int which, double value) {
     return 0;
 }
 
-/* room for one more case; its state starts as the scene's, its parameters empty */
+/* room for len numbers of vector g (0 q, 1 v, 2 tau) of the case being read: its offset in the pool */
+static long reserve(reader *r, int g, int len) {
+    vt_cases *c = r->c;
+    if (c->npool + (size_t)len > c->poolcap) {
+        size_t cap = 2 * c->poolcap + (size_t)len + 1024;
+        double *p = realloc(c->pool, sizeof(double) * cap);
+        if (!p) { vt__fail(r->err, VT_E_NOMEM, "out of memory"); return -1; }
+        c->pool = p;
+        c->poolcap = cap;
+    }
+    const long at = (long)c->npool;
+    c->off[3 * c->n + g] = at;
+    c->npool += (size_t)len;
+    return at;
+}
+
+/* room for one more case; its state is the scene's, its parameters none, until the line says */
 static int begin_case(reader *r) {
     vt_cases *c = r->c;
     if (c->n + 1 >= r->cap) {
         int cap = r->cap ? 2 * r->cap : 64;
         char **id = realloc(c->id, sizeof(char *) * (size_t)cap);
         if (id) c->id = id;
-        double *st = id ? realloc(c->state, sizeof(double) * (size_t)cap * (size_t)(c->stride ? c->stride : 1)) : NULL;
-        if (st) c->state = st;
-        int *pb = st ? realloc(c->pbegin, sizeof(int) * (size_t)(cap + 1)) : NULL;
+        long *off = id ? realloc(c->off, sizeof(long) * 3 * (size_t)cap) : NULL;
+        if (off) c->off = off;
+        int *pb = off ? realloc(c->pbegin, sizeof(int) * (size_t)(cap + 1)) : NULL;
         if (!pb) { vt__fail(r->err, VT_E_NOMEM, "out of memory"); return -1; }
         c->pbegin = pb;
         if (c->n == 0) pb[0] = 0;
         r->cap = cap;
     }
-    double *s = c->state + (size_t)c->n * (size_t)c->stride;
-    memcpy(s, r->m->q0, sizeof(double) * (size_t)c->nq);
-    memcpy(s + c->nq, r->m->v0, sizeof(double) * (size_t)c->nv);
-    memcpy(s + c->nq + c->nv, r->m->tau0, sizeof(double) * (size_t)c->nv);
+    c->off[3 * c->n] = c->off[3 * c->n + 1] = c->off[3 * c->n + 2] = -1;
     c->pbegin[c->n + 1] = c->pbegin[c->n];
     c->id[c->n] = NULL;
     return 0;
@@ -120,9 +134,9 @@ static int begin_case(reader *r) {
  * builder, each touched body validated, every value put back), the id unique; then it counts */
 static int end_case(reader *r, int line, const char *id) {
     vt_cases *c = r->c;
-    double *q = c->state + (size_t)c->n * (size_t)c->stride;
+    double *q = c->off[3 * c->n] >= 0 ? c->pool + c->off[3 * c->n] : NULL;
     const vt_model *m = r->m;
-    for (int i = 0; i < m->n; i++) {
+    for (int i = 0; q && i < m->n; i++) {
         const vt_layout *L = &m->layout[i];
         if (L->type != VT_JOINT_SPHERICAL && L->type != VT_JOINT_FREE) continue;
         double *qt = q + L->q_offset + (L->type == VT_JOINT_FREE ? 3 : 0);
@@ -208,9 +222,13 @@ static int json_line(reader *r, int line, const char *text, size_t len) {
         }
     vt_cases *c = r->c;
     int bad = begin_case(r);
-    double *s = bad ? NULL : c->state + (size_t)c->n * (size_t)c->stride;
-    bad = bad || json_vec(r, line, o, "q", c->nq, s) || json_vec(r, line, o, "v", c->nv, s + c->nq) ||
-          json_vec(r, line, o, "tau", c->nv, s + c->nq + c->nv);
+    static const char *const vkey[3] = {"q", "v", "tau"};
+    for (int g = 0; g < 3 && !bad; g++) {
+        if (!cJSON_GetObjectItemCaseSensitive(o, vkey[g])) continue;
+        const int len = g == 0 ? c->nq : c->nv;
+        const long at = reserve(r, g, len);
+        bad = at < 0 || json_vec(r, line, o, vkey[g], len, c->pool + at);
+    }
     const cJSON *set = cJSON_GetObjectItemCaseSensitive(o, "set");
     if (!bad && set && !cJSON_IsObject(set)) bad = 1, failf(r, line, "set: expected an object {\"NAME\": number}");
     for (const cJSON *p = set ? set->child : NULL; p && !bad; p = p->next) {
@@ -345,10 +363,14 @@ static int parse_csv(reader *r, const char *const *lines, const size_t *lens, co
         if (csv_split(r, lineno[k], lines[k], lens[k], buf, &f, &nf, &cap)) goto done;
         if (nf != ncol) { failf(r, lineno[k], "%d fields, the header has %d", nf, ncol); goto done; }
         if (begin_case(r)) goto done;
-        double *s = c->state + (size_t)c->n * (size_t)c->stride;
+        long at[3] = {-1, -1, -1};
+        for (int g = 0; g < 3; g++)
+            if (groups[g] && (at[g] = reserve(r, g, glen[g])) < 0) goto done;
         for (int j = 0; j < ncol; j++) {
-            if (col[j] >= 0) {
-                if (csv_number(r, lineno[k], f[j], hname[j], s + col[j])) goto done;
+            if (col[j] >= 0) { /* the slot in q | v | tau */
+                const int g = col[j] < c->nq ? 0 : col[j] < c->nq + c->nv ? 1 : 2;
+                const int e = col[j] - (g == 0 ? 0 : g == 1 ? c->nq : c->nq + c->nv);
+                if (csv_number(r, lineno[k], f[j], hname[j], c->pool + at[g] + e)) goto done;
             } else if (col[j] <= COL_PARAM) {
                 const int w = COL_PARAM - col[j];
                 const char *cell = f[j];
