@@ -10,6 +10,8 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <fcntl.h>
+#include <sys/mman.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -167,13 +169,22 @@ const char *vt_sweep_header(const vt_sweep *s) { return s ? s->header : NULL; }
 
 /* ---- running cases ------------------------------------------------------------------------ */
 static char *line_ok(const vt_sweep *s, int i, const double *x) {
-    vt_strbuf sb = {0};
-    put_name(&sb, s->cases.id[i]);
-    vt__sput(&sb, ",ok");
-    for (int k = 0; k < s->ncols; k++) vt__sput(&sb, ",%.17g", x[k]);
-    vt__sput(&sb, ",\n");
-    if (sb.oom) { free(sb.s); return NULL; }
-    return sb.s;
+    /* sized once: a %.17g number is at most 24 bytes, the id at most twice its length quoted */
+    const size_t cap = 2 * strlen(s->cases.id[i]) + 16 + 25 * (size_t)s->ncols;
+    char *line = malloc(cap);
+    if (!line) return NULL;
+    size_t n;
+    if (!strpbrk(s->cases.id[i], ",\"\r\n")) n = (size_t)snprintf(line, cap, "%s,ok", s->cases.id[i]);
+    else {
+        vt_strbuf sb = {0};
+        put_name(&sb, s->cases.id[i]);
+        n = sb.oom ? 0 : (size_t)snprintf(line, cap, "%s,ok", sb.s);
+        free(sb.s);
+        if (!n) { free(line); return NULL; }
+    }
+    for (int k = 0; k < s->ncols; k++) n += (size_t)snprintf(line + n, cap - n, ",%.17g", x[k]);
+    snprintf(line + n, cap - n, ",\n");
+    return line;
 }
 
 static char *line_error(const vt_sweep *s, int i, const char *msg) {
@@ -203,15 +214,15 @@ static void set_state(const vt_sweep *s, int i, const vt_model *m, vt_data *d) {
 
 /* one simulation, stopping on the grid of `vtdyn simulate` (its rows' times, cli_simulate.c), so
  * that adaptive methods take the same steps and the final row is that run's last */
-static char *run_simulation(const vt_sweep *s, int i, const vt_model *m, double *row) {
+static char *run_simulation(const vt_sweep *s, int i, const vt_model *m, vt_data *given, double *row) {
     vt_error err;
-    vt_data *d = vt_data_create(m);
+    vt_data *own = given ? NULL : vt_data_create(m), *d = given ? given : own;
     if (!d) return line_error(s, i, "out of memory");
     vt_data_set_threads(d, 1);
     set_state(s, i, m, d);
     vt_sim_options o = s->o.sim;
     vt_sim *sim = vt_sim_create(m, d, &o, &err);
-    if (!sim) { vt_data_free(d); return line_error(s, i, err.msg); }
+    if (!sim) { vt_data_free(own); return line_error(s, i, err.msg); }
     const int fixed = o.method != VT_INT_DOPRI5 && o.method != VT_INT_BDF;
     int every = s->o.output_every;
     if (s->o.output_dt > 0) every = fixed ? (int)fmax(1, fmin(1e9, round(s->o.output_dt / o.dt))) : 1;
@@ -251,7 +262,7 @@ static char *run_simulation(const vt_sweep *s, int i, const vt_model *m, double 
         }
     }
     vt_sim_free(sim);
-    vt_data_free(d);
+    vt_data_free(own);
     return line;
 }
 
@@ -269,6 +280,15 @@ static char *run_forward(const vt_sweep *s, int i, const vt_model *m, vt_data *d
     return line;
 }
 
+/* datas of the scene's model held for a block: at least one per thread, and for forward batches as
+ * many as fit in about 16 MB (a data is about 3 KB per body), so that a large model does not make a
+ * block allocate and zero a data per case */
+static int pool_size(const vt_sweep *s, int threads, int count) {
+    const long per = 3072L * (vt_model_nbodies(s->m) + 1), fit = (16L << 20) / per;
+    long n = fit < count ? fit : count;
+    return (int)(n > threads ? n : threads);
+}
+
 vt_status vt_sweep_run_cases(vt_sweep *s, const int *idx, int count, char **lines, vt_error *err) {
     vt_error local;
     if (!err) err = &local;
@@ -283,13 +303,12 @@ vt_status vt_sweep_run_cases(vt_sweep *s, const int *idx, int count, char **line
      * change the builder); a model that does not compile is that case's error */
     vt_model **own = calloc((size_t)count, sizeof *own);
     char **why = calloc((size_t)count, sizeof *why);
-    int *slot = malloc(sizeof(int) * (size_t)count), npool = 0;
-    if (!own || !why || !slot) { free(own); free(why); free(slot); return vt__fail(err, VT_E_NOMEM, "out of memory"); }
+    int *fwd = malloc(sizeof(int) * (size_t)count), nfwd = 0;
+    if (!own || !why || !fwd) { free(own); free(why); free(fwd); return vt__fail(err, VT_E_NOMEM, "out of memory"); }
     const vt_cases *c = &s->cases;
     for (int k = 0; k < count; k++) {
         const int i = idx[k], p0 = c->pbegin[i], p1 = c->pbegin[i + 1];
-        slot[k] = -1;
-        if (p0 == p1) { if (!s->o.simulate) slot[k] = npool++; continue; }
+        if (p0 == p1) { if (!s->o.simulate) fwd[nfwd++] = k; continue; }
         double old[64], *o = p1 - p0 <= 64 ? old : malloc(sizeof(double) * (size_t)(p1 - p0));
         if (!o) { why[k] = vt__strdup("out of memory"); continue; }
         for (int j = p0; j < p1; j++) {
@@ -303,9 +322,7 @@ vt_status vt_sweep_run_cases(vt_sweep *s, const int *idx, int count, char **line
         if (!own[k]) why[k] = vt__strdup(e.msg);
     }
     vt_status ret = VT_OK;
-    /* forward evaluations of the scene's own model: one batch call over the block (vt_forward_batch:
-     * parallel across cases, each serial, each equal to a lone vt_forward) */
-    vt_status *status = NULL;
+    const int npool = pool_size(s, threads, nfwd);
     if (npool > s->npool) {
         vt_data **p = realloc(s->pool, sizeof(vt_data *) * (size_t)npool);
         if (p) {
@@ -313,30 +330,33 @@ vt_status vt_sweep_run_cases(vt_sweep *s, const int *idx, int count, char **line
             while (s->npool < npool && (p[s->npool] = vt_data_create(s->m))) vt_data_set_threads(p[s->npool++], 1);
         }
     }
-    if (npool > s->npool) ret = vt__fail(err, VT_E_NOMEM, "out of memory");
-    if (ret == VT_OK && npool) {
-        status = malloc(sizeof(vt_status) * (size_t)npool);
-        if (!status) ret = vt__fail(err, VT_E_NOMEM, "out of memory");
-        for (int k = 0; k < count && status; k++)
-            if (slot[k] >= 0) set_state(s, idx[k], s->m, s->pool[slot[k]]);
-        if (status) vt_forward_batch(s->m, s->pool, npool, threads, status, NULL);
-    }
-    if (ret == VT_OK) {
-        double *rows = malloc(sizeof(double) * (size_t)threads * (size_t)(s->ncols + 1));
-        if (!rows) ret = vt__fail(err, VT_E_NOMEM, "out of memory");
-#pragma omp parallel for schedule(dynamic, 1) num_threads(threads) if (rows && count > 1)
-        for (int k = 0; k < count; k++) {
-            if (!rows) continue;
-            const int i = idx[k];
-            double *row = rows + (size_t)omp_get_thread_num() * (size_t)(s->ncols + 1);
-            if (why[k]) lines[k] = line_error(s, i, why[k]);
-            else if (s->o.simulate) lines[k] = run_simulation(s, i, own[k] ? own[k] : s->m, row);
-            else if (own[k]) lines[k] = run_forward(s, i, own[k], NULL);
-            /* a failure's message: the same call again, serially (deterministic, the same failure) */
-            else lines[k] = status[slot[k]] == VT_OK ? line_ok(s, i, vt_data_qdd(s->pool[slot[k]]))
-                                                     : run_forward(s, i, s->m, s->pool[slot[k]]);
+    vt_status *status = malloc(sizeof(vt_status) * (size_t)npool);
+    double *rows = malloc(sizeof(double) * (size_t)threads * (size_t)(s->ncols + 1));
+    if (npool > s->npool || !status || !rows) ret = vt__fail(err, VT_E_NOMEM, "out of memory");
+    /* forward evaluations of the scene's own model: batch calls over chunks of the pool
+     * (vt_forward_batch: parallel across cases, each serial, each equal to a lone vt_forward) */
+    for (int c0 = 0; c0 < nfwd && ret == VT_OK; c0 += npool) {
+        const int cn = nfwd - c0 < npool ? nfwd - c0 : npool;
+        for (int j = 0; j < cn; j++) set_state(s, idx[fwd[c0 + j]], s->m, s->pool[j]);
+        vt_forward_batch(s->m, s->pool, cn, threads, status, NULL);
+#pragma omp parallel for schedule(static) num_threads(threads) if (cn > 1)
+        for (int j = 0; j < cn; j++) { /* a failure's message: the same call again (deterministic) */
+            const int k = fwd[c0 + j];
+            lines[k] = status[j] == VT_OK ? line_ok(s, idx[k], vt_data_qdd(s->pool[j])) : run_forward(s, idx[k], s->m, s->pool[j]);
         }
-        free(rows);
+    }
+    /* the rest, one case per thread at a time: simulations (on the thread's data of the pool where
+     * the case has the scene's model), cases with a model of their own, refusals */
+    if (ret == VT_OK) {
+#pragma omp parallel for schedule(dynamic, 1) num_threads(threads) if (count > 1)
+        for (int k = 0; k < count; k++) {
+            if (lines[k]) continue;
+            const int i = idx[k], t = omp_get_thread_num();
+            double *row = rows + (size_t)t * (size_t)(s->ncols + 1);
+            if (why[k]) lines[k] = line_error(s, i, why[k]);
+            else if (s->o.simulate) lines[k] = run_simulation(s, i, own[k] ? own[k] : s->m, own[k] ? NULL : s->pool[t], row);
+            else lines[k] = run_forward(s, i, own[k], NULL);
+        }
         for (int k = 0; k < count && ret == VT_OK; k++)
             if (!lines[k]) ret = vt__fail(err, VT_E_NOMEM, "out of memory");
     }
@@ -345,8 +365,9 @@ vt_status vt_sweep_run_cases(vt_sweep *s, const int *idx, int count, char **line
     for (int k = 0; k < count; k++) { vt_model_free(own[k]); free(why[k]); }
     free(own);
     free(why);
-    free(slot);
+    free(fwd);
     free(status);
+    free(rows);
     return ret;
 }
 
@@ -527,7 +548,7 @@ vt_status vt_sweep_output_finish(vt_sweep *s, vt_error *err) {
         return st;
     }
     const size_t pl = strlen(s->out_path) + 16;
-    char *jpath = malloc(pl), *tmp = malloc(pl), *buf = NULL;
+    char *jpath = malloc(pl), *tmp = malloc(pl);
     vt_status st = VT_OK;
     if (!jpath || !tmp) st = vt__fail(err, VT_E_NOMEM, "out of memory");
     if (st == VT_OK) {
@@ -535,27 +556,31 @@ vt_status vt_sweep_output_finish(vt_sweep *s, vt_error *err) {
         snprintf(tmp, pl, "%s.tmp", s->out_path);
         if (fflush(s->journal) != 0) st = vt__fail(err, VT_E_IO, "%s: cannot write (%s)", jpath, strerror(errno));
     }
-    FILE *in = st == VT_OK ? fopen(jpath, "rb") : NULL, *out = in ? fopen(tmp, "wb") : NULL;
-    if (st == VT_OK && !out) st = vt__fail(err, VT_E_IO, "%s: cannot write (%s)", in ? tmp : jpath, strerror(errno));
-    size_t cap = 0;
+    /* the journal mapped, the rows copied out in case order (the journal is in arrival order) */
+    const int fd = st == VT_OK ? open(jpath, O_RDONLY) : -1;
+    struct stat sb;
+    const char *map = NULL;
+    if (st == VT_OK && (fd < 0 || fstat(fd, &sb) != 0)) st = vt__fail(err, VT_E_IO, "%s: cannot read (%s)", jpath, strerror(errno));
+    if (st == VT_OK && sb.st_size > 0) {
+        void *p = mmap(NULL, (size_t)sb.st_size, PROT_READ, MAP_PRIVATE, fd, 0);
+        if (p == MAP_FAILED) st = vt__fail(err, VT_E_IO, "%s: cannot map (%s)", jpath, strerror(errno));
+        else map = p;
+    }
+    FILE *out = st == VT_OK ? fopen(tmp, "wb") : NULL;
+    if (st == VT_OK && !out) st = vt__fail(err, VT_E_IO, "%s: cannot write (%s)", tmp, strerror(errno));
     if (st == VT_OK && fputs(s->header, out) == EOF) st = vt__fail(err, VT_E_IO, "%s: cannot write", tmp);
     for (int i = 0; i < s->cases.n && st == VT_OK; i++) {
         const size_t n = (size_t)s->jlen[i];
-        if (n > cap) {
-            char *b = realloc(buf, cap = 2 * n);
-            if (!b) { st = vt__fail(err, VT_E_NOMEM, "out of memory"); break; }
-            buf = b;
-        }
-        if (fseek(in, s->joff[i], SEEK_SET) != 0 || fread(buf, 1, n, in) != n) st = vt__fail(err, VT_E_IO, "%s: cannot read", jpath);
-        else if (fwrite(buf, 1, n, out) != n) st = vt__fail(err, VT_E_IO, "%s: cannot write", tmp);
+        if (!map || s->joff[i] < 0 || (off_t)s->joff[i] + (off_t)n > sb.st_size) st = vt__fail(err, VT_E_IO, "%s: shorter than its index", jpath);
+        else if (fwrite(map + s->joff[i], 1, n, out) != n) st = vt__fail(err, VT_E_IO, "%s: cannot write", tmp);
     }
     if (out && fclose(out) != 0 && st == VT_OK) st = vt__fail(err, VT_E_IO, "%s: cannot write", tmp);
-    if (in) fclose(in);
+    if (map) munmap((void *)map, (size_t)sb.st_size);
+    if (fd >= 0) close(fd);
     if (st == VT_OK && rename(tmp, s->out_path) != 0)
         st = vt__fail(err, VT_E_IO, "%s: cannot rename to %s (%s)", tmp, s->out_path, strerror(errno));
     if (st == VT_OK) remove(jpath);
     else if (tmp) remove(tmp);
-    free(buf);
     free(jpath);
     free(tmp);
     output_close(s);

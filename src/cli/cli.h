@@ -101,6 +101,8 @@ const char *cli_command_name(int cmd);
 void cli_json_string(FILE *f, const char *s);
 void cli_json_numbers(FILE *f, const double *x, int n);
 int cli_default_threads(void);
+/* started by mpirun (Open MPI, or a PMI launcher): the environment says so */
+int cli_under_mpirun(void);
 double cli_now(void);
 
 int cmd_info(int argc, char **argv);

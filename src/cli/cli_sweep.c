@@ -14,15 +14,10 @@
 static volatile int stop_flag;
 static void on_signal(int sig) { stop_flag = sig; }
 
-/* started by mpirun (Open MPI, or a PMI launcher): the environment says so */
-static int under_mpirun(void) {
-    return getenv("OMPI_COMM_WORLD_SIZE") || getenv("PMIX_RANK") || getenv("PMI_RANK") || getenv("PMI_SIZE");
-}
-
 int cmd_sweep(int argc, char **argv) {
     int rank = 0, ranks = 1, mpi = 0, saved_err = -1;
 #ifdef VTDYN_HAVE_MPI
-    if (under_mpirun()) {
+    if (cli_under_mpirun()) {
         int provided;
         MPI_Init_thread(&argc, &argv, MPI_THREAD_FUNNELED, &provided);
         MPI_Comm_rank(MPI_COMM_WORLD, &rank);
@@ -36,7 +31,7 @@ int cmd_sweep(int argc, char **argv) {
         }
     }
 #else
-    if (under_mpirun() && getenv("OMPI_COMM_WORLD_RANK") && atoi(getenv("OMPI_COMM_WORLD_RANK")) != 0) {
+    if (cli_under_mpirun() && getenv("OMPI_COMM_WORLD_RANK") && atoi(getenv("OMPI_COMM_WORLD_RANK")) != 0) {
         fprintf(stderr, "vtdyn sweep: this vtdyn was built without MPI (VTDYN_MPI): every rank would run every case\n");
         return EXIT_USAGE;
     }

@@ -27,6 +27,10 @@ static int parse_int(const char *s, int *out) {
     return 0;
 }
 
+int cli_under_mpirun(void) {
+    return getenv("OMPI_COMM_WORLD_SIZE") || getenv("PMIX_RANK") || getenv("PMI_RANK") || getenv("PMI_SIZE");
+}
+
 const char *cli_command_name(int cmd) {
     for (int k = 0; k < CLI_NCOMMANDS; k++)
         if (cli_commands[k].id == cmd) return cli_commands[k].name;
