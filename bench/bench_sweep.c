@@ -99,14 +99,15 @@ int main(int argc, char **argv) {
             vt_forward_batch(m, ds, n, threads, NULL, NULL);
         } else {
 #pragma omp parallel for schedule(dynamic, 1) num_threads(threads)
-            for (int c = 0; c < n; c++) {
-                memcpy(vt_data_q(ds[c]), q0 + (size_t)c * (size_t)(nq + nv), sizeof(double) * (size_t)nq);
-                memcpy(vt_data_v(ds[c]), q0 + (size_t)c * (size_t)(nq + nv) + nq, sizeof(double) * (size_t)nv);
+            for (int c = 0; c < n; c++) { /* one data per thread, as the sweep does */
+                vt_data *d = ds[omp_get_thread_num()];
+                memcpy(vt_data_q(d), q0 + (size_t)c * (size_t)(nq + nv), sizeof(double) * (size_t)nq);
+                memcpy(vt_data_v(d), q0 + (size_t)c * (size_t)(nq + nv) + nq, sizeof(double) * (size_t)nv);
                 vt_sim_options o;
                 vt_sim_options_init(&o);
                 o.method = VT_INT_RK4;
                 o.dt = dt;
-                vt_sim *s = vt_sim_create(m, ds[c], &o, NULL);
+                vt_sim *s = vt_sim_create(m, d, &o, NULL);
                 if (s) vt_sim_advance(s, t_end, NULL);
                 vt_sim_free(s);
             }

@@ -36,6 +36,8 @@ typedef struct {
 VT_HIDDEN void vt__sput(vt_strbuf *b, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
 VT_HIDDEN void vt__sputv(vt_strbuf *b, const double *x, int n);
 VT_HIDDEN void vt__sputm(vt_strbuf *b, const double *A, int rows, int cols);
+/* x as printf's "%.17g" writes it, into out (at least 32 bytes); its length */
+VT_HIDDEN int vt__fmt17g(double x, char *out);
 
 /* ---- builder ---------------------------------------------------------------------------- */
 typedef struct {

@@ -170,7 +170,7 @@ const char *vt_sweep_header(const vt_sweep *s) { return s ? s->header : NULL; }
 /* ---- running cases ------------------------------------------------------------------------ */
 static char *line_ok(const vt_sweep *s, int i, const double *x) {
     /* sized once: a %.17g number is at most 24 bytes, the id at most twice its length quoted */
-    const size_t cap = 2 * strlen(s->cases.id[i]) + 16 + 25 * (size_t)s->ncols;
+    const size_t cap = 2 * strlen(s->cases.id[i]) + 48 + 25 * (size_t)s->ncols;
     char *line = malloc(cap);
     if (!line) return NULL;
     size_t n;
@@ -182,7 +182,10 @@ static char *line_ok(const vt_sweep *s, int i, const double *x) {
         free(sb.s);
         if (!n) { free(line); return NULL; }
     }
-    for (int k = 0; k < s->ncols; k++) n += (size_t)snprintf(line + n, cap - n, ",%.17g", x[k]);
+    for (int k = 0; k < s->ncols; k++) { /* (the library's %.17g, three times printf's speed) */
+        line[n++] = ',';
+        n += (size_t)vt__fmt17g(x[k], line + n);
+    }
     snprintf(line + n, cap - n, ",\n");
     return line;
 }
@@ -599,7 +602,8 @@ int *vt_sweep_todo(const vt_sweep *s, int *count) {
 int vt_sweep_block(const vt_sweep *s, int todo, int ranks) {
     if (s->o.block > 0) return s->o.block;
     const int threads = s->o.threads > 0 ? s->o.threads : vt_model_default_threads(s->m);
-    const long b = ((long)todo + 8L * ranks - 1) / (8L * ranks); /* at least 8 blocks per rank */
+    const long b = ((long)todo + 32L * ranks - 1) / (32L * ranks); /* at least 32 blocks per rank: the last block
+                                                                       * of the slowest rank is a small part of its share */
     return (int)(b < threads ? threads : b > 1024 ? 1024 : b);
 }
 

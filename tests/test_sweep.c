@@ -418,8 +418,44 @@ static void test_simulation_cases(void **st) {
     vt_builder_free(b);
 }
 
+/* the library's own %.17g (src/strbuf.c) writes what snprintf writes, on doubles of every size */
+int vt__fmt17g(double x, char *out);
+static void test_fmt17g_is_printf(void **st) {
+    (void)st;
+    rng r = {2024};
+    char a[64], b[64];
+    long n = 0;
+    const double special[] = {1, -1, 0.5, 0.1, 1e-6, 1e-5, 1e-4, 9.9999999999999995e-5, 1e16, 1e17, 9.999999999999999e16,
+                              123456789012345678.0, 1e22, 1e38, 1.7e38, 1e-300, 5e-324, 2.2250738585072014e-308, 0.0,
+                              -0.0, 1.0 / 3, 2.0 / 3, 100, 1234567, 0.000123, 4503599627370496.5, 9007199254740993.0};
+    for (size_t k = 0; k < sizeof special / sizeof special[0]; k++) {
+        vt__fmt17g(special[k], a);
+        snprintf(b, sizeof b, "%.17g", special[k]);
+        if (strcmp(a, b)) fail_msg("%s, printf %s", a, b);
+    }
+    for (int k = 0; k < 3000000; k++, n++) {
+        double x;
+        switch (k % 4) {
+        case 0: { /* any bit pattern */
+            unsigned long long u = (unsigned long long)(rng_uniform(&r) * 4294967296.0) << 32 |
+                                   (unsigned long long)(rng_uniform(&r) * 4294967296.0);
+            memcpy(&x, &u, sizeof x);
+            break;
+        }
+        case 1: x = rng_range(&r, -1000, 1000); break;                       /* the usual states */
+        case 2: x = pow(10, rng_range(&r, -8, 40)) * (rng_uniform(&r) < 0.5 ? -1 : 1); break;
+        default: x = floor(rng_range(&r, -1e6, 1e6)) / 64; break;            /* short binary fractions: ties */
+        }
+        vt__fmt17g(x, a);
+        snprintf(b, sizeof b, "%.17g", x);
+        if (strcmp(a, b)) fail_msg("%.17g: %s, printf %s", x, a, b);
+    }
+    print_message("%ld doubles: the same text as printf's %%.17g\n", n);
+}
+
 int main(void) {
     const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_fmt17g_is_printf),
         cmocka_unit_test(test_cases_equal_lone_evaluations),
         cmocka_unit_test(test_failure_in_place),
         cmocka_unit_test(test_bad_case_files),
