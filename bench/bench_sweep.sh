@@ -5,7 +5,7 @@
 # sweep has cores; forward-dynamics cases and short rk4 simulations, on the seven robots and a
 # 1024-body random tree. Rounds alternate the configurations; each keeps its fastest. CSV on stdout:
 #   scene,kind,ms_per_case,config,cases_per_s,efficiency,bytes_per_case
-#   bench/bench_sweep.sh [BUILD_DIR] [ROUNDS]
+#   bench/bench_sweep.sh [BUILD_DIR] [ROUNDS]     (KINDS="forward simulate" and SCENES="..." select)
 set -euo pipefail
 B=${1:-build}
 R=${2:-3}
@@ -13,22 +13,22 @@ V=$B/vtdyn
 S=$B/bench/bench_sweep
 W=$(mktemp -d)
 trap 'rm -rf "$W"' EXIT
-export OMP_WAIT_POLICY=passive
+export OMP_WAIT_POLICY=passive OPENBLAS_NUM_THREADS=1
 MPI=(mpirun --oversubscribe --allow-run-as-root --bind-to none)
 cd "$(dirname "$0")/.."
 echo "# $(lscpu | sed -n 's/^Model name: *//p' | head -1), $(nproc) cores; $(date -u +%F)"
 echo "scene,kind,ms_per_case,config,cases_per_s,efficiency,bytes_per_case"
 "$V" generate random --n 1024 --seed 1 > "$W/tree1024.json"
-scenes="data/urdf/double_pendulum.urdf data/urdf/ur5_robot.urdf data/urdf/panda.urdf data/urdf/rbd-iiwa.urdf
-        data/urdf/solo12.urdf data/urdf/rbd-hyq.urdf data/urdf/rbd-atlas.urdf $W/tree1024.json"
+scenes=${SCENES:-"data/urdf/double_pendulum.urdf data/urdf/ur5_robot.urdf data/urdf/panda.urdf data/urdf/rbd-iiwa.urdf
+        data/urdf/solo12.urdf data/urdf/rbd-hyq.urdf data/urdf/rbd-atlas.urdf $W/tree1024.json"}
 for scene in $scenes; do
   name=$(basename "$scene"); name=${name%.*}
   big=0; [ "$name" = tree1024 ] && big=1
-  for kind in forward simulate; do
+  for kind in ${KINDS:-forward simulate}; do
     if [ $kind = forward ]; then
       n=$([ $big = 1 ] && echo 2000 || echo 20000); sim=""; base_sim=""
     else
-      n=$([ $big = 1 ] && echo 60 || echo 200)
+      n=$([ $big = 1 ] && echo 200 || echo 400)
       tend=$([ $big = 1 ] && echo 0.01 || echo 0.25)
       sim="--simulate --integrator rk4 --dt 1e-3 --t-end $tend"; base_sim="$tend 1e-3"
     fi

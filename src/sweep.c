@@ -602,9 +602,11 @@ int *vt_sweep_todo(const vt_sweep *s, int *count) {
 int vt_sweep_block(const vt_sweep *s, int todo, int ranks) {
     if (s->o.block > 0) return s->o.block;
     const int threads = s->o.threads > 0 ? s->o.threads : vt_model_default_threads(s->m);
-    const long b = ((long)todo + 32L * ranks - 1) / (32L * ranks); /* at least 32 blocks per rank: the last block
-                                                                       * of the slowest rank is a small part of its share */
-    return (int)(b < threads ? threads : b > 1024 ? 1024 : b);
+    /* at least 32 blocks per rank, so that the slowest rank's last block is a small part of its share;
+     * a multiple of the threads, so that a block of equal cases keeps every thread busy to its end */
+    long b = ((long)todo + 32L * ranks - 1) / (32L * ranks);
+    b = (b + threads - 1) / threads * threads;
+    return (int)(b > 1024 ? (1024 / threads > 0 ? 1024 / threads * threads : threads) : b);
 }
 
 vt_status vt_sweep_run_local(vt_sweep *s, const char *out_path, int resume, vt_sweep_report *rep, vt_error *err) {

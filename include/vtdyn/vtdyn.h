@@ -625,7 +625,7 @@ VT_API long vt_sweep_output_failed(const vt_sweep *s);
 /* the cases the open output lacks, in case order (malloc'd; count out) */
 VT_API int *vt_sweep_todo(const vt_sweep *s, int *count);
 /* cases per block for todo cases over `ranks` processes: the option, else at least 32 blocks per
- * rank, at least the threads, at most 1024 */
+ * rank, a multiple of the threads, at most 1024 */
 VT_API int vt_sweep_block(const vt_sweep *s, int todo, int ranks);
 
 #ifdef __cplusplus

@@ -98,7 +98,7 @@ const cli_option cli_options[] = {
      "have written it (the same scene, cases and options)", CMD_SWEEP},
     {OPT_SIMULATE, "--simulate", NULL, NULL, "one forward evaluation per case",
      "one simulation per case, with the integrator options of simulate", CMD_SWEEP},
-    {OPT_BLOCK, "--block", NULL, "N", "at least 32 blocks per rank, at least the threads, at most 1024",
+    {OPT_BLOCK, "--block", NULL, "N", "at least 32 blocks per rank, a multiple of the threads, at most 1024",
      "cases per block: the unit dealt to a rank, run by its threads, and flushed", CMD_SWEEP},
     /* generate, demo */
     {OPT_N, "--n", NULL, "N", "required (demo: 1000)", "number of bodies (generate: 1 to 10^7; demo: 1 to 10^5)",

@@ -13,11 +13,15 @@ void openblas_set_num_threads(int);
 int main(int argc, char **argv) {
     /* Idle OpenMP threads must sleep rather than spin: on shared and virtualised machines a spinning
      * waiter slows the working threads (measured here: no speedup at all with spinning waits, 1.8x
-     * with passive ones). libgomp reads the policy once, at start-up, so set it and start again. */
-    if (!getenv("OMP_WAIT_POLICY")) {
-        setenv("OMP_WAIT_POLICY", "passive", 1);
-        execv("/proc/self/exe", argv);
-    }
+     * with passive ones). libgomp reads the policy once, at start-up, so set it and start again.
+     * OpenBLAS likewise: its server threads, started when the library loads, spin in sched_yield
+     * for about 0.1 s, which on a 2-core machine took a core from the first 0.1 s of every command
+     * (a sweep of 1024-body simulations ran at 0.71-0.85 of the batch API on two threads). The CLI
+     * uses one BLAS thread anyway; with OPENBLAS_NUM_THREADS=1 none is started. */
+    int again = 0;
+    if (!getenv("OMP_WAIT_POLICY")) { setenv("OMP_WAIT_POLICY", "passive", 1); again = 1; }
+    if (!getenv("OPENBLAS_NUM_THREADS")) { setenv("OPENBLAS_NUM_THREADS", "1", 1); again = 1; }
+    if (again) execv("/proc/self/exe", argv);
     if (argc < 2) { cli_print_usage(stderr); return EXIT_USAGE; }
     openblas_set_num_threads(1);
     /* one thread per core; under mpirun the ranks of a node would all take the first cores, so
