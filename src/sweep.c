@@ -375,8 +375,10 @@ vt_status vt_sweep_run_cases(vt_sweep *s, const int *idx, int count, char **line
 }
 
 /* ---- the output ----------------------------------------------------------------------------
- * The journal, out_path.partial: a first line that fingerprints the scene, the cases and the
- * options, then completed lines in the order they came. */
+ * The journal, out_path.partial: the header, then completed lines in the order they came; beside
+ * it out_path.partial.id, one line that fingerprints the scene, the cases and the options. When the
+ * lines came in case order (one process, or rank 0 keeping blocks in order), the journal is the
+ * output and is renamed to it; otherwise the output is copied from it in case order. */
 static void journal_tag(const vt_sweep *s, char *buf, size_t n) {
     snprintf(buf, n, "#vtdyn-sweep-journal 1 %016llx %016llx %016llx %d\n", s->fp_scene, s->fp_cases, s->fp_options,
              s->cases.n);
@@ -408,18 +410,23 @@ static int line_failed(const char *line, size_t len) {
 }
 
 /* resume: the journal's lines indexed; a torn last line (a run killed in the middle of a write) is cut off */
-static vt_status journal_read(vt_sweep *s, const char *jpath, vt_error *err) {
+static vt_status journal_read(vt_sweep *s, const char *jpath, const char *idpath, vt_error *err) {
     size_t len = 0;
     vt_error e;
-    char *text = vt__read_file(jpath, &len, &e);
-    if (!text) return vt__fail(err, VT_E_IO, "--resume: %s: cannot read the journal of the earlier run (%s)", jpath, e.msg);
     char tag[200];
     journal_tag(s, tag, sizeof tag);
-    const size_t tl = strlen(tag);
-    if (len < tl || memcmp(text, tag, tl) != 0) {
+    char *id = vt__read_file(idpath, &len, &e);
+    const int same = id && len == strlen(tag) && memcmp(id, tag, len) == 0;
+    free(id);
+    if (!same)
+        return vt__fail(err, VT_E_INPUT, "--resume: %s is not the journal of this sweep (%s)", jpath,
+                        id ? "another scene, case file or options" : "its .id file cannot be read");
+    char *text = vt__read_file(jpath, &len, &e);
+    if (!text) return vt__fail(err, VT_E_IO, "--resume: %s: cannot read the journal of the earlier run (%s)", jpath, e.msg);
+    const size_t tl = strlen(s->header);
+    if (len < tl || memcmp(text, s->header, tl) != 0) {
         free(text);
-        return vt__fail(err, VT_E_INPUT, "--resume: %s is not the journal of this sweep (another scene, case file or options)",
-                        jpath);
+        return vt__fail(err, VT_E_INPUT, "--resume: %s is not the journal of this sweep (another header)", jpath);
     }
     size_t good = tl;
     for (size_t i = tl; i < len;) {
@@ -467,27 +474,32 @@ vt_status vt_sweep_output_open(vt_sweep *s, const char *out_path, int resume, vt
         return VT_OK;
     }
     s->out_path = vt__strdup(out_path);
-    char *jpath = s->out_path ? malloc(strlen(out_path) + 16) : NULL;
-    if (!jpath) { output_close(s); return vt__fail(err, VT_E_NOMEM, "out of memory"); }
+    char *jpath = s->out_path ? malloc(strlen(out_path) + 16) : NULL, *idpath = jpath ? malloc(strlen(out_path) + 16) : NULL;
+    if (!idpath) { free(jpath); output_close(s); return vt__fail(err, VT_E_NOMEM, "out of memory"); }
     sprintf(jpath, "%s.partial", out_path);
+    sprintf(idpath, "%s.partial.id", out_path);
     vt_status st = VT_OK;
     if (resume) {
         struct stat sb;
         if (stat(jpath, &sb) != 0 && stat(out_path, &sb) == 0)
             st = vt__fail(err, VT_E_INPUT, "--resume: %s is complete (no %s): nothing to resume", out_path, jpath);
-        else st = journal_read(s, jpath, err);
+        else st = journal_read(s, jpath, idpath, err);
+    } else { /* the fingerprint first: a journal without its .id is never resumed */
+        char tag[200];
+        journal_tag(s, tag, sizeof tag);
+        FILE *f = fopen(idpath, "wb");
+        int bad = !f || fputs(tag, f) == EOF;
+        if (f && fclose(f) != 0) bad = 1;
+        if (bad) st = vt__fail(err, VT_E_IO, "%s: cannot write (%s)", idpath, strerror(errno));
     }
     if (st == VT_OK) {
         s->journal = fopen(jpath, resume ? "ab" : "wb");
         if (!s->journal) st = vt__fail(err, VT_E_IO, "%s: cannot write (%s)", jpath, strerror(errno));
     }
-    if (st == VT_OK && !resume) {
-        char tag[200];
-        journal_tag(s, tag, sizeof tag);
-        if (fputs(tag, s->journal) == EOF || fflush(s->journal) != 0)
-            st = vt__fail(err, VT_E_IO, "%s: cannot write (%s)", jpath, strerror(errno));
-    }
+    if (st == VT_OK && !resume && (fputs(s->header, s->journal) == EOF || fflush(s->journal) != 0))
+        st = vt__fail(err, VT_E_IO, "%s: cannot write (%s)", jpath, strerror(errno));
     free(jpath);
+    free(idpath);
     if (st != VT_OK) output_close(s);
     return st;
 }
@@ -551,13 +563,34 @@ vt_status vt_sweep_output_finish(vt_sweep *s, vt_error *err) {
         return st;
     }
     const size_t pl = strlen(s->out_path) + 16;
-    char *jpath = malloc(pl), *tmp = malloc(pl);
+    char *jpath = malloc(pl), *tmp = malloc(pl), *idpath = malloc(pl);
     vt_status st = VT_OK;
-    if (!jpath || !tmp) st = vt__fail(err, VT_E_NOMEM, "out of memory");
+    if (!jpath || !tmp || !idpath) st = vt__fail(err, VT_E_NOMEM, "out of memory");
     if (st == VT_OK) {
         snprintf(jpath, pl, "%s.partial", s->out_path);
         snprintf(tmp, pl, "%s.tmp", s->out_path);
+        snprintf(idpath, pl, "%s.partial.id", s->out_path);
         if (fflush(s->journal) != 0) st = vt__fail(err, VT_E_IO, "%s: cannot write (%s)", jpath, strerror(errno));
+    }
+    /* the lines in case order, one after another from the header on: the journal is the output */
+    long pos = (long)strlen(s->header);
+    int in_order = 1;
+    for (int i = 0; i < s->cases.n && in_order; i++) {
+        in_order = s->joff[i] == pos;
+        pos += s->jlen[i];
+    }
+    if (st == VT_OK && in_order && ftell(s->journal) == pos) {
+        const int bad = fclose(s->journal) != 0;
+        s->journal = NULL;
+        if (bad) st = vt__fail(err, VT_E_IO, "%s: cannot write", jpath);
+        else if (rename(jpath, s->out_path) != 0)
+            st = vt__fail(err, VT_E_IO, "%s: cannot rename to %s (%s)", jpath, s->out_path, strerror(errno));
+        if (st == VT_OK) remove(idpath);
+        free(jpath);
+        free(tmp);
+        free(idpath);
+        output_close(s);
+        return st;
     }
     /* the journal mapped, the rows copied out in case order (the journal is in arrival order) */
     const int fd = st == VT_OK ? open(jpath, O_RDONLY) : -1;
@@ -582,10 +615,11 @@ vt_status vt_sweep_output_finish(vt_sweep *s, vt_error *err) {
     if (fd >= 0) close(fd);
     if (st == VT_OK && rename(tmp, s->out_path) != 0)
         st = vt__fail(err, VT_E_IO, "%s: cannot rename to %s (%s)", tmp, s->out_path, strerror(errno));
-    if (st == VT_OK) remove(jpath);
+    if (st == VT_OK) { remove(jpath); remove(idpath); }
     else if (tmp) remove(tmp);
     free(jpath);
     free(tmp);
+    free(idpath);
     output_close(s);
     return st;
 }

@@ -603,8 +603,9 @@ typedef struct {
     int ranks_lost;         /* MPI driver: ranks found gone */
 } vt_sweep_report;
 /* Every case, in blocks, with the output written to out_path: completed lines go to the journal
- * out_path.partial as they come (flushed after each block), and at the end the whole output, in case
- * order, goes to out_path.tmp, renamed to out_path, and the journal is removed. resume: the journal
+ * out_path.partial (the header, then lines as they come, flushed after each block; the fingerprint
+ * in out_path.partial.id), and at the end the journal is renamed to out_path when its lines are in
+ * case order, else the output is written in case order to out_path.tmp and renamed. resume: the journal
  * of an earlier run of the same scene, cases and options is read and only the cases it lacks run.
  * SIGINT / SIGTERM stop it after the block in progress (report->stopped_by; the journal stays). */
 VT_API vt_status vt_sweep_run_local(vt_sweep *s, const char *out_path, int resume, vt_sweep_report *report,

@@ -91,7 +91,7 @@ const cli_option cli_options[] = {
      "the cases: CSV with a header (id, q0.., v0.., tau0.., parameter names) or JSON lines {\"id\", \"q\", \"v\", \"tau\", "
      "\"set\"}, checked whole before any work", CMD_SWEEP},
     {OPT_OUTPUT, "--output", "-o", "FILE", "standard output",
-     "write the CSV to FILE, through the journal FILE.partial (flushed after each block) and FILE.tmp renamed at the end",
+     "write the CSV to FILE, through the journal FILE.partial (flushed after each block), renamed to FILE at the end",
      CMD_SWEEP},
     {OPT_RESUME, "--resume", NULL, "OUT", "a fresh run",
      "complete a run that stopped: the cases OUT.partial lacks are run, and OUT is written as the uninterrupted run would "

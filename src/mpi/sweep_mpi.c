@@ -204,12 +204,15 @@ vt_status vt_sweep_run(vt_sweep *s, MPI_Comm comm, const char *out_path, int res
             st = VT_E_IO;
         }
     } else {
-        /* rank 0: its own blocks, and between them whatever the workers have sent */
+        /* rank 0: its own blocks, and between them whatever the workers have sent; blocks are written
+         * in block order (held until the ones before them are in), so that the journal is in case
+         * order and becomes the output by a rename */
         long got = 0, want = 0;
         for (int j = 0; j < nb; j++) want += j % P != 0;
-        char *in = NULL;
-        size_t incap = 0;
-        int own = 0; /* next own block */
+        char **held = calloc((size_t)nb + 1, sizeof(char *));
+        int next = 0; /* the next block to write */
+        int own = 0;  /* the next own block */
+        if (!held) st = failf(err, VT_E_NOMEM, "out of memory");
         double t0 = now();
         while (st == VT_OK) {
             int flag = 1;
@@ -219,58 +222,92 @@ vt_status vt_sweep_run(vt_sweep *s, MPI_Comm comm, const char *out_path, int res
                 if (!flag) break;
                 long hdr[2];
                 MPI_Recv(hdr, 2, MPI_LONG, ms.MPI_SOURCE, TAG_SIZE, comm, MPI_STATUS_IGNORE);
-                if ((size_t)hdr[1] + 1 > incap) {
-                    char *t = realloc(in, incap = (size_t)hdr[1] + 1);
-                    if (!t) { st = failf(err, VT_E_NOMEM, "out of memory"); break; }
-                    in = t;
-                }
+                char *in = malloc((size_t)hdr[1] + 1);
+                if (!in) { st = failf(err, VT_E_NOMEM, "out of memory"); break; }
                 MPI_Recv(in, (int)hdr[1], MPI_CHAR, ms.MPI_SOURCE, TAG_LINES, comm, MPI_STATUS_IGNORE);
-                const int j = (int)hdr[0], first = j * B, cnt = ntodo - first < B ? ntodo - first : B;
-                char *p = in, *end = in + hdr[1];
+                in[hdr[1]] = 0;
+                if (hdr[0] < 0 || hdr[0] >= nb || held[hdr[0]] || delivered[hdr[0]]) {
+                    free(in);
+                    st = failf(err, VT_E_IO, "rank %d sent block %ld twice or out of range", ms.MPI_SOURCE, hdr[0]);
+                    break;
+                }
+                held[hdr[0]] = in;
+                got++;
+            }
+            const int j = own * P;
+            if (st == VT_OK && j < nb && !(sig = vt_sweep_stopped(s))) { /* an own block */
+                const int first = j * B, cnt = ntodo - first < B ? ntodo - first : B;
+                st = vt_sweep_run_cases(s, todo + first, cnt, lines, err);
+                size_t total = 0;
+                for (int k = 0; k < cnt && st == VT_OK; k++) total += strlen(lines[k]);
+                char *b = st == VT_OK ? malloc(total + 1) : NULL, *p = b;
                 for (int k = 0; k < cnt && st == VT_OK; k++) {
-                    char *nl = memchr(p, '\n', (size_t)(end - p));
-                    if (!nl) { st = failf(err, VT_E_IO, "rank %d sent block %d short", ms.MPI_SOURCE, j); break; }
+                    const size_t l = strlen(lines[k]);
+                    if (b) memcpy(p, lines[k], l);
+                    p += l;
+                    free(lines[k]);
+                }
+                if (st == VT_OK && !b) st = failf(err, VT_E_NOMEM, "out of memory");
+                if (b) { *p = 0; held[j] = b; rep->run += cnt; }
+                own++;
+            }
+            /* the blocks that can go now, in order */
+            int wrote = 0;
+            while (st == VT_OK && next < nb && held[next]) {
+                const int first = next * B, cnt = ntodo - first < B ? ntodo - first : B;
+                char *p = held[next];
+                for (int k = 0; k < cnt && st == VT_OK; k++) {
+                    char *nl = strchr(p, '\n');
+                    if (!nl) { st = failf(err, VT_E_IO, "rank %d sent block %d short", next % P, next); break; }
                     const char keep = nl[1];
-                    nl[1] = 0; /* (the buffer has one byte more than the lines) */
+                    nl[1] = 0;
                     st = vt_sweep_output_put(s, todo[first + k], p, err);
                     nl[1] = keep;
                     p = nl + 1;
                 }
-                delivered[j] = 1;
-                got++;
-                if (st == VT_OK) st = vt_sweep_output_flush(s, err);
+                free(held[next]);
+                held[next] = NULL;
+                delivered[next++] = 1;
+                wrote = 1;
             }
-            if (st != VT_OK) break;
-            if ((sig = vt_sweep_stopped(s))) break;
-            const int j = own * P;
-            if (j < nb) { /* an own block */
-                const int first = j * B, cnt = ntodo - first < B ? ntodo - first : B;
-                st = vt_sweep_run_cases(s, todo + first, cnt, lines, err);
-                for (int k = 0; k < cnt && st == VT_OK; k++) {
-                    vt_status s2 = vt_sweep_output_put(s, todo[first + k], lines[k], err);
-                    if (s2 != VT_OK) st = s2;
-                }
-                if (st == VT_OK) for (int k = 0; k < cnt; k++) free(lines[k]);
-                if (st == VT_OK) { rep->run += cnt; delivered[j] = 1; st = vt_sweep_output_flush(s, err); }
-                own++;
-                continue;
-            }
-            if (got == want) break;
+            if (st == VT_OK && wrote) st = vt_sweep_output_flush(s, err);
+            if (st != VT_OK || next == nb) break;
+            if (sig || (sig = vt_sweep_stopped(s))) break;
+            if (own * P < nb) continue;
             nap();
             if (now() - t0 > 0.5) { /* a worker gone without mpirun stopping the job */
                 t0 = now();
                 int lost = 0;
                 for (int r = 1; r < P; r++) {
                     int owes = 0;
-                    for (int jj = r; jj < nb; jj += P) owes |= !delivered[jj];
+                    for (int jj = r; jj < nb; jj += P) owes |= !delivered[jj] && !held[jj];
                     if (owes && gone(&me, &ids[r]) > 0) lost = 1;
                 }
                 if (lost) break;
             }
         }
-        free(in);
+        /* a stop: the blocks held for their turn go to the journal anyway (it takes any order) */
+        for (int j = next; held && j < nb; j++) {
+            if (!held[j]) continue;
+            const int first = j * B, cnt = ntodo - first < B ? ntodo - first : B;
+            char *p = held[j];
+            for (int k = 0; k < cnt && st == VT_OK; k++) {
+                char *nl = strchr(p, '\n');
+                if (!nl) break;
+                const char keep = nl[1];
+                nl[1] = 0;
+                st = vt_sweep_output_put(s, todo[first + k], p, err);
+                nl[1] = keep;
+                p = nl + 1;
+            }
+            free(held[j]);
+            held[j] = NULL;
+            delivered[j] = 1;
+        }
+        if (st == VT_OK && next < nb) st = vt_sweep_output_flush(s, err);
+        free(held);
         rep->stopped_by = sig;
-        if (st == VT_OK && got == want && !sig) {
+        if (st == VT_OK && next == nb) {
             rep->failed = vt_sweep_output_failed(s);
             st = vt_sweep_output_finish(s, err);
         } else if (st == VT_OK) {
