@@ -64,7 +64,10 @@ int vt__fmt17g(double x, char *out) {
     if (be == 0 || be == 0x7ff) return snprintf(out, 32, "%.17g", x);
     const uint64_t m = (bits & ((1ULL << 52) - 1)) | (1ULL << 52);
     const int e = be - 1075, neg = (int)(bits >> 63);
-    int E = (int)floor(log10(fabs(x)));
+    /* floor(log10(2^(be - 1023))) (78913 / 2^18 is log10(2) to 6 digits: exact for these exponents);
+     * the mantissa in [1, 2) can make it one more, which the first try finds */
+    const int b2 = be - 1023;
+    int E = b2 >= 0 ? (b2 * 78913) >> 18 : -((-b2 * 78913 + (1 << 18) - 1) >> 18);
     static const uint64_t lo17 = 10000000000000000ULL, hi17 = 100000000000000000ULL;
     uint64_t D = 0;
     int ok = 0;
@@ -101,8 +104,12 @@ int vt__fmt17g(double x, char *out) {
         }
     }
     if (!ok) return snprintf(out, 32, "%.17g", x);
-    char dig[17];
-    for (int k = 16; k >= 0; k--) { dig[k] = (char)('0' + D % 10); D /= 10; }
+    static const char pairs[201] = "00010203040506070809101112131415161718192021222324252627282930313233343536373839"
+                                   "40414243444546474849505152535455565758596061626364656667686970717273747576777879"
+                                   "8081828384858687888990919293949596979899";
+    char dig[18];
+    for (int k = 15; k >= 1; k -= 2) { const unsigned r = (unsigned)(D % 100); D /= 100; dig[k] = pairs[2 * r]; dig[k + 1] = pairs[2 * r + 1]; }
+    dig[0] = (char)('0' + D);
     int nd = 17; /* %g drops trailing zeros */
     while (nd > 1 && dig[nd - 1] == '0') nd--;
     int n = 0;
