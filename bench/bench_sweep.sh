@@ -5,7 +5,7 @@
 # sweep has cores; forward-dynamics cases and short rk4 simulations, on the seven robots and a
 # 1024-body random tree. Rounds alternate the configurations; each keeps its fastest. CSV on stdout:
 #   scene,kind,ms_per_case,config,cases_per_s,efficiency,bytes_per_case
-#   bench/bench_sweep.sh [BUILD_DIR] [ROUNDS]     (KINDS="forward simulate" and SCENES="..." select)
+#   bench/bench_sweep.sh [BUILD_DIR] [ROUNDS]     (KINDS="forward simulate", SCENES="...", SIM_N, SIM_N_BIG)
 set -euo pipefail
 B=${1:-build}
 R=${2:-3}
@@ -28,7 +28,7 @@ for scene in $scenes; do
     if [ $kind = forward ]; then
       n=$([ $big = 1 ] && echo 2000 || echo 20000); sim=""; base_sim=""
     else
-      n=$([ $big = 1 ] && echo 200 || echo 400)
+      n=$([ $big = 1 ] && echo ${SIM_N_BIG:-200} || echo ${SIM_N:-400})
       tend=$([ $big = 1 ] && echo 0.01 || echo 0.25)
       sim="--simulate --integrator rk4 --dt 1e-3 --t-end $tend"; base_sim="$tend 1e-3"
     fi
