@@ -22,6 +22,7 @@ echo "scene,kind,ms_per_case,config,cases_per_s,efficiency,bytes_per_case"
 scenes=${SCENES:-"data/urdf/double_pendulum.urdf data/urdf/ur5_robot.urdf data/urdf/panda.urdf data/urdf/rbd-iiwa.urdf
         data/urdf/solo12.urdf data/urdf/rbd-hyq.urdf data/urdf/rbd-atlas.urdf $W/tree1024.json"}
 for scene in $scenes; do
+  [ "$scene" = tree1024 ] && scene=$W/tree1024.json   # SCENES may name the generated tree
   name=$(basename "$scene"); name=${name%.*}
   big=0; [ "$name" = tree1024 ] && big=1
   for kind in ${KINDS:-forward simulate}; do

@@ -79,6 +79,22 @@ static void report_stop(const vt_sweep *s, const int *todo, int ntodo, int B, in
     failf(err, VT_E_IO, "%s", msg);
 }
 
+/* a block's rows (one text, a row per line) to the output, case by case; VT_OK or the failure */
+static vt_status put_block(vt_sweep *s, const int *cases, int cnt, char *text, int from, int block, vt_error *err) {
+    char *p = text;
+    for (int k = 0; k < cnt; k++) {
+        char *nl = strchr(p, '\n');
+        if (!nl) return failf(err, VT_E_IO, "rank %d sent block %d short", from, block);
+        const char keep = nl[1];
+        nl[1] = 0;
+        const vt_status st = vt_sweep_output_put(s, cases[k], p, err);
+        nl[1] = keep;
+        if (st != VT_OK) return st;
+        p = nl + 1;
+    }
+    return VT_OK;
+}
+
 static vt_status run_local(vt_sweep *s, const char *out_path, int resume, vt_sweep_report *rep, vt_error *err) {
     return vt_sweep_run_local(s, out_path, resume, rep, err);
 }
@@ -255,16 +271,7 @@ vt_status vt_sweep_run(vt_sweep *s, MPI_Comm comm, const char *out_path, int res
             int wrote = 0;
             while (st == VT_OK && next < nb && held[next]) {
                 const int first = next * B, cnt = ntodo - first < B ? ntodo - first : B;
-                char *p = held[next];
-                for (int k = 0; k < cnt && st == VT_OK; k++) {
-                    char *nl = strchr(p, '\n');
-                    if (!nl) { st = failf(err, VT_E_IO, "rank %d sent block %d short", next % P, next); break; }
-                    const char keep = nl[1];
-                    nl[1] = 0;
-                    st = vt_sweep_output_put(s, todo[first + k], p, err);
-                    nl[1] = keep;
-                    p = nl + 1;
-                }
+                st = put_block(s, todo + first, cnt, held[next], next % P, next, err);
                 free(held[next]);
                 held[next] = NULL;
                 delivered[next++] = 1;
@@ -290,16 +297,7 @@ vt_status vt_sweep_run(vt_sweep *s, MPI_Comm comm, const char *out_path, int res
         for (int j = next; held && j < nb; j++) {
             if (!held[j]) continue;
             const int first = j * B, cnt = ntodo - first < B ? ntodo - first : B;
-            char *p = held[j];
-            for (int k = 0; k < cnt && st == VT_OK; k++) {
-                char *nl = strchr(p, '\n');
-                if (!nl) break;
-                const char keep = nl[1];
-                nl[1] = 0;
-                st = vt_sweep_output_put(s, todo[first + k], p, err);
-                nl[1] = keep;
-                p = nl + 1;
-            }
+            if (st == VT_OK) st = put_block(s, todo + first, cnt, held[j], j % P, j, err);
             free(held[j]);
             held[j] = NULL;
             delivered[j] = 1;
