@@ -331,8 +331,6 @@ vt_status vt__param_resolve(const vt_builder *b, const char *name, vt_param *p, 
         if (end == field + flen + 1 || strcmp(end, "]") != 0 || k < 0 || k > 5)
             return vt__fail(err, VT_E_INPUT, "parameter '%s': expected an index [0..5] after '%s'", name, fname);
         index = (int)k;
-    } else if (field[flen]) {
-        return vt__fail(err, VT_E_INPUT, "parameter '%s': unexpected text after '%s'", name, fname);
     }
     if (!dot) {
         if (strcmp(fname, "gravity") != 0)

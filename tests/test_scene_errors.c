@@ -3,6 +3,7 @@
 #include "testutil.h"
 #include <stdio.h>
 #include <stdlib.h>
+#include <math.h>
 #include <string.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -297,12 +298,34 @@ static int formats_in(const char *text, const char *fn, int argi, char out[][256
 }
 
 
+/* named parameters (vt_builder_set_param), on a scene with a revolute body a, a spherical s and a
+ * universal u: each refusal's name and value */
+static const struct { const char *name; double value; } param_cases[] = {
+    {NULL, 1}, {"a.mass[9]", 1}, {"colour", 1}, {"gravity", 1}, {"a.colour", 1}, {"nobody.mass", 1}, {"a.mass[1]", 1},
+    {"a.com", 1}, {"nojoint.spring_k", 1}, {"s.spring_k", 1}, {"u.spring_k", 1}, {"a.spring_k[3]", 1}, {"a.mass", NAN},
+};
+static const char param_scene[] =
+    "{\"bodies\": [{\"name\": \"a\", \"mass\": 1, \"inertia\": [1, 1, 1, 0, 0, 0], \"joint\": {\"type\": \"revolute\", "
+    "\"parent\": \"world\"}}, {\"name\": \"s\", \"mass\": 1, \"inertia\": [1, 1, 1, 0, 0, 0], \"joint\": {\"type\": "
+    "\"spherical\", \"parent\": \"a\", \"q\": [1, 0, 0, 0]}}, {\"name\": \"u\", \"mass\": 1, \"inertia\": [1, 1, 1, 0, 0, 0], "
+    "\"joint\": {\"type\": \"universal\", \"parent\": \"a\"}}]}";
+
 static void test_every_check_has_a_case(void **s) {
     (void)s;
     /* the messages of every case, from the loader itself */
-    enum { NCASES = sizeof cases / sizeof cases[0] };
+    enum { NSCENE = sizeof cases / sizeof cases[0], NPARAM = sizeof param_cases / sizeof param_cases[0],
+           NCASES = NSCENE + NPARAM };
     static char msgs[NCASES][1024];
-    for (size_t k = 0; k < NCASES; k++) {
+    vt_builder *pb = NULL;
+    vt_error perr;
+    if (vt_scene_parse(param_scene, strlen(param_scene), "params.json", &pb, &perr) != VT_OK) fail_msg("%s", perr.msg);
+    for (size_t k = 0; k < NPARAM; k++) {
+        if (vt_builder_set_param(pb, param_cases[k].name, param_cases[k].value, &perr) == VT_OK)
+            fail_msg("parameter %s accepted", param_cases[k].name ? param_cases[k].name : "NULL");
+        snprintf(msgs[NSCENE + k], sizeof msgs[0], "%s", perr.msg);
+    }
+    vt_builder_free(pb);
+    for (size_t k = 0; k < NSCENE; k++) {
         vt_builder *b = NULL;
         vt_error err;
         vt_status st = vt_scene_parse(cases[k].json, strlen(cases[k].json), "case.json", &b, &err);
