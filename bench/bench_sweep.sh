@@ -5,7 +5,7 @@
 # sweep has cores; forward-dynamics cases and short rk4 simulations, on the seven robots and a
 # 1024-body random tree. Rounds alternate the configurations; each keeps its fastest. CSV on stdout:
 #   scene,kind,ms_per_case,config,cases_per_s,efficiency,bytes_per_case
-#   bench/bench_sweep.sh [BUILD_DIR] [ROUNDS]     (KINDS="forward simulate", SCENES="...", SIM_N, SIM_N_BIG)
+#   bench/bench_sweep.sh [BUILD_DIR] [ROUNDS]     (KINDS="forward simulate", SCENES="... tree1024", SIM_N, SIM_N_BIG, SIM_T_BIG)
 set -euo pipefail
 B=${1:-build}
 R=${2:-3}
@@ -30,7 +30,7 @@ for scene in $scenes; do
       n=$([ $big = 1 ] && echo 2000 || echo 20000); sim=""; base_sim=""
     else
       n=$([ $big = 1 ] && echo ${SIM_N_BIG:-200} || echo ${SIM_N:-400})
-      tend=$([ $big = 1 ] && echo 0.01 || echo 0.25)
+      tend=$([ $big = 1 ] && echo ${SIM_T_BIG:-0.01} || echo 0.25)
       sim="--simulate --integrator rk4 --dt 1e-3 --t-end $tend"; base_sim="$tend 1e-3"
     fi
     "$S" cases "$scene" $n 7 > "$W/cases.jsonl"

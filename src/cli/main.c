@@ -10,6 +10,13 @@ int cmd_project(int argc, char **argv);
  * passes being timed */
 void openblas_set_num_threads(int);
 
+/* not under valgrind, whose client a re-exec of /proc/self/exe would leave (valgrind preloads its
+ * own libraries into the client: LD_PRELOAD names them) */
+static int may_exec_again(void) {
+    const char *p = getenv("LD_PRELOAD");
+    return !(p && strstr(p, "vgpreload"));
+}
+
 int main(int argc, char **argv) {
     /* Idle OpenMP threads must sleep rather than spin: on shared and virtualised machines a spinning
      * waiter slows the working threads (measured here: no speedup at all with spinning waits, 1.8x
@@ -21,7 +28,7 @@ int main(int argc, char **argv) {
     int again = 0;
     if (!getenv("OMP_WAIT_POLICY")) { setenv("OMP_WAIT_POLICY", "passive", 1); again = 1; }
     if (!getenv("OPENBLAS_NUM_THREADS")) { setenv("OPENBLAS_NUM_THREADS", "1", 1); again = 1; }
-    if (again) execv("/proc/self/exe", argv);
+    if (again && may_exec_again()) execv("/proc/self/exe", argv);
     if (argc < 2) { cli_print_usage(stderr); return EXIT_USAGE; }
     openblas_set_num_threads(1);
     /* one thread per core; under mpirun the ranks of a node would all take the first cores, so
