@@ -47,6 +47,12 @@ static int gone(const proc_id *me, const proc_id *p) {
     return kill(p->pid, 0) != 0 && errno == ESRCH;
 }
 
+/* cases in block j of ntodo owed, dealt B to a block */
+static int block_cases(int j, int B, int ntodo) {
+    const int first = j * B;
+    return first >= ntodo ? 0 : ntodo - first < B ? ntodo - first : B;
+}
+
 /* the report of a run cut short, from rank 0: which ranks owe which blocks, and who is gone */
 static void report_stop(const vt_sweep *s, const int *todo, int ntodo, int B, int P, const char *delivered,
                         const proc_id *ids, const char *out_path, int sig, vt_sweep_report *rep, vt_error *err) {
@@ -69,7 +75,7 @@ static void report_stop(const vt_sweep *s, const int *todo, int ntodo, int B, in
         long cases = 0;
         for (int j = r; j < nb; j += P) {
             if (delivered[j]) continue;
-            for (int k = j * B; k < (j + 1) * B && k < ntodo; k++, cases++)
+            for (int k = j * B; k < j * B + block_cases(j, B, ntodo); k++, cases++)
                 if (named < 6) ADD("%s %s", named++ ? "," : "", vt_sweep_case_id(s, todo[k]));
         }
         if (cases > named) ADD(" and %ld more", cases - named);
@@ -95,8 +101,23 @@ static vt_status put_block(vt_sweep *s, const int *cases, int cnt, char *text, i
     return VT_OK;
 }
 
-static vt_status run_local(vt_sweep *s, const char *out_path, int resume, vt_sweep_report *rep, vt_error *err) {
-    return vt_sweep_run_local(s, out_path, resume, rep, err);
+/* runs a block's cases and joins their rows into one text (malloc'd, *len its length); NULL with
+ * err on a failure */
+static char *run_block(vt_sweep *s, const int *cases, int cnt, char **lines, size_t *len, vt_error *err) {
+    if (vt_sweep_run_cases(s, cases, cnt, lines, err) != VT_OK) return NULL;
+    size_t total = 0;
+    for (int k = 0; k < cnt; k++) total += strlen(lines[k]);
+    char *b = malloc(total + 1), *p = b;
+    for (int k = 0; k < cnt; k++) {
+        const size_t l = strlen(lines[k]);
+        if (b) memcpy(p, lines[k], l);
+        p += l;
+        free(lines[k]);
+    }
+    if (!b) { failf(err, VT_E_NOMEM, "out of memory"); return NULL; }
+    *p = 0;
+    *len = total;
+    return b;
 }
 
 vt_status vt_sweep_run(vt_sweep *s, MPI_Comm comm, const char *out_path, int resume, vt_sweep_report *rep,
@@ -110,7 +131,7 @@ vt_status vt_sweep_run(vt_sweep *s, MPI_Comm comm, const char *out_path, int res
     int rank, P;
     MPI_Comm_rank(comm, &rank);
     MPI_Comm_size(comm, &P);
-    if (P == 1) return run_local(s, out_path, resume, rep, err);
+    if (P == 1) return vt_sweep_run_local(s, out_path, resume, rep, err);
     const int n = vt_sweep_ncases(s);
     /* who is where: for the report of a rank that dies */
     proc_id me = {(int)getpid(), {0}}, *ids = malloc(sizeof(proc_id) * (size_t)P);
@@ -173,19 +194,10 @@ vt_status vt_sweep_run(vt_sweep *s, MPI_Comm comm, const char *out_path, int res
                 buf[slot] = NULL;
                 inflight--;
             }
-            const int first = j * B, cnt = ntodo - first < B ? ntodo - first : B;
-            st = vt_sweep_run_cases(s, todo + first, cnt, lines, err);
-            if (st != VT_OK) break;
+            const int cnt = block_cases(j, B, ntodo);
             size_t total = 0;
-            for (int k = 0; k < cnt; k++) total += strlen(lines[k]);
-            char *b = malloc(total + 1), *p = b;
-            for (int k = 0; k < cnt; k++) {
-                const size_t l = strlen(lines[k]);
-                if (b) memcpy(p, lines[k], l);
-                p += l;
-                free(lines[k]);
-            }
-            if (!b) { st = failf(err, VT_E_NOMEM, "out of memory"); break; }
+            char *b = run_block(s, todo + j * B, cnt, lines, &total, err);
+            if (!b) { st = err->code; break; }
             rep->run += cnt;
             size[slot][0] = j;
             size[slot][1] = (long)total;
@@ -214,7 +226,7 @@ vt_status vt_sweep_run(vt_sweep *s, MPI_Comm comm, const char *out_path, int res
         rep->stopped_by = sig;
         if (st == VT_OK && (sig || rep->ranks_lost)) {
             long owed = 0;
-            for (int j = rank; j < nb; j += P) owed += j * B < ntodo ? (ntodo - j * B < B ? ntodo - j * B : B) : 0;
+            for (int j = rank; j < nb; j += P) owed += block_cases(j, B, ntodo);
             failf(err, VT_E_IO, "rank %d: stopped%s%.0d%s; %ld of its %ld cases sent (rank 0's journal holds what it wrote)",
                   rank, sig ? " by signal " : "", sig, rep->ranks_lost ? ", rank 0 (the writer) is gone" : "", rep->run, owed);
             st = VT_E_IO;
@@ -252,26 +264,17 @@ vt_status vt_sweep_run(vt_sweep *s, MPI_Comm comm, const char *out_path, int res
             }
             const int j = own * P;
             if (st == VT_OK && j < nb && !(sig = vt_sweep_stopped(s))) { /* an own block */
-                const int first = j * B, cnt = ntodo - first < B ? ntodo - first : B;
-                st = vt_sweep_run_cases(s, todo + first, cnt, lines, err);
-                size_t total = 0;
-                for (int k = 0; k < cnt && st == VT_OK; k++) total += strlen(lines[k]);
-                char *b = st == VT_OK ? malloc(total + 1) : NULL, *p = b;
-                for (int k = 0; k < cnt && st == VT_OK; k++) {
-                    const size_t l = strlen(lines[k]);
-                    if (b) memcpy(p, lines[k], l);
-                    p += l;
-                    free(lines[k]);
-                }
-                if (st == VT_OK && !b) st = failf(err, VT_E_NOMEM, "out of memory");
-                if (b) { *p = 0; held[j] = b; rep->run += cnt; }
+                const int cnt = block_cases(j, B, ntodo);
+                size_t total;
+                held[j] = run_block(s, todo + j * B, cnt, lines, &total, err);
+                if (held[j]) rep->run += cnt;
+                else st = err->code;
                 own++;
             }
             /* the blocks that can go now, in order */
             int wrote = 0;
             while (st == VT_OK && next < nb && held[next]) {
-                const int first = next * B, cnt = ntodo - first < B ? ntodo - first : B;
-                st = put_block(s, todo + first, cnt, held[next], next % P, next, err);
+                st = put_block(s, todo + next * B, block_cases(next, B, ntodo), held[next], next % P, next, err);
                 free(held[next]);
                 held[next] = NULL;
                 delivered[next++] = 1;
@@ -296,8 +299,7 @@ vt_status vt_sweep_run(vt_sweep *s, MPI_Comm comm, const char *out_path, int res
         /* a stop: the blocks held for their turn go to the journal anyway (it takes any order) */
         for (int j = next; held && j < nb; j++) {
             if (!held[j]) continue;
-            const int first = j * B, cnt = ntodo - first < B ? ntodo - first : B;
-            if (st == VT_OK) st = put_block(s, todo + first, cnt, held[j], j % P, j, err);
+            if (st == VT_OK) st = put_block(s, todo + j * B, block_cases(j, B, ntodo), held[j], j % P, j, err);
             free(held[j]);
             held[j] = NULL;
             delivered[j] = 1;
