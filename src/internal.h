@@ -82,6 +82,9 @@ typedef struct {
     int cap, n;
     int *slot;
 } vt_name_map;
+/* FNV-1a of n bytes, continuing from h (VT_FNV_OFFSET to start) */
+#define VT_FNV_OFFSET 14695981039346656037ULL
+VT_HIDDEN unsigned long long vt__hash_bytes(unsigned long long h, const void *p, size_t n);
 VT_HIDDEN unsigned long vt__hash_str(const char *s);
 /* index of s, or -1 */
 VT_HIDDEN int vt__map_find(const vt_name_map *mp, const char *const *names, size_t stride, const char *s);
@@ -397,6 +400,7 @@ VT_HIDDEN void vt__hw_query(int *cores, long *l2);
 /* the body (scene index) whose coordinates hold q[k] (in_q) or v[k] / qdd[k] / tau[k] */
 VT_HIDDEN int vt__body_of_coord(const vt_model *m, int k, int in_q);
 VT_HIDDEN void vt__normalise_quaternions(const vt_model *m, double *q);
+VT_HIDDEN int vt__check_quaternions(const vt_model *m, double *q, int *at, const char **joint, double *norm);
 VT_HIDDEN void vt__pbody_frame(vt_pbody *P, const double p0[3], const double R0[9]);
 VT_HIDDEN void vt__model_generic_kernels(vt_model *m);
 VT_HIDDEN int vt__model_sparse_bodies(const vt_model *m);

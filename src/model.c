@@ -145,6 +145,25 @@ void vt__normalise_quaternions(const vt_model *m, double *q) {
     }
 }
 
+/* a state file's or a case's quaternions: each within 1e-6 of unit norm, then normalised; else -1
+ * with the first one's offset in q, its joint and its norm (q is then left part normalised) */
+int vt__check_quaternions(const vt_model *m, double *q, int *at, const char **joint, double *norm) {
+    for (int i = 0; i < m->n; i++) {
+        const vt_layout *L = &m->layout[i];
+        if (L->type != VT_JOINT_SPHERICAL && L->type != VT_JOINT_FREE) continue;
+        double *qt = q + L->q_offset + (L->type == VT_JOINT_FREE ? 3 : 0);
+        const double s = sqrt(qt[0] * qt[0] + qt[1] * qt[1] + qt[2] * qt[2] + qt[3] * qt[3]);
+        if (!(fabs(s - 1) <= 1e-6)) {
+            *at = (int)(qt - q);
+            *joint = L->joint;
+            *norm = s;
+            return -1;
+        }
+        for (int k = 0; k < 4; k++) qt[k] /= s;
+    }
+    return 0;
+}
+
 /* a workspace array of every data, declared by a stage at compile time: count elements of size
  * bytes at the pointer field (offsetof(vt_data, ...)); vt_data_create allocates it, zeroed, and
  * vt_data_free frees it. 0 out of memory. */

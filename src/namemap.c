@@ -4,11 +4,12 @@
 #include <stdlib.h>
 #include <string.h>
 
-unsigned long vt__hash_str(const char *s) {
-    unsigned long h = 1469598103934665603UL;
-    while (*s) h = (h ^ (unsigned char)*s++) * 1099511628211UL;
+unsigned long long vt__hash_bytes(unsigned long long h, const void *p, size_t n) {
+    const unsigned char *s = p;
+    for (size_t i = 0; i < n; i++) h = (h ^ s[i]) * 1099511628211ULL;
     return h;
 }
+unsigned long vt__hash_str(const char *s) { return (unsigned long)vt__hash_bytes(VT_FNV_OFFSET, s, strlen(s)); }
 static const char *name_at(const char *const *names, size_t stride, int i) {
     return *(const char *const *)((const char *)names + stride * (size_t)i);
 }

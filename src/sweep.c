@@ -35,13 +35,6 @@ struct vt_sweep {
     long ndone, nfailed;
 };
 
-static unsigned long long fnv(unsigned long long h, const void *p, size_t n) {
-    const unsigned char *s = p;
-    for (size_t i = 0; i < n; i++) h = (h ^ s[i]) * 1099511628211ULL;
-    return h;
-}
-#define FNV0 14695981039346656037ULL
-
 void vt_sweep_options_init(vt_sweep_options *o, const vt_builder *b) {
     memset(o, 0, sizeof *o);
     vt_sim_options_init(&o->sim);
@@ -86,14 +79,13 @@ vt_sweep *vt_sweep_create(vt_builder *b, const vt_sweep_options *o, vt_error *er
     }
     char *json = vt_builder_to_json(b);
     if (!json) { vt_model_free(s->m); free(s); vt__fail(err, VT_E_NOMEM, "out of memory"); return NULL; }
-    s->fp_scene = fnv(FNV0, json, strlen(json));
+    s->fp_scene = vt__hash_bytes(VT_FNV_OFFSET, json, strlen(json));
     free(json);
     char ob[512];
-    const int nob = snprintf(ob, sizeof ob, "%d %d %.17g %.17g %.17g %d %.17g %.17g %.17g %.17g %d %.17g", s->o.simulate,
+    const int nob = snprintf(ob, sizeof ob, "%d %d %.17g %.17g %.17g %d %.17g %.17g %.17g %.17g %d", s->o.simulate,
                              (int)s->o.sim.method, s->o.sim.dt, s->o.sim.rtol, s->o.sim.atol, s->o.sim.stabilization,
-                             s->o.sim.alpha, s->o.sim.beta, s->o.t_end, s->o.output_dt, s->o.output_every,
-                             s->o.simulate ? 0.0 : 1.0);
-    s->fp_options = fnv(FNV0, ob, (size_t)nob);
+                             s->o.sim.alpha, s->o.sim.beta, s->o.t_end, s->o.output_dt, s->o.output_every);
+    s->fp_options = vt__hash_bytes(VT_FNV_OFFSET, ob, (size_t)nob);
     /* the header */
     const int nq = s->m->nq, nv = s->m->nv;
     vt_strbuf sb = {0};
@@ -146,7 +138,7 @@ vt_status vt_sweep_parse_cases(vt_sweep *s, const char *text, size_t len, const 
     output_close(s);
     vt__cases_free(&s->cases);
     if (vt__cases_parse(&s->cases, s->m, s->b, text, len, source, err) != VT_OK) return err->code;
-    s->fp_cases = fnv(FNV0, text, len);
+    s->fp_cases = vt__hash_bytes(VT_FNV_OFFSET, text, len);
     return VT_OK;
 }
 

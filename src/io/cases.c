@@ -135,17 +135,11 @@ static int begin_case(reader *r) {
 static int end_case(reader *r, int line, const char *id) {
     vt_cases *c = r->c;
     double *q = c->off[3 * c->n] >= 0 ? c->pool + c->off[3 * c->n] : NULL;
-    const vt_model *m = r->m;
-    for (int i = 0; q && i < m->n; i++) {
-        const vt_layout *L = &m->layout[i];
-        if (L->type != VT_JOINT_SPHERICAL && L->type != VT_JOINT_FREE) continue;
-        double *qt = q + L->q_offset + (L->type == VT_JOINT_FREE ? 3 : 0);
-        double s = sqrt(qt[0] * qt[0] + qt[1] * qt[1] + qt[2] * qt[2] + qt[3] * qt[3]);
-        if (!(fabs(s - 1) <= 1e-6))
-            return failf(r, line, "q[%d]: quaternion of joint '%s' has norm %.9g (not within 1e-6 of 1)", (int)(qt - q),
-                         L->joint, s), -1;
-        for (int k = 0; k < 4; k++) qt[k] /= s;
-    }
+    int at;
+    const char *joint;
+    double norm;
+    if (q && vt__check_quaternions(r->m, q, &at, &joint, &norm))
+        return failf(r, line, "q[%d]: quaternion of joint '%s' has norm %.9g (not within 1e-6 of 1)", at, joint, norm), -1;
     const int p0 = c->pbegin[c->n], p1 = c->pbegin[c->n + 1];
     int bad = 0;
     if (p1 - p0 > r->scap) {

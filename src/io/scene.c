@@ -767,18 +767,13 @@ vt_status vt_state_parse(const vt_model *m, vt_data *d, const char *text, size_t
               opt_vec(&c, root, "", "tau", nv, tau);
     cJSON_Delete(root);
     /* quaternions: within 1e-6 of unit norm, then normalised (as in a scene) */
-    for (int i = 0; !bad && i < m->n; i++) {
-        vt_layout L;
-        vt_model_layout(m, i, &L);
-        if (L.type != VT_JOINT_SPHERICAL && L.type != VT_JOINT_FREE) continue;
-        double *qt = q + L.q_offset + (L.type == VT_JOINT_FREE ? 3 : 0);
-        double s = sqrt(qt[0] * qt[0] + qt[1] * qt[1] + qt[2] * qt[2] + qt[3] * qt[3]);
-        if (!(fabs(s - 1) <= 1e-6)) {
-            vt__fail(err, VT_E_INPUT, "%s: q[%d]: quaternion of joint '%s' has norm %.9g (not within 1e-6 of 1)", c.src,
-                     (int)(qt - q), L.joint, s);
-            bad = 1;
-        }
-        for (int k = 0; k < 4; k++) qt[k] /= s;
+    int at;
+    const char *joint;
+    double norm;
+    if (!bad && vt__check_quaternions(m, q, &at, &joint, &norm)) {
+        vt__fail(err, VT_E_INPUT, "%s: q[%d]: quaternion of joint '%s' has norm %.9g (not within 1e-6 of 1)", c.src, at, joint,
+                 norm);
+        bad = 1;
     }
     if (!bad) {
         memcpy(d->q, q, sizeof(double) * (size_t)nq);
