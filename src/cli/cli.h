@@ -87,6 +87,8 @@ typedef struct {
     const char *integ, *stab;
 } cli_sim_args;
 void cli_sim_args_init(cli_sim_args *s);
+/* a finite number > 0 into *out; -1 with the message ("vtdyn CMD: OPT: expected a number > 0") */
+int cli_positive_arg(int cmd, const char *opt, const char *s, double *out);
 /* 1: an integrator option (taken), 0: not one, -1: a bad value (printed) */
 int cli_sim_arg(int cmd, cli_sim_args *s, int id, const char *opt, const char *value);
 /* the scene's options (c->sim, c->t_end, c->output_every) with the given ones applied into *o;

@@ -10,17 +10,6 @@
 #include <string.h>
 #include <unistd.h>
 
-static int num_arg(const char *opt, const char *s, double *out) {
-    char *end;
-    double v = strtod(s, &end);
-    if (!*s || *end || !isfinite(v) || !(v > 0)) {
-        fprintf(stderr, "vtdyn simulate: %s: expected a number > 0, got '%s'\n", opt, s);
-        return -1;
-    }
-    *out = v;
-    return 0;
-}
-
 /* SIGINT / SIGTERM: the run stops after the row in progress, the rows so far stay */
 static volatile sig_atomic_t stop_signal;
 static void on_signal(int sig) { stop_signal = sig; }
@@ -152,7 +141,7 @@ int cmd_simulate(int argc, char **argv) {
         else if (id == OPT_RESUME) resume = v;
         else if (id == OPT_STATE) state = v;
         else if (id == OPT_CHECKPOINT_EVERY) {
-            if (num_arg(opt, v, &ck_every)) return EXIT_USAGE;
+            if (cli_positive_arg(CMD_SIMULATE, opt, v, &ck_every)) return EXIT_USAGE;
             if (ck_every != floor(ck_every) || ck_every > 1e9) {
                 fprintf(stderr, "vtdyn simulate: --checkpoint-every: expected a whole number of rows in 1..1e9, got '%s'\n", v);
                 return EXIT_USAGE;

@@ -145,7 +145,7 @@ void cli_sim_args_init(cli_sim_args *s) {
     s->t_end = s->dt = s->rtol = s->atol = s->output_dt = s->every = -1;
 }
 
-static int num_arg(int cmd, const char *opt, const char *s, double *out) {
+int cli_positive_arg(int cmd, const char *opt, const char *s, double *out) {
     char *end;
     double v = strtod(s, &end);
     if (!*s || *end || !isfinite(v) || !(v > 0)) {
@@ -158,15 +158,15 @@ static int num_arg(int cmd, const char *opt, const char *s, double *out) {
 
 int cli_sim_arg(int cmd, cli_sim_args *s, int id, const char *opt, const char *v) {
     switch (id) {
-    case OPT_T_END: return num_arg(cmd, opt, v, &s->t_end) ? -1 : 1;
-    case OPT_DT: return num_arg(cmd, opt, v, &s->dt) ? -1 : 1;
-    case OPT_RTOL: return num_arg(cmd, opt, v, &s->rtol) ? -1 : 1;
-    case OPT_ATOL: return num_arg(cmd, opt, v, &s->atol) ? -1 : 1;
-    case OPT_OUTPUT_DT: return num_arg(cmd, opt, v, &s->output_dt) ? -1 : 1;
+    case OPT_T_END: return cli_positive_arg(cmd, opt, v, &s->t_end) ? -1 : 1;
+    case OPT_DT: return cli_positive_arg(cmd, opt, v, &s->dt) ? -1 : 1;
+    case OPT_RTOL: return cli_positive_arg(cmd, opt, v, &s->rtol) ? -1 : 1;
+    case OPT_ATOL: return cli_positive_arg(cmd, opt, v, &s->atol) ? -1 : 1;
+    case OPT_OUTPUT_DT: return cli_positive_arg(cmd, opt, v, &s->output_dt) ? -1 : 1;
     case OPT_INTEGRATOR: s->integ = v; return 1;
     case OPT_STABILIZATION: s->stab = v; return 1;
     case OPT_EVERY:
-        if (num_arg(cmd, opt, v, &s->every)) return -1;
+        if (cli_positive_arg(cmd, opt, v, &s->every)) return -1;
         if (s->every != floor(s->every) || s->every > 1e9) {
             fprintf(stderr, "vtdyn %s: --every: expected a whole number of steps in 1..1e9, got '%s'\n", cli_command_name(cmd), v);
             return -1;
