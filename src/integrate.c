@@ -685,3 +685,13 @@ long vt_sim_steps(const vt_sim *s) { return s->steps; }
 long vt_sim_evaluations(const vt_sim *s) { return s->evals; }
 double vt_sim_work(const vt_sim *s) { return s->W; }
 void vt_sim_initial_correction(const vt_sim *s, double *dq, double *dv) { *dq = s->dq0; *dv = s->dv0; }
+
+double vt_sim_output_grid(const vt_sim_options *o, double t_end, double output_dt, int *every, double *h_out) {
+    const int fixed = o->method != VT_INT_DOPRI5 && o->method != VT_INT_BDF;
+    if (*every < 1) *every = 1;
+    if (output_dt > 0) *every = fixed ? (int)fmax(1, fmin(1e9, round(output_dt / o->dt))) : 1;
+    double h = output_dt > 0 && !fixed ? output_dt : o->dt * *every;
+    if (!fixed) h = fmax(h, 1e-12);
+    *h_out = h;
+    return ceil(t_end / h - 1e-9);
+}

@@ -207,8 +207,8 @@ static void set_state(const vt_sweep *s, int i, const vt_model *m, vt_data *d) {
     if (off[2] >= 0) memcpy(vt_data_tau(d), c->pool + off[2], sizeof(double) * (size_t)c->nv);
 }
 
-/* one simulation, stopping on the grid of `vtdyn simulate` (its rows' times, cli_simulate.c), so
- * that adaptive methods take the same steps and the final row is that run's last */
+/* one simulation, stopping on the grid of `vtdyn simulate` (vt_sim_output_grid), so that adaptive
+ * methods take the same steps and the final row is that run's last */
 static char *run_simulation(const vt_sweep *s, int i, const vt_model *m, vt_data *given, double *row) {
     vt_error err;
     vt_data *own = given ? NULL : vt_data_create(m), *d = given ? given : own;
@@ -220,10 +220,8 @@ static char *run_simulation(const vt_sweep *s, int i, const vt_model *m, vt_data
     if (!sim) { vt_data_free(own); return line_error(s, i, err.msg); }
     const int fixed = o.method != VT_INT_DOPRI5 && o.method != VT_INT_BDF;
     int every = s->o.output_every;
-    if (s->o.output_dt > 0) every = fixed ? (int)fmax(1, fmin(1e9, round(s->o.output_dt / o.dt))) : 1;
-    double h_out = s->o.output_dt > 0 && !fixed ? s->o.output_dt : o.dt * every;
-    if (!fixed) h_out = fmax(h_out, 1e-12);
-    const double rows = ceil(s->o.t_end / h_out - 1e-9);
+    double h_out;
+    const double rows = vt_sim_output_grid(&o, s->o.t_end, s->o.output_dt, &every, &h_out);
     char *line = NULL;
     if (!(rows <= 1e9) || !(fixed ? s->o.t_end / o.dt <= 1e15 : 1)) {
         line = line_error(s, i, "too many steps (at most 1e9 rows and 1e15 steps, as vtdyn simulate)");

@@ -366,6 +366,11 @@ VT_API void vt_sim_free(vt_sim *s);
 VT_API vt_status vt_project_state(const vt_model *m, vt_data *d, int dense, double *dq, double *dv, vt_error *err);
 /* with projection: the largest corrections made to q and v when the initial state was projected */
 VT_API void vt_sim_initial_correction(const vt_sim *s, double *dq, double *dv);
+/* The times `vtdyn simulate` writes rows at, and a sweep's simulations stop at: every *every steps
+ * of dt for fixed-step methods (output_dt > 0: *every becomes the whole number of steps nearest it,
+ * 1 to 1e9), every output_dt (else *every dt) seconds for adaptive ones; *h_out gets the spacing.
+ * Returns the rows after the first, ceil(t_end / h_out - 1e-9): row k at k h_out, the last at t_end. */
+VT_API double vt_sim_output_grid(const vt_sim_options *o, double t_end, double output_dt, int *every, double *h_out);
 /* the scene's `simulate` section (scene.md), defaults where absent: rk4, dt 1e-3, t_end 1,
  * rtol 1e-8, atol 1e-10, no stabilization, every step written. Returns 1 when the scene has one. */
 VT_API int vt_builder_sim_options(const vt_builder *b, vt_sim_options *o, double *t_end, int *output_every);

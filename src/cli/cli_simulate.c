@@ -174,13 +174,11 @@ int cmd_simulate(int argc, char **argv) {
         p = q ? q + 1 : p + len;
     }
     const int fixed_step = o.method != VT_INT_DOPRI5 && o.method != VT_INT_BDF;
-    if (output_dt > 0) /* a whole number of steps on the fixed-step grid */
-        c.output_every = fixed_step ? (int)fmax(1, fmin(1e9, round(output_dt / o.dt))) : 1;
-    double h_out = output_dt > 0 && !fixed_step ? output_dt : o.dt * c.output_every;
-    if (o.method == VT_INT_DOPRI5 || o.method == VT_INT_BDF) h_out = fmax(h_out, 1e-12);
     /* output rows counted before anything is written: a count past what a long holds (--dt 1e-300,
      * --t-end 1e308) is refused rather than converted */
-    const double rows = ceil(c.t_end / h_out - 1e-9), steps = fixed_step ? c.t_end / o.dt : 0;
+    double h_out;
+    const double rows = vt_sim_output_grid(&o, c.t_end, output_dt, &c.output_every, &h_out),
+                 steps = fixed_step ? c.t_end / o.dt : 0;
     if (!(rows <= 1e9) || !(steps <= 1e15)) {
         fprintf(stderr, "vtdyn simulate: --t-end %g with --dt %g and output every %d step%s: %.3g rows and %.3g steps "
                 "(at most 1e9 rows and 1e15 steps)\n", c.t_end, o.dt, c.output_every, c.output_every == 1 ? "" : "s", rows, steps);
