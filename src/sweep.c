@@ -201,10 +201,10 @@ static char *line_error(const vt_sweep *s, int i, const char *msg) {
 static void set_state(const vt_sweep *s, int i, const vt_model *m, vt_data *d) {
     const vt_cases *c = &s->cases;
     const long *off = c->off + 3 * (size_t)i;
-    vt_data_reset(m, d); /* the scene's state where the case gives none */
-    if (off[0] >= 0) memcpy(vt_data_q(d), c->pool + off[0], sizeof(double) * (size_t)c->nq);
-    if (off[1] >= 0) memcpy(vt_data_v(d), c->pool + off[1], sizeof(double) * (size_t)c->nv);
-    if (off[2] >= 0) memcpy(vt_data_tau(d), c->pool + off[2], sizeof(double) * (size_t)c->nv);
+    /* each vector once: the case's, or the scene's (what vt_data_reset would put) */
+    memcpy(vt_data_q(d), off[0] >= 0 ? c->pool + off[0] : m->q0, sizeof(double) * (size_t)c->nq);
+    memcpy(vt_data_v(d), off[1] >= 0 ? c->pool + off[1] : m->v0, sizeof(double) * (size_t)c->nv);
+    memcpy(vt_data_tau(d), off[2] >= 0 ? c->pool + off[2] : m->tau0, sizeof(double) * (size_t)c->nv);
 }
 
 /* one simulation, stopping on the grid of `vtdyn simulate` (vt_sim_output_grid), so that adaptive
