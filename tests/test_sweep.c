@@ -56,14 +56,28 @@ static char *random_cases(const vt_model *m, rng *r, int n, int with_params, int
     return t;
 }
 
+/* line c of a case file (malloc'd, without its line break) */
+static char *case_line(const char *text, int c) {
+    const char *p = text;
+    for (int k = 0; k < c; k++) p = strchr(p, '\n') + 1;
+    return strndup(p, (size_t)(strchr(p, '\n') - p));
+}
+
+/* a case's JSON line as a state file: without its id and its parameters (malloc'd) */
+static char *case_state(const char *line) {
+    char *state = strdup(line);
+    char *cut = strstr(state, ", \"set\"");
+    if (cut) strcpy(cut, "}");
+    char *q = strstr(state, "\"q\"");
+    memmove(state + 1, q, strlen(q) + 1);
+    return state;
+}
+
 /* the line a lone vt_forward gives for case c: state from the sweep's parse, fresh data */
 static void lone_line(vt_builder *b, const vt_sweep *s, const char *cases_text, int c, char *out, size_t cap) {
     (void)s;
     /* the case's own JSON line, read back as a state and parameters by hand */
-    const char *p = cases_text;
-    for (int k = 0; k < c; k++) p = strchr(p, '\n') + 1;
-    const char *e = strchr(p, '\n');
-    char *line = strndup(p, (size_t)(e - p));
+    char *line = case_line(cases_text, c);
     /* parameters: "set": {"NAME.mass": x, "gravity[0]": y} */
     double old_mass = 0, old_g = 0, mass = 0, g0 = 0;
     char mname[300] = "";
@@ -77,12 +91,7 @@ static void lone_line(vt_builder *b, const vt_sweep *s, const char *cases_text, 
     }
     vt_model *m = compile_ok(b);
     vt_data *d = vt_data_create(m);
-    /* the state file format is the case's minus id and set */
-    char *state = strdup(line);
-    char *cut = strstr(state, ", \"set\"");
-    if (cut) strcpy(cut, "}");
-    char *q = strstr(state, "\"q\"");
-    memmove(state + 1, q, strlen(q) + 1);
+    char *state = case_state(line);
     vt_error err;
     if (vt_state_parse(m, d, state, strlen(state), "case", &err) != VT_OK) fail_msg("%s", err.msg);
     if (vt_forward(m, d, &err) != VT_OK) fail_msg("%s", err.msg);
@@ -394,12 +403,8 @@ static void test_simulation_cases(void **st) {
     for (int c = 0; c < 6; c++) {
         /* the state is off the manifold: projection puts it on, dopri5 stops at 0.01, 0.02, ... */
         vt_data *d = vt_data_create(m);
-        const char *p = text;
-        for (int k = 0; k < c; k++) p = strchr(p, '\n') + 1;
-        const char *e = strchr(p, '\n');
-        char *state = strndup(p, (size_t)(e - p));
-        char *q = strstr(state, "\"q\"");
-        memmove(state + 1, q, strlen(q) + 1);
+        char *line = case_line(text, c), *state = case_state(line);
+        free(line);
         assert_int_equal(vt_state_parse(m, d, state, strlen(state), "case", &err), VT_OK);
         vt_sim *sim = vt_sim_create(m, d, &o.sim, &err);
         assert_non_null(sim);
