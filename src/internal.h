@@ -215,9 +215,11 @@ typedef struct {
     int tau_m;           /* its modal coordinates' forces in data->tau_eff (pass order) */
     int peta_q, peta_v;  /* the parent's */
     const double *Pt, *Pr, *Mee, *Kee, *Dee; /* own invariants (nm > 0) */
+    const double *P6;    /* [Pt; Pr] by columns (6 x nm) */
     const double *Phi, *Psi;                 /* the node (mp > 0) */
     double mc0[3], p00[3], R00[9];           /* undeformed first moment and joint frame (flex off) */
     double schur0[36];   /* M_rr - P Mee^-1 P^T at eta = 0 (P = [Pt; Pr]): only S moves it with eta */
+    double pd_gain;      /* M_i(eta) is positive definite while |Pt eta| pd_gain < 1 (modal.c) */
     int ws;              /* its workspace in data->mws (flex on) */
 } vt_mbody;
 

@@ -8,87 +8,83 @@
  * mixed model keeps the rigid kernels of kinematics.c and articulated.c. With the flex effect off no body runs them: the
  * modal bodies become rigid at their current eta (vt__flex_lock). */
 #include "joints.h"
+#include <lapacke.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
 static const double zero6[6] __attribute__((unused)) = {0, 0, 0, 0, 0, 0};
 
-/* a kernel's workspace in data->mws */
+/* a kernel's workspace in data->mws. Step 2 condenses the modes out of M*_i before the joint
+ * (M'_i = T^T M*_i T is factored in blocks, eta first): with M*_i = [[A, B], [B^T, C]] (A 6 x 6,
+ * B 6 x m, C m x m), C = Lc Lc^T, W = Lc^-1 B^T and A~ = A - W^T W, the joint sees the rigid
+ * A~ (its As = A~ S, D = S^T A~ S = Ld Ld^T), and M'_i = L L^T with L = [[Lc, 0], [(W S)^T, Ld]].
+ * What step 8 and the loop stage need of a'_i: rho' (joint part) and z (the modes' part before Lc^-T). */
 typedef struct {
-    double *Gp, *Gx, *S, *Ms, *U, *L, *apr, *hx, *hm, *hp;
+    double *Gp, *S, *Lc, *W, *WS, *As, *Ld, *rho, *z, *hx, *hm, *hp;
 } mws_t;
 
-static int ws_size(int mp, int nvj, int nb, int nt) {
-    return 12 * mp + 6 * nvj + nb * nb + nb * nt + nt * nt + nt + 6 * mp + mp * mp + mp;
+static int ws_size(int mp, int nvj, int nm) {
+    return 6 * mp + 6 * nvj + nm * nm + 6 * nm + nm * nvj + 6 * nvj + nvj * nvj + nvj + nm + 6 * mp + mp * mp + mp;
 }
 
 static inline mws_t ws_of(const vt_model *m, const vt_data *d, const vt_mbody *B) {
     mws_t w;
-    const int mp = B->mp, nvj = m->pb[B->body].nv, nb = B->nb, nt = B->nt;
+    const int mp = B->mp, nvj = m->pb[B->body].nv, nm = B->nm;
     double *p = d->mws + B->ws;
     w.Gp = p; p += 6 * mp;
-    w.Gx = p; p += 6 * mp;
     w.S = p; p += 6 * nvj;
-    w.Ms = p; p += nb * nb;
-    w.U = p; p += nb * nt;
-    w.L = p; p += nt * nt;
-    w.apr = p; p += nt;
+    w.Lc = p; p += nm * nm;
+    w.W = p; p += 6 * nm;
+    w.WS = p; p += nm * nvj;
+    w.As = p; p += 6 * nvj;
+    w.Ld = p; p += nvj * nvj;
+    w.rho = p; p += nvj;
+    w.z = p; p += nm;
     w.hx = p; p += 6 * mp;
     w.hm = p; p += mp * mp;
     w.hp = p;
     return w;
 }
 
-/* out = T_ii^T [h6; hm] (nt): the joint's columns of T on the rigid part, the identity on the modal
- * one (hm NULL: zero) */
-static inline void apply_Tt(const mws_t *ws, int nvj, int nt, const double *h6, const double *hm, double *out) {
-    for (int a = 0; a < nt; a++) {
-        double s = 0;
-        if (a < nvj)
-            for (int c = 0; c < 6; c++) s += h6[c] * ws->S[6 * a + c];
-        else if (hm)
-            s = hm[a - nvj];
-        out[a] = s;
+/* the loops over a body's modes: fully unrolled where step 2's dispatch makes their count a constant */
+#define UNROLL _Pragma("GCC unroll 8")
+
+static inline double dot6(const double *a, const double *b) {
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3] + a[4] * b[4] + a[5] * b[5];
+}
+
+/* x <- L^-1 x and x <- L^-T x, L lower n x n row-major */
+static inline void lower_solve(int n, const double *L, double *x) {
+    UNROLL for (int i = 0; i < n; i++) {
+        double s = x[i];
+        UNROLL for (int t = 0; t < i; t++) s -= L[i * n + t] * x[t];
+        x[i] = s / L[i * n + i];
+    }
+}
+static inline void lower_solve_T(int n, const double *L, double *x) {
+    UNROLL for (int i = n - 1; i >= 0; i--) {
+        double s = x[i];
+        UNROLL for (int t = i + 1; t < n; t++) s -= L[t * n + i] * x[t];
+        x[i] = s / L[i * n + i];
     }
 }
 
 /* in-place Cholesky of a symmetric n x n (row-major, both triangles set): lower factor; 0 if not PD */
-__attribute__((unused)) static int chol_inplace(int n, double *A) {
-    for (int j = 0; j < n; j++) {
+static inline __attribute__((always_inline)) int chol_inplace(int n, double *A) {
+    UNROLL for (int j = 0; j < n; j++) {
         double s = A[j * n + j];
-        for (int t = 0; t < j; t++) s -= A[j * n + t] * A[j * n + t];
+        UNROLL for (int t = 0; t < j; t++) s -= A[j * n + t] * A[j * n + t];
         if (!(s > 0) || !isfinite(s)) return 0;
         double l = sqrt(s);
         A[j * n + j] = l;
-        for (int i = j + 1; i < n; i++) {
+        UNROLL for (int i = j + 1; i < n; i++) {
             double x = A[i * n + j];
-            for (int t = 0; t < j; t++) x -= A[i * n + t] * A[j * n + t];
+            UNROLL for (int t = 0; t < j; t++) x -= A[i * n + t] * A[j * n + t];
             A[i * n + j] = x / l;
         }
     }
     return 1;
-}
-
-__attribute__((unused)) static void sym6_to_dense(const sym6 *M, double *D, int ld) {
-    const double A[9] = {M->A[0], M->A[3], M->A[4], M->A[3], M->A[1], M->A[5], M->A[4], M->A[5], M->A[2]};
-    const double C[9] = {M->C[0], M->C[3], M->C[4], M->C[3], M->C[1], M->C[5], M->C[4], M->C[5], M->C[2]};
-    for (int i = 0; i < 3; i++)
-        for (int j = 0; j < 3; j++) {
-            D[i * ld + j] = A[3 * i + j];
-            D[i * ld + 3 + j] = M->B[3 * i + j];
-            D[(3 + i) * ld + j] = M->B[3 * j + i];
-            D[(3 + i) * ld + 3 + j] = C[3 * i + j];
-        }
-}
-__attribute__((unused)) static void dense_to_sym6(const double *D, int ld, sym6 *M) {
-    M->A[0] = D[0]; M->A[1] = D[ld + 1]; M->A[2] = D[2 * ld + 2];
-    M->A[3] = D[1]; M->A[4] = D[2]; M->A[5] = D[ld + 2];
-    for (int i = 0; i < 3; i++)
-        for (int j = 0; j < 3; j++) M->B[3 * i + j] = D[i * ld + 3 + j];
-    const double *C = D + 3 * ld + 3;
-    M->C[0] = C[0]; M->C[1] = C[ld + 1]; M->C[2] = C[2 * ld + 2];
-    M->C[3] = C[1]; M->C[4] = C[2]; M->C[5] = C[ld + 2];
 }
 
 /* schur0 = M_rr(0) - P Mee^-1 P^T (Mee positive definite: checked when the flex data was set) */
@@ -112,6 +108,33 @@ static void schur_at_rest(const vt_pbody *P, vt_mbody *B) {
             for (int i = 0; i < nm; i++) s -= X[r * nm + i] * X[c * nm + i];
             B->schur0[r * 6 + c] = s;
         }
+    /* pd_gain: with schur0 = L0 L0^T and the change E(dS) = sum_k dS_k E_k, the complement is
+     * L0 (I + F(dS)) L0^T, F = sum_k dS_k L0^-1 E_k L0^-T, positive definite while ||F||_2 < 1; and
+     * ||F||_2 <= |dS| sqrt(sum_k ||F_k||_2^2) =: |dS| pd_gain. (The plain Weyl bound |dS| <
+     * lambda_min(schur0) is useless on a beam whose modes carry almost all of its transverse mass.) */
+    double L0[36], g2 = 0;
+    memcpy(L0, B->schur0, sizeof L0);
+    B->pd_gain = INFINITY;
+    if (!chol_inplace(6, L0)) return;
+    for (int k = 0; k < 3; k++) {
+        double dS[3] = {0, 0, 0}, F[36], ev[6];
+        dS[k] = 1;
+        const double X[9] = {0, -dS[2], dS[1], dS[2], 0, -dS[0], -dS[1], dS[0], 0};
+        memset(F, 0, sizeof F);
+        for (int r = 0; r < 3; r++)
+            for (int c = 0; c < 3; c++) { F[r * 6 + 3 + c] = -X[3 * r + c]; F[(3 + r) * 6 + c] = X[3 * r + c]; }
+        for (int c = 0; c < 6; c++) /* L0^-1 E, column by column */
+            for (int i = 0; i < 6; i++) {
+                double x = F[i * 6 + c];
+                for (int t = 0; t < i; t++) x -= L0[i * 6 + t] * F[t * 6 + c];
+                F[i * 6 + c] = x / L0[i * 6 + i];
+            }
+        for (int r = 0; r < 6; r++) lower_solve(6, L0, F + 6 * r); /* (L0^-1 (L0^-1 E)^T)^T = L0^-1 E L0^-T */
+        if (LAPACKE_dsyev(LAPACK_ROW_MAJOR, 'N', 'U', 6, F, 6, ev) != 0) return;
+        const double nk = fmax(fabs(ev[0]), fabs(ev[5]));
+        g2 += nk * nk;
+    }
+    if (isfinite(g2)) B->pd_gain = 1.001 * sqrt(g2);
 }
 
 /* ---- compile --------------------------------------------------------------------------- */
@@ -133,7 +156,7 @@ vt_status vt__modal_compile(vt_model *m, const vt_builder *b, vt_error *err) {
         }
         if (R->nm || R->node_m) {
             nmb++;
-            ndata += (size_t)(6 * R->nm + 3 * R->nm * R->nm + 6 * R->node_m);
+            ndata += (size_t)(12 * R->nm + 3 * R->nm * R->nm + 6 * R->node_m);
         }
     }
     m->nmodal = nmodal;
@@ -183,6 +206,11 @@ vt_status vt__modal_compile(vt_model *m, const vt_builder *b, vt_error *err) {
             B->Kee = dp + VT_FLEX_KEE(nm);
             B->Dee = dp + VT_FLEX_DEE(nm);
             dp += 6 * nm + 3 * nm * nm;
+            double *P6 = dp; /* P = [Pt; Pr] by columns, as step 2 reads it */
+            for (int i = 0; i < nm; i++)
+                for (int r = 0; r < 3; r++) { P6[6 * i + r] = B->Pt[r * nm + i]; P6[6 * i + 3 + r] = B->Pr[r * nm + i]; }
+            B->P6 = P6;
+            dp += 6 * nm;
             for (int t = 0; t < 2 * nm * nm; t++) any_strain |= B->Kee[t] != 0;
         }
         if (B->nm) schur_at_rest(P, B);
@@ -192,7 +220,7 @@ vt_status vt__modal_compile(vt_model *m, const vt_builder *b, vt_error *err) {
         if (flex) {
             P->kind = VT_K_MODAL;
             B->ws = ws;
-            ws += ws_size(B->mp, P->nv, B->nb, B->nt);
+            ws += ws_size(B->mp, P->nv, B->nm);
         }
     }
     m->mws_size = ws;
@@ -254,7 +282,6 @@ void vt__modal_kin(const vt_model *m, vt_data *d, int k, int want_vel, int want_
     const double *etad_p = B->mp ? d->v + B->peta_v : NULL;
     if (B->mp) {
         node_rates(B->mp, B->Phi, B->Psi, pn, th, want_vel ? etad_p : NULL, w.Gp, gd);
-        for (int i = 0; i < B->mp; i++) sv_xform_motion(E, r, w.Gp + 6 * i, w.Gx + 6 * i);
     }
     if (!want_vel) return;
     const double *vp = P->parent >= 0 ? d->vel + 6 * P->parent : zero6;
@@ -262,8 +289,12 @@ void vt__modal_kin(const vt_model *m, vt_data *d, int k, int want_vel, int want_
     double u[6] = {0, 0, 0, 0, 0, 0}, n[6] = {0, 0, 0, 0, 0, 0}, ur[6], x[6];
     for (int j = 0; j < P->nv; j++)
         for (int c = 0; c < 6; c++) u[c] += w.S[6 * j + c] * qd[j]; /* T_joint rho */
-    for (int i = 0; i < B->mp; i++)
-        for (int c = 0; c < 6; c++) n[c] += w.Gx[6 * i + c] * etad_p[i]; /* X G eta_dot_{i-1} */
+    if (B->mp) { /* X G eta_dot_{i-1}: G eta_dot summed in the parent's axes, then carried */
+        double gs[6] = {0, 0, 0, 0, 0, 0};
+        UNROLL for (int i = 0; i < B->mp; i++)
+            UNROLL for (int c = 0; c < 6; c++) gs[c] += w.Gp[6 * i + c] * etad_p[i];
+        sv_xform_motion(E, r, gs, n);
+    }
     sv_xform_motion(E, r, vp, v);
     for (int c = 0; c < 6; c++) { ur[c] = u[c] + n[c]; v[c] += ur[c]; }
     /* b_i = v_i x u_rel + T_dot rho + X G_dot eta_dot_{i-1} - (T rho) x (X G eta_dot_{i-1}) */
@@ -279,13 +310,12 @@ void vt__modal_kin(const vt_model *m, vt_data *d, int k, int want_vel, int want_
 
 /* M_i(eta) positive definite: with P = [Pt; Pr], M > 0 iff Mee > 0 (checked on load) and the Schur
  * complement M_rr(eta) - P Mee^-1 P^T > 0. Only the first moment S = m c + Pt eta moves with eta, by
- * -[dS]x and [dS]x in the off-diagonal blocks of M_rr, so the complement at eta = 0 (schur0, from the
- * model) is updated, not recomputed. */
-static int modal_mass_pd(const vt_mbody *B, const double *eta) {
-    double Sc[36], dS[3] = {0, 0, 0};
+ * -[dS]x and [dS]x in the off-diagonal blocks of M_rr; while |dS| pd_gain < 1 (schur_at_rest) the
+ * complement is positive definite without a factorisation. */
+static int modal_mass_pd(const vt_mbody *B, const double dS[3]) {
+    if ((dS[0] * dS[0] + dS[1] * dS[1] + dS[2] * dS[2]) * B->pd_gain * B->pd_gain < 1) return 1;
+    double Sc[36];
     memcpy(Sc, B->schur0, sizeof Sc);
-    for (int r = 0; r < 3; r++)
-        for (int i = 0; i < B->nm; i++) dS[r] += B->Pt[r * B->nm + i] * eta[i];
     const double X[9] = {0, -dS[2], dS[1], dS[2], 0, -dS[0], -dS[1], dS[0], 0}; /* [dS]x */
     for (int r = 0; r < 3; r++)
         for (int c = 0; c < 3; c++) {
@@ -295,198 +325,209 @@ static int modal_mass_pd(const vt_mbody *B, const double *eta) {
     return chol_inplace(6, Sc);
 }
 
+static inline void first_moment_change(const vt_mbody *B, const double *eta, double dS[3]) {
+    const int nm = B->nm;
+    for (int r = 0; r < 3; r++) {
+        double x = 0;
+        UNROLL for (int i = 0; i < nm; i++) x += B->Pt[r * nm + i] * eta[i];
+        dS[r] = x;
+    }
+}
+
 int vt__modal_mass_ok(const vt_model *m, const vt_data *d, int k) {
     const vt_pbody *P = &m->pb[k];
     if (P->mi < 0 || !m->mb[P->mi].nm || !(m->plan & VT_EFFECT_FLEX)) return 1;
-    return modal_mass_pd(&m->mb[P->mi], d->q + m->mb[P->mi].eta_q);
+    const vt_mbody *B = &m->mb[P->mi];
+    double dS[3];
+    first_moment_change(B, d->q + B->eta_q, dS);
+    return modal_mass_pd(B, dS);
+}
+
+/* a joint on a node: R^T Ia R with R = X [E6 | G] is [[C, C G], [G^T C, G^T C G]] (C the share
+ * already in the parent's axes) and G^T of the bias: the parent's modal rows and columns */
+static inline __attribute__((always_inline)) void node_share(const mws_t *w, const sym6 *C, const double *pc,
+                                                              const int mp) {
+    UNROLL for (int i = 0; i < mp; i++) {
+        sym6_mulv(C, w->Gp + 6 * i, w->hx + 6 * i);
+        w->hp[i] = dot6(w->Gp + 6 * i, pc);
+    }
+    UNROLL for (int i = 0; i < mp; i++)
+        UNROLL for (int l = i; l < mp; l++) w->hm[i * mp + l] = w->hm[l * mp + i] = dot6(w->Gp + 6 * i, w->hx + 6 * l);
 }
 
 /* ---- step 2 ------------------------------------------------------------------------------ */
-/* (M_i(eta), f_i, children's shares) => (M*_i, M'_i factor, U = M*_i T_ii, a'_i, the parent's
- * shares), Eqs. 34, 36, 28, 29 with dense (6 + m) blocks. 0: M'_i singular; -1: M_i(eta) not PD. */
-int vt__modal_back(const vt_model *m, vt_data *d, int k, int vel, int grav, int app) {
+/* (M_i(eta), f_i, children's shares) => (M*_i, M'_i's block factor, a'_i, the parent's shares),
+ * Eqs. 34, 36, 28, 29. The modes are condensed first (the workspace's comment): with
+ * p = [p6; pm] the force and b the bias, z0 = Lc^-1 (tau_m + pm), p~ = p6 - W^T z0 - A~ b and
+ * z = z0 - W b, the joint part is rho' = D^-1 (tau_j + S^T p~), the modes' eta' = Lc^-T (z - W S rho'),
+ * and the parent gets p~ - As rho' and A~ - As D^-1 As^T: the rigid joint's step on A~.
+ * 0: M'_i singular; -1: M_i(eta) not PD. */
+static inline __attribute__((always_inline)) int modal_back(const vt_model *m, vt_data *d, int k, int vel, int grav,
+                                                             int app, const int nm, const int nvj) {
     const vt_pbody *P = &m->pb[k];
     const vt_mbody *B = &m->mb[P->mi];
     mws_t w = ws_of(m, d, B);
-    const int nm = B->nm, nb = B->nb, nt = B->nt, nvj = P->nv;
     const double *eta = d->q + B->eta_q, *etad = d->v + B->eta_v;
-    double *Ms = w.Ms;
-    double p[6 + VT_MAX_MODES];
-    modal_mass(nm, P->mass, P->mc, P->Io, B->Pt, B->Pr, B->Mee, eta, Ms);
-    if (nm && !modal_mass_pd(B, eta)) return -1;
-    for (int c = 0; c < nb; c++) p[c] = 0;
-    if (vel) {
-        double V[6 + VT_MAX_MODES], MV[6 + VT_MAX_MODES];
+    double dS[3], S3[3];
+    first_moment_change(B, eta, dS);
+    if (nm && !modal_mass_pd(B, dS)) return -1;
+    for (int r = 0; r < 3; r++) S3[r] = P->mc[r] + dS[r];
+    sym6 A; /* M_rr(eta), then M*_i's rigid block, then A~ */
+    sym6_rigid(P->mass, S3, P->Io, &A);
+    double p[6 + VT_MAX_MODES], Bm[6 * VT_MAX_MODES], C[VT_MAX_MODES * VT_MAX_MODES];
+    UNROLL for (int c = 0; c < 6 + nm; c++) p[c] = 0;
+    memcpy(Bm, B->P6, sizeof(double) * (size_t)(6 * nm)); /* B = P = [Pt; Pr], column i at Bm + 6 i */
+    memcpy(C, B->Mee, sizeof(double) * (size_t)(nm * nm));
+    if (vel) { /* the inertial force reads (M V)'s rigid rows only: M_rr v + P eta_dot */
+        double V[6 + VT_MAX_MODES], MV[6];
         for (int c = 0; c < 6; c++) V[c] = d->vel[6 * k + c];
-        for (int i = 0; i < nm; i++) V[6 + i] = etad[i];
-        for (int r = 0; r < nb; r++) {
-            double s = 0;
-            for (int c = 0; c < nb; c++) s += Ms[r * nb + c] * V[c];
-            MV[r] = s;
-        }
+        UNROLL for (int i = 0; i < nm; i++) V[6 + i] = etad[i];
+        sym6_mulv(&A, V, MV);
+        UNROLL for (int i = 0; i < nm; i++)
+            UNROLL for (int c = 0; c < 6; c++) MV[c] += Bm[6 * i + c] * etad[i];
         modal_inertial(nm, B->Pt, V, MV, p);
     }
-    if (grav) modal_gravity(nm, P->mass, P->mc, B->Pt, eta, d->gb + 3 * k, p);
+    if (grav) {
+        const double *gb = d->gb + 3 * k;
+        double t[3];
+        v3_cross(S3, gb, t);
+        for (int r = 0; r < 3; r++) { p[r] += P->mass * gb[r]; p[3 + r] += t[r]; }
+        UNROLL for (int i = 0; i < nm; i++) p[6 + i] += Bm[6 * i] * gb[0] + Bm[6 * i + 1] * gb[1] + Bm[6 * i + 2] * gb[2];
+    }
     if (nm && (m->plan & VT_EFFECT_SPRINGS) && !d->minv) modal_strain(nm, B->Kee, B->Dee, eta, etad, p + 6);
     if (app)
         for (int c = 0; c < 6; c++) p[c] += d->fext[6 * k + c];
     /* children: R_ji^T M*_j A_ji and R_ji^T (p_j - M*_j a_j), with the node's G on our modal rows */
     for (int c = 0; c < P->nchild; c++) {
         int j = m->children[P->child_begin + c];
-        double D[36];
-        sym6_to_dense(&d->con[j], D, 6);
-        for (int r = 0; r < 6; r++) {
-            for (int s = 0; s < 6; s++) Ms[r * nb + s] += D[r * 6 + s];
-            p[r] += d->pcon[6 * j + r];
-        }
+        sym6_add(&A, &d->con[j]);
+        for (int r = 0; r < 6; r++) p[r] += d->pcon[6 * j + r];
         const int mj = m->pb[j].mi;
         if (mj >= 0 && m->mb[mj].mp) {
             mws_t wj = ws_of(m, d, &m->mb[mj]);
-            for (int i = 0; i < nm; i++) {
-                for (int r = 0; r < 6; r++) {
-                    Ms[r * nb + 6 + i] += wj.hx[6 * i + r];
-                    Ms[(6 + i) * nb + r] += wj.hx[6 * i + r];
-                }
-                for (int l = 0; l < nm; l++) Ms[(6 + i) * nb + 6 + l] += wj.hm[i * nm + l];
-                p[6 + i] += wj.hp[i];
-            }
+            UNROLL for (int i = 0; i < nm * 6; i++) Bm[i] += wj.hx[i];
+            UNROLL for (int i = 0; i < nm * nm; i++) C[i] += wj.hm[i];
+            UNROLL for (int i = 0; i < nm; i++) p[6 + i] += wj.hp[i];
         }
     }
-    /* U = M* T_ii, T_ii = blockdiag(S, E_m), columns of length nb */
-    double *U = w.U, *L = w.L, *S = w.S;
+    /* condense the modes: Lc, W, A~ = A - W^T W, z0 and p6 - W^T z0 */
+    double *Lc = w.Lc, *W = w.W, *z = w.z;
+    if (nm) {
+        memcpy(Lc, C, sizeof(double) * (size_t)(nm * nm));
+        if (!chol_inplace(nm, Lc)) return 0;
+        UNROLL for (int i = 0; i < nm; i++) {
+            double x[6], *wi = W + 6 * i;
+            UNROLL for (int c = 0; c < 6; c++) x[c] = Bm[6 * i + c];
+            UNROLL for (int t = 0; t < i; t++) {
+                const double l = Lc[i * nm + t];
+                UNROLL for (int c = 0; c < 6; c++) x[c] -= l * W[6 * t + c];
+            }
+            const double inv = 1 / Lc[i * nm + i];
+            UNROLL for (int c = 0; c < 6; c++) wi[c] = x[c] * inv;
+            sym6_sub_outer(&A, wi, 1.0);
+        }
+        const double *tqm = d->tau_eff + B->tau_m;
+        UNROLL for (int i = 0; i < nm; i++) z[i] = tqm[i] + p[6 + i];
+        lower_solve(nm, Lc, z);
+        UNROLL for (int i = 0; i < nm; i++)
+            UNROLL for (int c = 0; c < 6; c++) p[c] -= W[6 * i + c] * z[i];
+    }
+    const double *b = d->bias + 6 * k;
+    if (vel) {
+        double Ab[6];
+        sym6_mulv(&A, b, Ab);
+        for (int c = 0; c < 6; c++) p[c] -= Ab[c];
+        UNROLL for (int i = 0; i < nm; i++) z[i] -= dot6(W + 6 * i, b);
+    }
+    /* the joint on A~ */
+    const double *S = w.S, *tqj = d->tau_eff + P->dof;
+    double *As = w.As, *Ld = w.Ld, *rho = w.rho;
+    for (int a = 0; a < nvj; a++) sym6_mulv(&A, S + 6 * a, As + 6 * a);
     for (int a = 0; a < nvj; a++)
-        for (int r = 0; r < nb; r++) {
-            double s = 0;
-            for (int c = 0; c < 6; c++) s += Ms[r * nb + c] * S[6 * a + c];
-            U[a * nb + r] = s;
-        }
-    for (int i = 0; i < nm; i++)
-        for (int r = 0; r < nb; r++) U[(nvj + i) * nb + r] = Ms[r * nb + 6 + i];
-    /* M'_i = T^T U (Eq. 36) */
-    for (int a = 0; a < nt; a++)
-        for (int c = 0; c < nt; c++) {
-            double s;
-            if (a < nvj) {
-                s = 0;
-                for (int t = 0; t < 6; t++) s += S[6 * a + t] * U[c * nb + t];
-            } else
-                s = U[c * nb + 6 + (a - nvj)];
-            L[a * nt + c] = s;
-        }
-    for (int a = 0; a < nt; a++) /* symmetrise (ERRATA: M* is symmetric in exact arithmetic only) */
-        for (int c = a + 1; c < nt; c++) L[a * nt + c] = L[c * nt + a] = 0.5 * (L[a * nt + c] + L[c * nt + a]);
-    if (nt && !chol_inplace(nt, L)) return 0;
-    const double *b = d->bias + 6 * k, *tqj = d->tau_eff + P->dof, *tqm = d->tau_eff + B->tau_m - nvj;
-    double *apr = w.apr;
-    for (int a = 0; a < nt; a++) { /* a'_i = M'^-1 (tau + T^T p - U^T b), Eq. 28 */
-        double x;
-        if (a < nvj) {
-            x = tqj[a];
-            for (int t = 0; t < 6; t++) x += S[6 * a + t] * p[t];
-        } else
-            x = tqm[a] + p[6 + a - nvj];
-        if (vel)
-            for (int t = 0; t < 6; t++) x -= U[a * nb + t] * b[t];
-        apr[a] = x;
-    }
-    if (nt) chol_solve_lower(nt, L, apr);
+        for (int c = 0; c <= a; c++) /* symmetrised (ERRATA: M* is symmetric in exact arithmetic only) */
+            Ld[a * nvj + c] = Ld[c * nvj + a] = 0.5 * (dot6(S + 6 * a, As + 6 * c) + dot6(S + 6 * c, As + 6 * a));
+    if (nvj && !chol_inplace(nvj, Ld)) return 0;
+    for (int a = 0; a < nvj; a++) rho[a] = tqj[a] + dot6(S + 6 * a, p);
+    if (nvj) chol_solve_lower(nvj, Ld, rho);
+    UNROLL for (int i = 0; i < nm; i++)
+        UNROLL for (int a = 0; a < nvj; a++) w.WS[i * nvj + a] = dot6(W + 6 * i, S + 6 * a);
     if (P->parent < 0) return 1;
-    /* p_i - M*_i a_i and M*_i - U M'^-1 U^T, rigid rows and columns only */
-    double pa[6], Ia[36], Y[6 * (6 + VT_MAX_MODES)];
-    for (int r = 0; r < 6; r++) {
-        double x = p[r];
-        if (vel)
-            for (int c = 0; c < 6; c++) x -= Ms[r * nb + c] * b[c];
-        for (int a = 0; a < nt; a++) x -= U[a * nb + r] * apr[a];
-        pa[r] = x;
+    double pa[6], Y[6 * 6];
+    for (int c = 0; c < 6; c++) {
+        double x = p[c];
+        for (int a = 0; a < nvj; a++) x -= As[6 * a + c] * rho[a];
+        pa[c] = x;
     }
-    for (int a = 0; a < nt; a++)
-        for (int r = 0; r < 6; r++) {
-            double x = U[a * nb + r];
-            for (int t = 0; t < a; t++) x -= L[a * nt + t] * Y[6 * t + r];
-            Y[6 * a + r] = x / L[a * nt + a];
-        }
-    for (int r = 0; r < 6; r++)
+    for (int a = 0; a < nvj; a++) { /* Y = Ld^-1 As^T: A~ - Y^T Y */
         for (int c = 0; c < 6; c++) {
-            double x = Ms[r * nb + c];
-            for (int a = 0; a < nt; a++) x -= Y[6 * a + r] * Y[6 * a + c];
-            Ia[r * 6 + c] = x;
+            double x = As[6 * a + c];
+            for (int t = 0; t < a; t++) x -= Ld[a * nvj + t] * Y[6 * t + c];
+            Y[6 * a + c] = x / Ld[a * nvj + a];
         }
-    for (int r = 0; r < 6; r++)
-        for (int c = r + 1; c < 6; c++) Ia[r * 6 + c] = Ia[c * 6 + r] = 0.5 * (Ia[r * 6 + c] + Ia[c * 6 + r]);
-    sym6 Is;
-    dense_to_sym6(Ia, 6, &Is);
+        sym6_sub_outer(&A, Y + 6 * a, 1.0);
+    }
     const double *E = d->El + 9 * k, *rr = d->rl + 3 * k;
-    sym6_to_parent(E, rr, &Is, &d->con[k]);
+    sym6_to_parent(E, rr, &A, &d->con[k]);
     sv_xform_force_T(E, rr, pa, d->pcon + 6 * k);
-    if (B->mp) { /* R^T Ia R with R = X [E6 | G]: [[C, C G], [G^T C, G^T C G]], G^T of the bias */
-        const int mp = B->mp;
-        double C[36];
-        sym6_to_dense(&d->con[k], C, 6);
-        for (int i = 0; i < mp; i++) {
-            const double *g = w.Gp + 6 * i;
-            for (int r = 0; r < 6; r++) {
-                double s = 0;
-                for (int c = 0; c < 6; c++) s += C[r * 6 + c] * g[c];
-                w.hx[6 * i + r] = s;
-            }
-            double s = 0;
-            for (int c = 0; c < 6; c++) s += g[c] * d->pcon[6 * k + c];
-            w.hp[i] = s;
-        }
-        for (int i = 0; i < mp; i++)
-            for (int l = i; l < mp; l++) {
-                double s = 0;
-                for (int c = 0; c < 6; c++) s += w.Gp[6 * i + c] * w.hx[6 * l + c];
-                w.hm[i * mp + l] = w.hm[l * mp + i] = s;
-            }
+    switch (B->mp) {
+    case 0: break;
+    case 1: node_share(&w, &d->con[k], d->pcon + 6 * k, 1); break;
+    case 2: node_share(&w, &d->con[k], d->pcon + 6 * k, 2); break;
+    case 4: node_share(&w, &d->con[k], d->pcon + 6 * k, 4); break;
+    case 8: node_share(&w, &d->con[k], d->pcon + 6 * k, 8); break;
+    default: node_share(&w, &d->con[k], d->pcon + 6 * k, B->mp); break;
     }
     return 1;
 }
 
-/* ---- step 8 ------------------------------------------------------------------------------ */
-/* v'_dot_i = a'_i - M'^-1 U^T (R_{i,i-1} v_dot_{i-1}) (Eq. 25); v_dot_i = R v_dot_{i-1} + T_ii v'_dot_i + b_i */
-void vt__modal_fwd(const vt_model *m, vt_data *d, int k, int vel, int loops) {
-    const vt_pbody *P = &m->pb[k];
-    const vt_mbody *B = &m->mb[P->mi];
-    mws_t w = ws_of(m, d, B);
-    const int nb = B->nb, nt = B->nt, nvj = P->nv;
-    double x[6], z[6 + VT_MAX_MODES];
-    sv_xform_motion(d->El + 9 * k, d->rl + 3 * k, P->parent >= 0 ? d->acc + 6 * P->parent : zero6, x);
-    if (B->mp) {
-        const double *ep = d->qdd + B->peta_v;
-        for (int i = 0; i < B->mp; i++)
-            for (int c = 0; c < 6; c++) x[c] += w.Gx[6 * i + c] * ep[i];
-    }
-    for (int a = 0; a < nt; a++) {
-        double s = 0;
-        for (int c = 0; c < 6; c++) s += w.U[a * nb + c] * x[c];
-        z[a] = s;
-    }
-    if (loops && m->act_n[k]) { /* - N'_ii f^Gamma*_i, Eq. 25: z -= T^T f^Gamma* before the solve */
-        const double *fm = m->lmoff[k] >= 0 ? d->fG_m + m->lmoff[k] : NULL;
-        double tf[6 + VT_MAX_MODES];
-        apply_Tt(&w, nvj, nt, d->fG + 6 * k, fm, tf);
-        for (int a = 0; a < nt; a++) z[a] -= tf[a];
-    }
-    if (nt) chol_solve_lower(nt, w.L, z);
-    double *qdd = d->qdd + P->voff, *acc = d->acc + 6 * k;
-    const double *b = vel ? d->bias + 6 * k : zero6;
-    for (int c = 0; c < 6; c++) acc[c] = x[c] + b[c];
-    for (int a = 0; a < nt; a++) {
-        double qa = w.apr[a] - z[a];
-        qdd[a] = qa;
-        if (a < nvj)
-            for (int c = 0; c < 6; c++) acc[c] += w.S[6 * a + c] * qa;
-    }
+int vt__modal_back(const vt_model *m, vt_data *d, int k, int vel, int grav, int app) {
+    const int nm = m->mb[m->pb[k].mi].nm;
+    if (m->pb[k].nv == 1) /* a 1-DOF joint with a few modes unrolled: the loops' bounds are constants */
+        switch (nm) {
+        case 0: return modal_back(m, d, k, vel, grav, app, 0, 1);
+        case 1: return modal_back(m, d, k, vel, grav, app, 1, 1);
+        case 2: return modal_back(m, d, k, vel, grav, app, 2, 1);
+        case 3: return modal_back(m, d, k, vel, grav, app, 3, 1);
+        case 4: return modal_back(m, d, k, vel, grav, app, 4, 1);
+        case 5: return modal_back(m, d, k, vel, grav, app, 5, 1);
+        case 6: return modal_back(m, d, k, vel, grav, app, 6, 1);
+        case 7: return modal_back(m, d, k, vel, grav, app, 7, 1);
+        case 8: return modal_back(m, d, k, vel, grav, app, 8, 1);
+        default: break;
+        }
+    return modal_back(m, d, k, vel, grav, app, nm, m->pb[k].nv);
 }
 
-#else
-int vt__modal_mass_ok(const vt_model *m, const vt_data *d, int k) { return 1; }
-#endif
+/* M'_i y = [rj; rm] by the block factor: zz = Lc^-1 rm, Ld Ld^T yj = rj - (W S)^T zz, ym = Lc^-T (zz - W S yj) */
+static void solve_Mp(const mws_t *w, int nvj, int nm, const double *rj, const double *rm, double *yj, double *ym) {
+    UNROLL for (int i = 0; i < nm; i++) ym[i] = rm ? rm[i] : 0;
+    lower_solve(nm, w->Lc, ym);
+    for (int a = 0; a < nvj; a++) {
+        double x = rj[a];
+        UNROLL for (int i = 0; i < nm; i++) x -= w->WS[i * nvj + a] * ym[i];
+        yj[a] = x;
+    }
+    if (nvj) chol_solve_lower(nvj, w->Ld, yj);
+    UNROLL for (int i = 0; i < nm; i++)
+        UNROLL for (int a = 0; a < nvj; a++) ym[i] -= w->WS[i * nvj + a] * yj[a];
+    lower_solve_T(nm, w->Lc, ym);
+}
 
-#ifndef VT_NO_MODAL
-/* ---- the loop stage on modal bodies ---------------------------------------------------------- */
+/* v'_dot_i = a'_i - M'^-1 U^T x for x = R_{i,i-1} v_dot_{i-1}: rho1 = rho' - D^-1 As^T x and
+ * eta1 = Lc^-T (z - W (x + S rho1)); acc = x + b + S rho1 */
+static inline void accel_from(const mws_t *w, int nvj, int nm, const double x[6], double *rho1, double *eta1) {
+    double y[6], u[6];
+    for (int a = 0; a < nvj; a++) y[a] = dot6(w->As + 6 * a, x);
+    if (nvj) chol_solve_lower(nvj, w->Ld, y);
+    for (int c = 0; c < 6; c++) u[c] = x[c];
+    for (int a = 0; a < nvj; a++) {
+        rho1[a] = w->rho[a] - y[a];
+        for (int c = 0; c < 6; c++) u[c] += w->S[6 * a + c] * rho1[a];
+    }
+    UNROLL for (int i = 0; i < nm; i++) eta1[i] = w->z[i] - dot6(w->W + 6 * i, u);
+    lower_solve_T(nm, w->Lc, eta1);
+}
+
 /* R_{i,i-1} x for the parent's [x6; xm]: X (x6 + G xm) */
 static void through_R(const vt_model *m, const vt_data *d, int k, const double *x6, const double *xm, double out[6]) {
     const vt_pbody *P = &m->pb[k];
@@ -495,78 +536,111 @@ static void through_R(const vt_model *m, const vt_data *d, int k, const double *
     double y[6];
     for (int c = 0; c < 6; c++) y[c] = x6 ? x6[c] : 0;
     if (B->mp && xm)
-        for (int i = 0; i < B->mp; i++)
-            for (int c = 0; c < 6; c++) y[c] += w.Gp[6 * i + c] * xm[i];
+        UNROLL for (int i = 0; i < B->mp; i++)
+            UNROLL for (int c = 0; c < 6; c++) y[c] += w.Gp[6 * i + c] * xm[i];
     sv_xform_motion(d->El + 9 * k, d->rl + 3 * k, y, out);
 }
 
+/* ---- step 8 ------------------------------------------------------------------------------ */
+/* v'_dot_i = a'_i - M'^-1 U^T R_{i,i-1} v_dot_{i-1} + N'_ii f^Gamma*_i, N'_ii = M'^-1 T^T (Eq. 25);
+ * v_dot_i = R v_dot_{i-1} + T_ii v'_dot_i + b_i */
+void vt__modal_fwd(const vt_model *m, vt_data *d, int k, int vel, int loops) {
+    const vt_pbody *P = &m->pb[k];
+    const vt_mbody *B = &m->mb[P->mi];
+    mws_t w = ws_of(m, d, B);
+    const int nm = B->nm, nvj = P->nv;
+    double x[6];
+    through_R(m, d, k, P->parent >= 0 ? d->acc + 6 * P->parent : NULL, B->mp ? d->qdd + B->peta_v : NULL, x);
+    double *qdd = d->qdd + P->voff, *acc = d->acc + 6 * k;
+    accel_from(&w, nvj, nm, x, qdd, qdd + nvj);
+    if (loops && m->act_n[k]) { /* + N'_ii f^Gamma*_i */
+        const double *f6 = d->fG + 6 * k, *fm = m->lmoff[k] >= 0 ? d->fG_m + m->lmoff[k] : NULL;
+        double rj[6], yj[6], ym[VT_MAX_MODES];
+        for (int a = 0; a < nvj; a++) rj[a] = dot6(w.S + 6 * a, f6);
+        solve_Mp(&w, nvj, nm, rj, fm, yj, ym);
+        for (int a = 0; a < nvj; a++) qdd[a] += yj[a];
+        for (int i = 0; i < nm; i++) qdd[nvj + i] += ym[i];
+    }
+    const double *b = vel ? d->bias + 6 * k : zero6;
+    for (int c = 0; c < 6; c++) acc[c] = x[c] + b[c];
+    for (int a = 0; a < nvj; a++)
+        for (int c = 0; c < 6; c++) acc[c] += w.S[6 * a + c] * qdd[a];
+}
+
+#else
+int vt__modal_mass_ok(const vt_model *m, const vt_data *d, int k) { return 1; }
+#endif
+
+#ifndef VT_NO_MODAL
+/* ---- the loop stage on modal bodies ---------------------------------------------------------- */
 /* w_dot_i = R w_dot_{i-1} + b_i + T_ii (a'_i - M'^-1 U^T R w_dot_{i-1}) (Eq. 42), rigid part w, modal wm */
 void vt__modal_wdot(const vt_model *m, const vt_data *d, int k, const double *wp, const double *wpm, int vel,
                     double *w, double *wm) {
     const vt_pbody *P = &m->pb[k];
     const vt_mbody *B = &m->mb[P->mi];
     mws_t ws = ws_of(m, d, B);
-    const int nb = B->nb, nt = B->nt, nvj = P->nv;
-    double x[6], z[6 + VT_MAX_MODES];
+    const int nm = B->nm, nvj = P->nv;
+    double x[6], rho1[6], eta1[VT_MAX_MODES];
     through_R(m, d, k, wp, wpm, x);
-    for (int a = 0; a < nt; a++) {
-        double s = 0;
-        for (int c = 0; c < 6; c++) s += ws.U[a * nb + c] * x[c];
-        z[a] = s;
-    }
-    if (nt) chol_solve_lower(nt, ws.L, z);
+    accel_from(&ws, nvj, nm, x, rho1, eta1);
     for (int c = 0; c < 6; c++) w[c] = x[c] + (vel ? d->bias[6 * k + c] : 0);
-    for (int a = 0; a < nt; a++) {
-        double qa = ws.apr[a] - z[a];
-        if (a < nvj)
-            for (int c = 0; c < 6; c++) w[c] += ws.S[6 * a + c] * qa;
-        else if (wm)
-            wm[a - nvj] = qa;
-    }
+    for (int a = 0; a < nvj; a++)
+        for (int c = 0; c < 6; c++) w[c] += ws.S[6 * a + c] * rho1[a];
+    if (wm)
+        for (int i = 0; i < nm; i++) wm[i] = eta1[i];
 }
 
-/* g = L^-1 T_ii^T h for a row h over the body's velocity (6 + m): the factor of N_ii in K (Eq. 52) */
+/* g = L^-1 T_ii^T h for a row h over the body's velocity (6 + m): the factor of N_ii in K (Eq. 52).
+ * With the block factor (eta first): g_m = Lc^-1 h_m, g_j = Ld^-1 (S^T h6 - (W S)^T g_m); K reads
+ * only products g . g' of one body's rows, so g is stored joint part first. */
 int vt__modal_loop_g(const vt_model *m, const vt_data *d, int k, const double *h, double *g) {
     const vt_pbody *P = &m->pb[k];
     const vt_mbody *B = &m->mb[P->mi];
     mws_t ws = ws_of(m, d, B);
-    const int nt = B->nt, nvj = P->nv;
-    apply_Tt(&ws, nvj, nt, h, h + 6, g);
-    for (int i = 0; i < nt; i++) {
-        double x = g[i];
-        for (int t = 0; t < i; t++) x -= ws.L[i * nt + t] * g[t];
-        g[i] = x / ws.L[i * nt + i];
+    const int nm = B->nm, nvj = P->nv;
+    double *gm = g + nvj;
+    for (int i = 0; i < nm; i++) gm[i] = h[6 + i];
+    lower_solve(nm, ws.Lc, gm);
+    for (int a = 0; a < nvj; a++) {
+        double x = dot6(h, ws.S + 6 * a);
+        for (int i = 0; i < nm; i++) x -= ws.WS[i * nvj + a] * gm[i];
+        g[a] = x;
     }
-    return nt;
+    lower_solve(nvj, ws.Ld, g);
+    return nvj + nm;
 }
 
-/* out = h A_{i,i-1} = (h - (h T) M'^-1 U^T) R_{i,i-1}: 6 entries, then the parent's modes through the node */
+/* out = h A_{i,i-1} = (h - (h T) M'^-1 U^T) R_{i,i-1}: with the modes condensed, the rigid
+ * p~ = h6 - W^T Lc^-1 h_m less As D^-1 S^T p~, carried to the parent; then the parent's modes
+ * through the node */
 void vt__modal_through(const vt_model *m, const vt_data *d, int k, const double *h, double *out) {
     const vt_pbody *P = &m->pb[k];
     const vt_mbody *B = &m->mb[P->mi];
     mws_t ws = ws_of(m, d, B);
-    const int nb = B->nb, nt = B->nt, nvj = P->nv;
-    double y[6 + VT_MAX_MODES], g[6];
-    apply_Tt(&ws, nvj, nt, h, h + 6, y);
-    if (nt) chol_solve_lower(nt, ws.L, y);
-    for (int c = 0; c < 6; c++) { /* the modal rows of R are zero: only g's rigid part goes on */
+    const int nm = B->nm, nvj = P->nv;
+    double zm[VT_MAX_MODES], pt[6], y[6];
+    for (int i = 0; i < nm; i++) zm[i] = h[6 + i];
+    lower_solve(nm, ws.Lc, zm);
+    for (int c = 0; c < 6; c++) {
         double x = h[c];
-        for (int a = 0; a < nt; a++) x -= y[a] * ws.U[a * nb + c];
-        g[c] = x;
+        for (int i = 0; i < nm; i++) x -= ws.W[6 * i + c] * zm[i];
+        pt[c] = x;
     }
-    sv_xform_force_T(d->El + 9 * k, d->rl + 3 * k, g, out);
-    for (int i = 0; i < B->mp; i++) {
-        double s = 0;
-        for (int c = 0; c < 6; c++) s += ws.Gp[6 * i + c] * out[c];
-        out[6 + i] = s;
-    }
+    for (int a = 0; a < nvj; a++) y[a] = dot6(ws.S + 6 * a, pt);
+    if (nvj) chol_solve_lower(nvj, ws.Ld, y);
+    for (int a = 0; a < nvj; a++)
+        for (int c = 0; c < 6; c++) pt[c] -= ws.As[6 * a + c] * y[a];
+    sv_xform_force_T(d->El + 9 * k, d->rl + 3 * k, pt, out);
+    for (int i = 0; i < B->mp; i++) out[6 + i] = dot6(ws.Gp + 6 * i, out);
 }
-/* the smallest pivot of M'_i's factor (diagnostics), nan when v'_i is empty */
+/* the smallest pivot of M'_i's block factor (diagnostics), nan when v'_i is empty */
 double vt__modal_pivot(const vt_model *m, const vt_data *d, int k) {
     const vt_mbody *B = &m->mb[m->pb[k].mi];
     const mws_t w = ws_of(m, d, B);
+    const int nvj = m->pb[k].nv;
     double p = B->nt ? INFINITY : NAN;
-    for (int i = 0; i < B->nt; i++) p = fmin(p, w.L[i * B->nt + i] * w.L[i * B->nt + i]);
+    for (int i = 0; i < B->nm; i++) p = fmin(p, w.Lc[i * B->nm + i] * w.Lc[i * B->nm + i]);
+    for (int a = 0; a < nvj; a++) p = fmin(p, w.Ld[a * nvj + a] * w.Ld[a * nvj + a]);
     return p;
 }
 #else

@@ -663,6 +663,81 @@ static void test_flex_off_deformed_nodes(void **s) {
     }
 }
 
+/* M_i(eta)'s positive-definiteness test (modal.c) skips its factorisation while a bound says the
+ * matrix stays definite. A body whose two modes carry all but 1e-6 of its transverse mass (the
+ * beam's case, where the plain eigenvalue bound is useless) is stepped along eta up to and beyond
+ * where M(eta) stops being definite: vt_forward must refuse exactly where a dense factorisation of
+ * M(eta), formed here from the scene's numbers, fails. */
+static int dense_pd(int n, double *A) {
+    for (int j = 0; j < n; j++) {
+        double s = A[j * n + j];
+        for (int t = 0; t < j; t++) s -= A[j * n + t] * A[j * n + t];
+        if (!(s > 1e-12)) return s > -1e-12 ? -1 : 0; /* -1: too near the boundary to call */
+        const double l = sqrt(s);
+        A[j * n + j] = l;
+        for (int i = j + 1; i < n; i++) {
+            double x = A[i * n + j];
+            for (int t = 0; t < j; t++) x -= A[i * n + t] * A[j * n + t];
+            A[i * n + j] = x / l;
+        }
+    }
+    return 1;
+}
+
+static void test_mass_pd_boundary(void **s) {
+    (void)s;
+    const double mass = 1, eps = 1e-6, c = sqrt(mass * (1 - eps));
+    const double mc[3] = {0.5, 0, 0}, Io[3] = {0.02, 0.4, 0.4};
+    const double Pt[6] = {0, 0, c, 0, 0, c}, Pr[6] = {0, 0, 0, -0.5 / c, 0.5 / c, 0}, Mee[4] = {1, 0, 0, 1},
+                 Kee[4] = {100, 0, 0, 100};
+    const double dirs[3][2] = {{1, 0}, {0.6, 0.8}, {-0.3, 1}};
+    int ok = 0, refused = 0;
+    for (int di = 0; di < 3; di++)
+        for (int st = 0; st <= 60; st++) {
+            const double t = 1e-8 * pow(10, st / 6.0);
+            const double eta[2] = {t * dirs[di][0], t * dirs[di][1]};
+            vt_builder *b = vt_builder_create();
+            vt_body_desc d;
+            vt_body_desc_init(&d);
+            d.name = "beam"; d.joint = VT_JOINT_REVOLUTE; d.mass = mass;
+            memcpy(d.com, mc, sizeof d.com);
+            d.inertia[0] = Io[0]; d.inertia[1] = Io[1]; d.inertia[2] = Io[2];
+            vt_error err;
+            assert_int_equal(vt_builder_add_body(b, &d, &err), 0);
+            assert_int_equal(vt_builder_set_flex(b, 0, 2, Pt, Pr, Mee, Kee, NULL, eta, NULL, &err), VT_OK);
+            vt_model *m = compile_ok(b);
+            vt_data *dd = vt_data_create(m);
+            const vt_status got = vt_forward(m, dd, &err);
+            /* M(eta) = [[m E3, -[S]x, Pt], [[S]x, I_o, Pr], [Pt^T, Pr^T, Mee]], S = m c + Pt eta */
+            double S[3], M[64] = {0};
+            for (int r = 0; r < 3; r++) S[r] = mass * mc[r] + Pt[2 * r] * eta[0] + Pt[2 * r + 1] * eta[1];
+            const double X[9] = {0, -S[2], S[1], S[2], 0, -S[0], -S[1], S[0], 0};
+            for (int r = 0; r < 3; r++) {
+                M[r * 8 + r] = mass;
+                M[(3 + r) * 8 + 3 + r] = Io[r];
+                for (int q = 0; q < 3; q++) { M[r * 8 + 3 + q] = -X[3 * r + q]; M[(3 + r) * 8 + q] = X[3 * r + q]; }
+                for (int i = 0; i < 2; i++) {
+                    M[r * 8 + 6 + i] = M[(6 + i) * 8 + r] = Pt[2 * r + i];
+                    M[(3 + r) * 8 + 6 + i] = M[(6 + i) * 8 + 3 + r] = Pr[2 * r + i];
+                }
+            }
+            for (int i = 0; i < 2; i++)
+                for (int l = 0; l < 2; l++) M[(6 + i) * 8 + 6 + l] = Mee[2 * i + l];
+            const int pd = dense_pd(8, M);
+            if (pd == 1) { assert_int_equal(got, VT_OK); ok++; }
+            if (pd == 0) {
+                assert_int_equal(got, VT_E_SINGULAR);
+                assert_non_null(strstr(err.msg, "modal mass matrix"));
+                refused++;
+            }
+            vt_data_free(dd);
+            vt_model_free(m);
+            vt_builder_free(b);
+        }
+    printf("M(eta) definite at %d amplitudes, refused at %d, as a dense factorisation says\n", ok, refused);
+    assert_true(ok > 20 && refused > 20);
+}
+
 /* the scene writer keeps modal data: the same bits back */
 static void test_roundtrip_and_errors(void **s) {
     (void)s;
@@ -787,6 +862,7 @@ int main(void) {
         cmocka_unit_test(test_flex_off_deformed_nodes),
         cmocka_unit_test(test_roundtrip_and_errors),
         cmocka_unit_test(test_spec_example),
+        cmocka_unit_test(test_mass_pd_boundary),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
