@@ -64,3 +64,10 @@ add_executable(bench_soak bench_soak.c)
 target_link_libraries(bench_soak PRIVATE vtdyn_static PkgConfig::CJSON PkgConfig::HWLOC PkgConfig::LIBXML2 OpenMP::OpenMP_C ${VTDYN_SUNDIALS_LIBS} ${LAPACKE_LIB} ${OPENBLAS_LIB} ${MATH_LIB})
 add_executable(bench_sweep bench_sweep.c)
 target_link_libraries(bench_sweep PRIVATE vtdyn_static PkgConfig::CJSON PkgConfig::HWLOC PkgConfig::LIBXML2 OpenMP::OpenMP_C ${VTDYN_SUNDIALS_LIBS} ${LAPACKE_LIB} ${OPENBLAS_LIB} ${MATH_LIB})
+
+# counted, not timed: flops and memory traffic per body per call under valgrind (bench/count.sh), and
+# the host's memory bandwidth on 1 and 2 threads beside the speed-ups (issue 21)
+add_executable(bench_count bench_count.c)
+target_link_libraries(bench_count PRIVATE vtdyn_static PkgConfig::CJSON PkgConfig::HWLOC PkgConfig::LIBXML2 OpenMP::OpenMP_C ${VTDYN_SUNDIALS_LIBS} ${LAPACKE_LIB} ${OPENBLAS_LIB} ${MATH_LIB})
+add_executable(bench_stream bench_stream.c)
+target_link_libraries(bench_stream PRIVATE OpenMP::OpenMP_C)

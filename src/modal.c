@@ -376,8 +376,10 @@ static inline __attribute__((always_inline)) int modal_back(const vt_model *m, v
     sym6_rigid(P->mass, S3, P->Io, &A);
     double p[6 + VT_MAX_MODES], Bm[6 * VT_MAX_MODES], C[VT_MAX_MODES * VT_MAX_MODES];
     UNROLL for (int c = 0; c < 6 + nm; c++) p[c] = 0;
-    memcpy(Bm, B->P6, sizeof(double) * (size_t)(6 * nm)); /* B = P = [Pt; Pr], column i at Bm + 6 i */
-    memcpy(C, B->Mee, sizeof(double) * (size_t)(nm * nm));
+    if (nm) { /* B = P = [Pt; Pr], column i at Bm + 6 i; C = Mee */
+        memcpy(Bm, B->P6, sizeof(double) * (size_t)(6 * nm));
+        memcpy(C, B->Mee, sizeof(double) * (size_t)(nm * nm));
+    }
     if (vel) { /* the inertial force reads (M V)'s rigid rows only: M_rr v + P eta_dot */
         double V[6 + VT_MAX_MODES], MV[6];
         for (int c = 0; c < 6; c++) V[c] = d->vel[6 * k + c];

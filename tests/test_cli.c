@@ -137,6 +137,49 @@ static void test_source_options_documented(void **s) {
     assert_true(found >= 25);
 }
 
+/* vtdyn info's memory: the model's and one data's bytes grow linearly in n (two chains, 512 and 1024
+ * bodies), and a rigid revolute body needs between 200 bytes and 8 KB of each; null only where a
+ * sanitizer's allocator hides the heap */
+static double json_number(const char *txt, const char *key) {
+    const char *p = strstr(txt, key);
+    assert_non_null(p);
+    p += strlen(key);
+    while (*p == '"' || *p == ':' || *p == ' ') p++;
+    if (!strncmp(p, "null", 4)) return -1;
+    return strtod(p, NULL);
+}
+static void test_info_memory(void **s) {
+    (void)s;
+    static char out[BIG], err[BIG], gen[16 * BIG];
+    double model[2], data[2];
+    for (int k = 0; k < 2; k++) {
+        char path[128], args[256];
+        snprintf(path, sizeof path, "/tmp/vt_cli_mem_%d_%d.json", (int)getpid(), k);
+        snprintf(args, sizeof args, "generate chain --n %d", 512 << k);
+        assert_int_equal(run_cli(args, gen, sizeof gen, err, sizeof err), 0);
+        FILE *f = fopen(path, "w");
+        assert_non_null(f);
+        fputs(gen, f);
+        fclose(f);
+        snprintf(args, sizeof args, "info %s --json", path);
+        assert_int_equal(run_cli(args, out, sizeof out, err, sizeof err), 0);
+        remove(path);
+        model[k] = json_number(out, "\"model_bytes\"");
+        data[k] = json_number(out, "\"data_bytes\"");
+        double per = json_number(out, "\"data_bytes_per_body\"");
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+        if (model[k] < 0 || data[k] < 0) return;
+#endif
+        assert_true(model[k] > 0 && data[k] > 0);
+        assert_true(per > 200 && per < 8000);
+        assert_true(model[k] / (512 << k) > 200 && model[k] / (512 << k) < 8000);
+    }
+    printf("info memory: model %.0f -> %.0f bytes, data %.0f -> %.0f bytes for 512 -> 1024 bodies\n", model[0], model[1],
+           data[0], data[1]);
+    assert_true(data[1] / data[0] > 1.8 && data[1] / data[0] < 2.2);
+    assert_true(model[1] / model[0] > 1.8 && model[1] / model[0] < 2.2);
+}
+
 /* vtdyn project: a state pushed off a looped scene's manifold comes back onto it (both ways), and
  * accel reads the written state */
 static void test_project(void **s) {
@@ -525,6 +568,7 @@ int main(void) {
         cmocka_unit_test(test_reference_loops),
         cmocka_unit_test(test_scene_integrators),
         cmocka_unit_test(test_project),
+        cmocka_unit_test(test_info_memory),
         cmocka_unit_test(test_simulate_output),
         cmocka_unit_test(test_checkpoint_resume),
         cmocka_unit_test(test_every_message_has_a_case),

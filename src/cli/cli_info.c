@@ -2,6 +2,14 @@
 #include "cli.h"
 #include <math.h>
 #include <string.h>
+#if defined(__GLIBC__) && (__GLIBC__ > 2 || (__GLIBC__ == 2 && __GLIBC_MINOR__ >= 33))
+#include <malloc.h>
+/* the heap bytes in use, as glibc's allocator counts them; 0 where it cannot tell (a sanitizer's
+ * allocator answers zeros) */
+static size_t heap_in_use(void) { return mallinfo2().uordblks; }
+#else
+static size_t heap_in_use(void) { return 0; }
+#endif
 
 /* loop l: name, type, end bodies by name ("world"); returns its rows */
 static int loop_of(const vt_model *m, int l, const char **name, const char **type, const char **body_a,
@@ -28,8 +36,17 @@ int cmd_info(int argc, char **argv) {
     }
     if (id != OPT_END) return id == OPT_EXIT ? 0 : EXIT_USAGE;
     vt_model *m;
+    /* what a model and one data hold: the heap's growth over loading (the builder is freed by then)
+     * and over vt_data_create */
+    const size_t heap0 = heap_in_use();
     int rc = cli_load_model(&c, &m);
     if (rc) return rc;
+    const size_t heap1 = heap_in_use();
+    vt_data *probe = vt_data_create(m);
+    const size_t heap2 = heap_in_use();
+    vt_data_free(probe);
+    const long model_bytes = heap0 && heap1 > heap0 ? (long)(heap1 - heap0) : -1;
+    const long data_bytes = probe && heap1 && heap2 > heap1 ? (long)(heap2 - heap1) : -1;
     int n = vt_model_nbodies(m), count[VT_JOINT_NTYPES] = {0}, nmodal = 0, nmbodies = 0;
     for (int i = 0; i < n; i++) {
         vt_layout L;
@@ -77,6 +94,12 @@ int cmd_info(int argc, char **argv) {
         printf("], \"constraint_rows\": %d,\n \"effects\": {", vt_model_loop_rows(m));
         for (int k = 0; k < 6; k++)
             printf("%s\"%s\": %s", k ? ", " : "", vt_effect_name(1 << k), (eff >> k) & 1 ? "true" : "false");
+        printf("},\n \"memory\": {\"model_bytes\": ");
+        if (model_bytes >= 0) printf("%ld, \"model_bytes_per_body\": %.0f", model_bytes, (double)model_bytes / n);
+        else printf("null, \"model_bytes_per_body\": null");
+        printf(", \"data_bytes\": ");
+        if (data_bytes >= 0) printf("%ld, \"data_bytes_per_body\": %.0f", data_bytes, (double)data_bytes / n);
+        else printf("null, \"data_bytes_per_body\": null");
         printf("}\n}\n");
     } else {
         printf("scene:        %s (%s)\n", c.scene, vt_model_name(m));
@@ -111,6 +134,10 @@ int cmd_info(int argc, char **argv) {
         for (int k = 0; k < 6; k++)
             if ((eff >> k) & 1) printf(" %s", vt_effect_name(1 << k));
         printf("\n");
+        if (model_bytes >= 0 && data_bytes >= 0)
+            printf("memory:       model %ld bytes (%.0f per body), one data %ld bytes (%.0f per body)\n", model_bytes,
+                   (double)model_bytes / n, data_bytes, (double)data_bytes / n);
+        else printf("memory:       unknown (the allocator does not say)\n");
     }
     if (diag) { /* why a scene is hard: pivots of M'_i, K's condition, mass ratios, at the scene's state */
         vt_data *d = vt_data_create(m);
