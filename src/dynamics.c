@@ -416,6 +416,7 @@ vt_status vt__constraint_correction(const vt_model *m, vt_data *d, const double 
     if (st == VT_OK) st = vt__loop_ends(m, d, err);
     if (st == VT_OK) {
         for (int q = m->npath - 1; q >= 0; q--) vt__loop_h_body(m, d, m->path_bodies[q], 1);
+        vt__loop_k_reduce(m, d);
         st = vt__loop_solve(m, d, err);
     }
     if (st == VT_OK) {

@@ -35,13 +35,13 @@ static void kin_stage(const vt_model *m, vt_data *d, int b, int e, const void *a
 static int back_stage(const vt_model *m, vt_data *d, int b, int e, const void *a) { return vt__back_range(m, d, b, e); }
 static void fwd_stage(const vt_model *m, vt_data *d, int b, int e, const void *a) { vt__fwd_range(m, d, b, e); }
 static void loop_h_stage(const vt_model *m, vt_data *d, int k, const void *a) { vt__loop_h_body(m, d, k, 0); }
-static void loop_k_stage(const vt_model *m, vt_data *d, int l, const void *a) { vt__loop_k_block(m, d, l); }
+static void loop_k_stage(const vt_model *m, vt_data *d, int c, const void *a) { vt__loop_k_chunk(m, d, c); }
 static void loop_f_stage(const vt_model *m, vt_data *d, int q, const void *a) {
     vt__loop_f_body(m, d, m->fpath_bodies[q]);
 }
 
 /* steps 3-7: (poses, vel, U, L, apr) => (H, K, d, lambda, fG, Zall), Eqs. 42-53, 37. With tasks,
- * steps 4-5 run up the paths over the schedule, K's row blocks and step 7 as task loops; serially,
+ * steps 4-5 run up the paths over the schedule, K's row blocks (in chunks) and step 7 as task loops; serially,
  * one sweep up the paths adds each body's shares of K as it goes (the same sums in the same order). */
 static vt_status loop_stage(const vt_model *m, vt_data *d, int tasks, vt_error *err) {
     const double t0 = d->profile ? now_ns() : 0;
@@ -50,9 +50,10 @@ static vt_status loop_stage(const vt_model *m, vt_data *d, int tasks, vt_error *
     if (tasks) { /* steps 4-5 */
         const vt_body_subset paths = {m->act_n, m->path_bodies, m->range_path};
         vt__exec_up_subset(m, d, &paths, loop_h_stage, NULL);
-        vt__exec_for(m, d, m->nloops, 1, loop_k_stage, NULL);
+        vt__exec_for(m, d, m->nkchunks, 1, loop_k_stage, NULL);
     } else
         for (int q = m->npath - 1; q >= 0; q--) vt__loop_h_body(m, d, m->path_bodies[q], 1);
+    vt__loop_k_reduce(m, d);
     const double t1 = d->profile ? now_ns() : 0;
     st = vt__loop_solve(m, d, err); /* step 6, and lambda checked finite */
     if (st != VT_OK) return st;

@@ -57,6 +57,7 @@ typedef struct {
     double *node;    /* owned: Phi (3 x node_m), Psi (3 x node_m) */
 } vt_body_rec;
 #define VT_MAX_MODES 64
+#define VT_K_CHUNK 512 /* slots of a loop's path summed into one partial of K (loops.c) */
 /* offsets in vt_body_rec.flex */
 #define VT_FLEX_PT(m) 0
 #define VT_FLEX_PR(m) (3 * (m))
@@ -302,6 +303,16 @@ struct vt_model {
     int *act_end;             /* slot -> which end of its loop the body is (0, 1), -1 */
     int *act_cbegin, *act_child; /* slot -> the children's slots of the same loop, descending body */
     int *lslot_begin, *lslot; /* loop -> its slots, descending body (K's row blocks, Eq. 52) */
+    /* K's row block of a loop with more than VT_K_CHUNK slots is summed in chunks of consecutive slots
+     * of lslot, each into a partial of its own in data->Kpart (rows x (nrows - the loop's first row))
+     * and data->dpart, and the partials are added in chunk order (vt__loop_k_reduce): a loop whose path
+     * spans the tree no longer sums serially. A loop of one chunk adds straight into K (offset -1). */
+    int nkchunks;
+    int *kchunk_begin;        /* loop -> its first chunk (nloops + 1) */
+    int *kchunk_slot;         /* chunk -> its first index into lslot (nkchunks + 1) */
+    long *kpart_off, *dpart_off; /* chunk -> its partials, -1: none */
+    int *act_kchunk;          /* slot -> its chunk */
+    long kpartsize, dpartsize;
     int *range_path;          /* schedule range -> [begin, end) of the path bodies inside it */
     /* modal bodies and node joints; flex_locked: modal bodies present, the flex effect off (they
      * run the rigid kernels with their geometry at the current eta, data->pb) */
@@ -348,6 +359,7 @@ struct vt_data {
     int has_xfrc;
     double *xout;        /* vt_data_xpos, xquat, xmat: 3 + 4 + 9 per body, scene order */
     /* cut joints (loops.c) */
+    double *Kpart, *dpart; /* K's and d's partial sums, chunk by chunk (model->kpart_off) */
     double *H, *K, *Kf, *dvec, *lambda, *phi, *CA, *CB, *cdv, *wacc, *fG, *Gs, *ev, *lwork;
     double *wacc_m, *fG_m; /* the modal parts of w_dot_i and f^Gamma*_i on modal path bodies */
     /* fG: f^Gamma*_i (6 per body; not formed on 1-DOF joints, whose step 8 needs only the sum of
@@ -471,7 +483,8 @@ VT_HIDDEN vt_status vt__loops_compile(vt_model *m, const vt_builder *b, vt_error
 VT_HIDDEN vt_status vt__loop_ends(const vt_model *m, vt_data *d, vt_error *err);
 /* one body of steps 4-5 (a_i, H, G, H A to the parent; sum_k: its shares of K and d too) */
 VT_HIDDEN void vt__loop_h_body(const vt_model *m, vt_data *d, int k, int sum_k);
-VT_HIDDEN void vt__loop_k_block(const vt_model *m, vt_data *d, int l);
+VT_HIDDEN void vt__loop_k_chunk(const vt_model *m, vt_data *d, int c);
+VT_HIDDEN void vt__loop_k_reduce(const vt_model *m, vt_data *d);
 VT_HIDDEN vt_status vt__loop_solve(const vt_model *m, vt_data *d, vt_error *err);
 /* one body of step 7: f^Gamma* = H^T lambda */
 VT_HIDDEN void vt__loop_f_body(const vt_model *m, vt_data *d, int k);

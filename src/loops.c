@@ -130,6 +130,44 @@ static vt_status traversal_compile(vt_model *m) {
         m->range_path[2 * r] = lower_bound(m->path_bodies, 0, P, b);
         m->range_path[2 * r + 1] = lower_bound(m->path_bodies, 0, P, e);
     }
+    /* K's chunks: by the count of slots alone, so that the sums' grouping is the topology's, not the
+     * schedule's (results do not depend on the grain either) */
+    int nch = 0;
+    for (int l = 0; l < L; l++) {
+        const int len = m->lslot_begin[l + 1] - m->lslot_begin[l];
+        nch += len > VT_K_CHUNK ? (len + VT_K_CHUNK - 1) / VT_K_CHUNK : 1;
+    }
+    m->nkchunks = nch;
+    m->kchunk_begin = malloc(sizeof(int) * (size_t)(L + 2));
+    m->kchunk_slot = malloc(sizeof(int) * (size_t)(nch + 2));
+    m->kpart_off = malloc(sizeof(long) * (size_t)(nch + 1));
+    m->dpart_off = malloc(sizeof(long) * (size_t)(nch + 1));
+    m->act_kchunk = malloc(sizeof(int) * (size_t)(S + 1));
+    if (!m->kchunk_begin || !m->kchunk_slot || !m->kpart_off || !m->dpart_off || !m->act_kchunk) return VT_E_NOMEM;
+    long kp = 0, dp = 0;
+    int c = 0;
+    for (int l = 0; l < L; l++) {
+        const int b = m->lslot_begin[l], e = m->lslot_begin[l + 1], len = e - b;
+        const int nc = len > VT_K_CHUNK ? (len + VT_K_CHUNK - 1) / VT_K_CHUNK : 1;
+        const vt_mloop *Lp = &m->loops[l];
+        m->kchunk_begin[l] = c;
+        for (int j = 0; j < nc; j++, c++) {
+            const int u = b + j * VT_K_CHUNK;
+            m->kchunk_slot[c] = u;
+            m->kpart_off[c] = m->dpart_off[c] = -1;
+            if (nc > 1) {
+                m->kpart_off[c] = kp;
+                m->dpart_off[c] = dp;
+                kp += (long)Lp->rows * (m->nrows - Lp->row);
+                dp += Lp->rows;
+            }
+            for (int v = u; v < e && v < u + VT_K_CHUNK; v++) m->act_kchunk[m->lslot[v]] = c;
+        }
+    }
+    m->kchunk_begin[L] = c;
+    m->kchunk_slot[c] = S;
+    m->kpartsize = kp;
+    m->dpartsize = dp;
     return VT_OK;
 }
 /* the loop stage's workspace in every data (data.c allocates what is declared here) */
@@ -150,6 +188,7 @@ static int declare_workspace(vt_model *m) {
         {offsetof(vt_data, Gall), (size_t)m->act_grow[m->nact] * (size_t)m->gstride + 1, D},
         {offsetof(vt_data, Zall), (size_t)m->act_grow[m->nact] + 1, D},
         {offsetof(vt_data, Hout), (size_t)m->houtsize + 1, D},
+        {offsetof(vt_data, Kpart), (size_t)m->kpartsize + 1, D}, {offsetof(vt_data, dpart), (size_t)m->dpartsize + 1, D},
     };
     for (size_t i = 0; i < sizeof ws / sizeof ws[0]; i++)
         if (!vt__ws_declare(m, ws[i].field, ws[i].count, ws[i].size)) return 0;
@@ -423,18 +462,36 @@ VT_INLINE double h_dot_acc(const double *h, const double *w) {
     return h[0] * w[0] + h[1] * w[1] + h[2] * w[2] + h[3] * w[3] + h[4] * w[4] + h[5] * w[5];
 }
 
+/* where slot t's summands of K's row block and of d go: K and d themselves (ld: K's row length), or
+ * the partials of the slot's chunk (ld: the partial's row length); column 0 is the loop's first row */
+VT_INLINE void k_dest(const vt_model *m, vt_data *d, int t, double **Kb, size_t *ld, double **db) {
+    const vt_mloop *L = &m->loops[m->act_loop[t]];
+    const int c = m->act_kchunk[t];
+    if (m->kpart_off[c] < 0) {
+        *ld = (size_t)m->nrows;
+        *Kb = d->K + (size_t)L->row * *ld + (size_t)L->row;
+        *db = d->dvec + L->row;
+    } else {
+        *ld = (size_t)(m->nrows - L->row);
+        *Kb = d->Kpart + m->kpart_off[c];
+        *db = d->dpart + m->dpart_off[c];
+    }
+}
+
 /* Slot t1's share of K and d (body k on loop l1's path): the summands G_k(l1) G_k(l2)^T of K's row
  * block of l1 for the loops l2 >= l1 through k (Eq. 52), and -H_k(l1) a_k in l1's rows of d (see
- * own_acc). Every block's sum runs over its bodies in descending pass order, whoever adds it up:
- * vt__loop_k_block for one loop, or the serial sweep of steps 4-5 body by body. */
+ * own_acc). Every block's sum runs over its bodies in descending pass order, chunk by chunk (k_dest),
+ * whoever adds it up: vt__loop_k_chunk, or the serial sweep of steps 4-5 body by body. */
 static void k_slot(const vt_model *m, vt_data *d, int t1) {
-    const int r = m->nrows, gs = m->gstride, k = m->act_body[t1];
+    const int gs = m->gstride, k = m->act_body[t1];
     const vt_mloop *L1 = &m->loops[m->act_loop[t1]];
     const int r1 = L1->rows, row1 = L1->row;
     const vt_pbody *P = &m->pb[k];
     const int nv = P->kind == VT_K_MODAL ? m->mb[P->mi].nt : P->nv, nb = body_nb(m, k);
+    double *Kb, *dv;
+    size_t ld;
+    k_dest(m, d, t1, &Kb, &ld, &dv);
     {
-        double *dv = d->dvec + row1;
         const double *h = d->H + m->act_off[t1], *w = d->wacc + 6 * k;
         const double *wm = nb > 6 ? d->wacc_m + m->lmoff[k] : NULL;
         for (int a = 0; a < r1; a++) {
@@ -452,7 +509,7 @@ static void k_slot(const vt_model *m, vt_data *d, int t1) {
             const vt_mloop *L2 = &m->loops[m->act_loop[t2]];
             const double *g2 = d->Gall + (size_t)gs * (size_t)m->act_grow[t2];
             for (int a = 0; a < r1; a++) {
-                double *Krow = d->K + (size_t)(row1 + a) * (size_t)r + L2->row;
+                double *Krow = Kb + (size_t)a * ld + (size_t)(L2->row - row1);
                 for (int c = t2 == t1 ? a : 0; c < L2->rows; c++) Krow[c] += g1[a] * g2[(size_t)gs * (size_t)c];
             }
         }
@@ -462,7 +519,7 @@ static void k_slot(const vt_model *m, vt_data *d, int t1) {
         const vt_mloop *L2 = &m->loops[m->act_loop[t2]];
         for (int a = 0; a < r1; a++) {
             const double *ga = d->Gall + (size_t)gs * (size_t)(m->act_grow[t1] + a);
-            double *Krow = d->K + (size_t)(row1 + a) * (size_t)r + L2->row;
+            double *Krow = Kb + (size_t)a * ld + (size_t)(L2->row - row1);
             for (int c = t2 == t1 ? a : 0; c < L2->rows; c++) {
                 const double *gc = d->Gall + (size_t)gs * (size_t)(m->act_grow[t2] + c);
                 double x = 0;
@@ -473,10 +530,29 @@ static void k_slot(const vt_model *m, vt_data *d, int t1) {
     }
 }
 
-/* K's row block of loop l1 with d's rows of l1: one owner per block, so the parallel stage has no
- * partial sums to reduce, and the grouping of every sum is the topology's alone */
-void vt__loop_k_block(const vt_model *m, vt_data *d, int l1) {
-    for (int u = m->lslot_begin[l1]; u < m->lslot_begin[l1 + 1]; u++) k_slot(m, d, m->lslot[u]);
+/* chunk c of a loop's K row block and d rows: one owner per chunk, and the grouping of every sum is
+ * the topology's alone (the chunks are fixed by the slot counts) */
+void vt__loop_k_chunk(const vt_model *m, vt_data *d, int c) {
+    for (int u = m->kchunk_slot[c]; u < m->kchunk_slot[c + 1]; u++) k_slot(m, d, m->lslot[u]);
+}
+
+/* the loops summed in chunks: their partials added into K and d in chunk order, after steps 4-5 */
+void vt__loop_k_reduce(const vt_model *m, vt_data *d) {
+    const size_t r = (size_t)m->nrows;
+    for (int l = 0; l < m->nloops; l++) {
+        const int c0 = m->kchunk_begin[l], c1 = m->kchunk_begin[l + 1];
+        if (m->kpart_off[c0] < 0) continue;
+        const vt_mloop *L = &m->loops[l];
+        const size_t w = r - (size_t)L->row;
+        for (int a = 0; a < L->rows; a++) {
+            double *Krow = d->K + (size_t)(L->row + a) * r + (size_t)L->row;
+            for (int c = c0; c < c1; c++) {
+                const double *Pk = d->Kpart + m->kpart_off[c] + (size_t)a * w;
+                for (size_t j = (size_t)a; j < w; j++) Krow[j] += Pk[j];
+                d->dvec[L->row + a] += d->dpart[m->dpart_off[c] + a];
+            }
+        }
+    }
 }
 
 /* H_i of slot t before its rows are used: an only child wrote its H A straight here; else the sum of
@@ -515,10 +591,11 @@ typedef struct {
 /* one slot of h_body_onedof; rows a compile-time constant where it is known (3, a ball) */
 VT_INLINE void onedof_slot(const vt_model *m, vt_data *d, const onedof_ops *o, int t, const int ax, const int rows,
                            const int fuse) {
-    const vt_mloop *L = &m->loops[m->act_loop[t]];
     const int gs = m->gstride;
     double *h = d->H + m->act_off[t], *g = d->Gall + (size_t)gs * (size_t)m->act_grow[t];
-    double *zr = d->Zall + m->act_grow[t], *dv = d->dvec + L->row;
+    double *zr = d->Zall + m->act_grow[t], *Kb = NULL, *dv = NULL;
+    size_t ld = 0;
+    if (fuse) k_dest(m, d, t, &Kb, &ld, &dv);
     if (m->act_cbegin[t + 1] - m->act_cbegin[t] != 1 || m->act_end[t] >= 0) h_gather(m, d, t, h, 6, rows);
     int direct = 0;
     double *out = h_out(m, d, t, &direct);
@@ -543,7 +620,7 @@ VT_INLINE void onedof_slot(const vt_model *m, vt_data *d, const onedof_ops *o, i
     if (fuse) /* and k_slot's K summands of the body's one slot */
         _Pragma("GCC unroll 6")
         for (int i = 0; i < rows; i++) {
-            double *Krow = d->K + (size_t)(L->row + i) * (size_t)m->nrows + L->row;
+            double *Krow = Kb + (size_t)i * ld;
             _Pragma("GCC unroll 6")
             for (int c = i; c < rows; c++) Krow[c] += gl[i] * gl[c];
         }
@@ -582,7 +659,7 @@ VT_INLINE void h_body_onedof(const vt_model *m, vt_data *d, int k, const int ax,
 
 /* steps 4-5, one body, children first: H_i (h_gather); G_i = H_i T_ii L_i^-T, whose outer products
  * are K's summands (Eq. 52); and H_i A_{i,i-1} for the parent. sum_k: add the body's shares of K and
- * d here (the serial sweep, which visits the bodies in vt__loop_k_block's order) */
+ * d here (the serial sweep, which visits each chunk's bodies in vt__loop_k_chunk's order) */
 void vt__loop_h_body(const vt_model *m, vt_data *d, int k, int sum_k) {
     const vt_pbody *P = &m->pb[k];
     if (P->kind == VT_K_REV || P->kind == VT_K_PRI) {
@@ -706,6 +783,10 @@ vt_status vt__loop_ends(const vt_model *m, vt_data *d, vt_error *err) {
         }
     }
     memset(d->K, 0, sizeof(double) * (size_t)r * (size_t)r);
+    if (m->kpartsize) {
+        memset(d->Kpart, 0, sizeof(double) * (size_t)m->kpartsize);
+        memset(d->dpart, 0, sizeof(double) * (size_t)m->dpartsize);
+    }
     return VT_OK;
 }
 

@@ -24,6 +24,7 @@ void vt_model_free(vt_model *m) {
     free(m->act_off); free(m->act_par); free(m->path_bodies); free(m->fpath_bodies);
     free(m->act_body); free(m->act_grow); free(m->grow_lambda); free(m->act_hout); free(m->act_end); free(m->act_cbegin); free(m->act_child);
     free(m->lslot_begin); free(m->lslot); free(m->range_path);
+    free(m->kchunk_begin); free(m->kchunk_slot); free(m->kpart_off); free(m->dpart_off); free(m->act_kchunk);
     free(m->mb); free(m->modal_data); free(m->lmoff);
     free(m->ws);
     free(m->name);

@@ -104,6 +104,62 @@ static void test_bitwise_random_trees(void **s) {
     }
 }
 
+/* a loop whose path is longer than one chunk of K's row block (VT_K_CHUNK = 512 slots): two arms of
+ * 300 revolute bodies from one base, tips welded where they are, so that K's one row block is summed
+ * from two partials. The same bits on every thread count, and the dense reference's accelerations. */
+static vt_model *two_arms(int each) {
+    vt_builder *b = vt_builder_create();
+    vt_error err;
+    vt_body_desc d;
+    vt_body_desc_init(&d);
+    d.name = "base"; d.joint = VT_JOINT_REVOLUTE; d.mass = 1; d.inertia[0] = d.inertia[1] = d.inertia[2] = 1e-3;
+    assert_int_equal(vt_builder_add_body(b, &d, &err), 0);
+    static const double axes[3][3] = {{0, 1, 0}, {0, 0, 1}, {1, 0, 0}};
+    char name[32], parent[32];
+    for (int a = 0; a < 2; a++)
+        for (int i = 0; i < each; i++) {
+            vt_body_desc_init(&d);
+            snprintf(name, sizeof name, "%c%d", 'a' + a, i);
+            snprintf(parent, sizeof parent, "%c%d", 'a' + a, i - 1);
+            d.name = name; d.parent = i ? parent : "base"; d.joint = VT_JOINT_REVOLUTE; d.mass = 1;
+            d.com[0] = 0.05; d.inertia[0] = 1e-5; d.inertia[1] = d.inertia[2] = 8.3e-4;
+            d.origin_xyz[0] = i ? 0.1 : 0;
+            d.origin_xyz[1] = i ? 0 : (a ? -0.1 : 0.1);
+            memcpy(d.axis, axes[i % 3], sizeof d.axis);
+            d.v[0] = 0.01 * ((i * 7 + a) % 5 - 2);
+            assert_true(vt_builder_add_body(b, &d, &err) >= 0);
+        }
+    char ta[32], tb[32];
+    snprintf(ta, sizeof ta, "a%d", each - 1);
+    snprintf(tb, sizeof tb, "b%d", each - 1);
+    const double xa[3] = {0.1, -0.1, 0}, xb[3] = {0.1, 0.1, 0}, zero[3] = {0, 0, 0};
+    assert_true(vt_builder_add_loop(b, "weld", "weld", ta, xa, zero, tb, xb, zero, 0, &err) >= 0);
+    vt_builder_set_grain(b, 64);
+    vt_model *m = compile_ok(b);
+    vt_builder_free(b);
+    return m;
+}
+
+static void test_long_loop_chunks(void **s) {
+    (void)s;
+    vt_model *m = two_arms(300);
+    assert_true(vt_model_tasks(m) > 1);
+    same_bits(m);
+    vt_data *d = vt_data_create(m);
+    vt_data_set_threads(d, 2);
+    vt_error err;
+    assert_int_equal(vt_forward(m, d, &err), VT_OK);
+    const int nv = vt_model_nv(m);
+    double *ref = malloc(sizeof(double) * (size_t)nv);
+    assert_int_equal(vt_reference_forward(m, d, 1, ref, NULL, &err), VT_OK);
+    const double e = rel_err(vt_data_qdd(d), ref, nv);
+    printf("two 300-body arms welded (601 slots, K summed from 2 partials): qdd %.2e from the dense reference\n", e);
+    assert_true(e <= 1e-8);
+    free(ref);
+    vt_data_free(d);
+    vt_model_free(m);
+}
+
 /* the parallel passes still agree with the dense reference (not only with themselves) */
 static void test_parallel_vs_reference(void **s) {
     (void)s;
@@ -190,6 +246,7 @@ int main(void) {
         cmocka_unit_test(test_bitwise_generated),
         cmocka_unit_test(test_bitwise_with_modal_bodies),
         cmocka_unit_test(test_bitwise_random_trees),
+        cmocka_unit_test(test_long_loop_chunks),
         cmocka_unit_test(test_bitwise_with_loops),
         cmocka_unit_test(test_parallel_vs_reference),
         cmocka_unit_test(test_batch_equals_single),
