@@ -106,8 +106,9 @@ static void test_bitwise_random_trees(void **s) {
 
 /* a loop whose path is longer than one chunk of K's row block (VT_K_CHUNK = 512 slots): two arms of
  * 300 revolute bodies from one base, tips welded where they are, so that K's one row block is summed
- * from two partials. The same bits on every thread count, and the dense reference's accelerations. */
-static vt_model *two_arms(int each) {
+ * from two partials. The same bits on every thread count and every grain, and the dense reference's
+ * accelerations. */
+static vt_model *two_arms(int each, int grain) {
     vt_builder *b = vt_builder_create();
     vt_error err;
     vt_body_desc d;
@@ -134,7 +135,7 @@ static vt_model *two_arms(int each) {
     snprintf(tb, sizeof tb, "b%d", each - 1);
     const double xa[3] = {0.1, -0.1, 0}, xb[3] = {0.1, 0.1, 0}, zero[3] = {0, 0, 0};
     assert_true(vt_builder_add_loop(b, "weld", "weld", ta, xa, zero, tb, xb, zero, 0, &err) >= 0);
-    vt_builder_set_grain(b, 64);
+    vt_builder_set_grain(b, grain);
     vt_model *m = compile_ok(b);
     vt_builder_free(b);
     return m;
@@ -142,9 +143,29 @@ static vt_model *two_arms(int each) {
 
 static void test_long_loop_chunks(void **s) {
     (void)s;
-    vt_model *m = two_arms(300);
+    vt_model *m = two_arms(300, 64);
     assert_true(vt_model_tasks(m) > 1);
     same_bits(m);
+    /* the chunks follow the slot counts, not the schedule: other grains, other tasks, the same bits */
+    const int len = outputs_len(m), grains[3] = {0, 16, 1000};
+    double *a = malloc(sizeof(double) * (size_t)len), *b = malloc(sizeof(double) * (size_t)len);
+    vt_data *d0 = vt_data_create(m);
+    vt_data_set_threads(d0, 2);
+    outputs(m, d0, a);
+    vt_data_free(d0);
+    for (int g = 0; g < 3; g++) {
+        vt_model *mg = two_arms(300, grains[g]);
+        vt_data *dg = vt_data_create(mg);
+        vt_data_set_threads(dg, 2);
+        outputs(mg, dg, b);
+        if (memcmp(a, b, sizeof(double) * (size_t)len) != 0)
+            fail_msg("grain %d (%d tasks) differs from grain 64 (%d tasks)", grains[g], vt_model_tasks(mg), vt_model_tasks(m));
+        printf("grain %d: %d tasks, the same bits as grain 64's %d tasks\n", grains[g], vt_model_tasks(mg), vt_model_tasks(m));
+        vt_data_free(dg);
+        vt_model_free(mg);
+    }
+    free(a);
+    free(b);
     vt_data *d = vt_data_create(m);
     vt_data_set_threads(d, 2);
     vt_error err;
