@@ -47,8 +47,16 @@ static inline mws_t ws_of(const vt_model *m, const vt_data *d, const vt_mbody *B
     return w;
 }
 
-/* the loops over a body's modes: fully unrolled where step 2's dispatch makes their count a constant */
+/* the loops over a body's modes: fully unrolled where step 2's dispatch makes their count a constant.
+ * Sanitizer and fuzzing builds (VT_SANITIZE) compile the generic kernel alone, not unrolled: the
+ * unrolled instances under clang's instrumentation took a quarter of an hour to compile. */
+#ifdef VT_SANITIZE
+#define UNROLL
+#define MODAL_INSTANCES 0
+#else
 #define UNROLL _Pragma("GCC unroll 8")
+#define MODAL_INSTANCES 1
+#endif
 
 static inline double dot6(const double *a, const double *b) {
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3] + a[4] * b[4] + a[5] * b[5];
@@ -471,12 +479,14 @@ static inline __attribute__((always_inline)) int modal_back(const vt_model *m, v
     const double *E = d->El + 9 * k, *rr = d->rl + 3 * k;
     sym6_to_parent(E, rr, &A, &d->con[k]);
     sv_xform_force_T(E, rr, pa, d->pcon + 6 * k);
-    switch (B->mp) {
+    switch (MODAL_INSTANCES ? B->mp : -1) {
     case 0: break;
+#if MODAL_INSTANCES
     case 1: node_share(&w, &d->con[k], d->pcon + 6 * k, 1); break;
     case 2: node_share(&w, &d->con[k], d->pcon + 6 * k, 2); break;
     case 4: node_share(&w, &d->con[k], d->pcon + 6 * k, 4); break;
     case 8: node_share(&w, &d->con[k], d->pcon + 6 * k, 8); break;
+#endif
     default: node_share(&w, &d->con[k], d->pcon + 6 * k, B->mp); break;
     }
     return 1;
@@ -484,6 +494,7 @@ static inline __attribute__((always_inline)) int modal_back(const vt_model *m, v
 
 int vt__modal_back(const vt_model *m, vt_data *d, int k, int vel, int grav, int app) {
     const int nm = m->mb[m->pb[k].mi].nm;
+#if MODAL_INSTANCES
     if (m->pb[k].nv == 1) /* a 1-DOF joint with a few modes unrolled: the loops' bounds are constants */
         switch (nm) {
         case 0: return modal_back(m, d, k, vel, grav, app, 0, 1);
@@ -497,6 +508,7 @@ int vt__modal_back(const vt_model *m, vt_data *d, int k, int vel, int grav, int 
         case 8: return modal_back(m, d, k, vel, grav, app, 8, 1);
         default: break;
         }
+#endif
     return modal_back(m, d, k, vel, grav, app, nm, m->pb[k].nv);
 }
 
