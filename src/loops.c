@@ -693,14 +693,7 @@ void vt__loop_h_body(const vt_model *m, vt_data *d, int k, int sum_k) {
                         const double *sj = S + 6 * j;
                         g[j] = hi[0] * sj[0] + hi[1] * sj[1] + hi[2] * sj[2] + hi[3] * sj[3] + hi[4] * sj[4] + hi[5] * sj[5];
                     }
-                    if (nv) { /* solve L y = g */
-                        const double *Lf = d->L + P->d2;
-                        for (int a = 0; a < nv; a++) {
-                            double x = g[a];
-                            for (int b = 0; b < a; b++) x -= Lf[a * nv + b] * g[b];
-                            g[a] = x / Lf[a * nv + a];
-                        }
-                    }
+                    lower_solve(nv, d->L + P->d2, g); /* L y = g */
                 }
             }
             int direct = 0;

@@ -47,35 +47,18 @@ static inline mws_t ws_of(const vt_model *m, const vt_data *d, const vt_mbody *B
     return w;
 }
 
-/* the loops over a body's modes: fully unrolled where step 2's dispatch makes their count a constant.
- * Sanitizer and fuzzing builds (VT_SANITIZE) compile the generic kernel alone, not unrolled: the
- * unrolled instances under clang's instrumentation took a quarter of an hour to compile. */
+/* the loops over a body's modes: fully unrolled where step 2's dispatch makes their count a constant
+ * (VT_UNROLL_SMALL). Sanitizer and fuzzing builds (VT_SANITIZE) compile the generic kernel alone, not
+ * unrolled: the unrolled instances under clang's instrumentation took a quarter of an hour to compile. */
+#define UNROLL VT_UNROLL_SMALL
 #ifdef VT_SANITIZE
-#define UNROLL
 #define MODAL_INSTANCES 0
 #else
-#define UNROLL _Pragma("GCC unroll 8")
 #define MODAL_INSTANCES 1
 #endif
 
 static inline double dot6(const double *a, const double *b) {
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3] + a[4] * b[4] + a[5] * b[5];
-}
-
-/* x <- L^-1 x and x <- L^-T x, L lower n x n row-major */
-static inline void lower_solve(int n, const double *L, double *x) {
-    UNROLL for (int i = 0; i < n; i++) {
-        double s = x[i];
-        UNROLL for (int t = 0; t < i; t++) s -= L[i * n + t] * x[t];
-        x[i] = s / L[i * n + i];
-    }
-}
-static inline void lower_solve_T(int n, const double *L, double *x) {
-    UNROLL for (int i = n - 1; i >= 0; i--) {
-        double s = x[i];
-        UNROLL for (int t = i + 1; t < n; t++) s -= L[t * n + i] * x[t];
-        x[i] = s / L[i * n + i];
-    }
 }
 
 /* in-place Cholesky of a symmetric n x n (row-major, both triangles set): lower factor; 0 if not PD */
@@ -479,16 +462,18 @@ static inline __attribute__((always_inline)) int modal_back(const vt_model *m, v
     const double *E = d->El + 9 * k, *rr = d->rl + 3 * k;
     sym6_to_parent(E, rr, &A, &d->con[k]);
     sv_xform_force_T(E, rr, pa, d->pcon + 6 * k);
-    switch (MODAL_INSTANCES ? B->mp : -1) {
-    case 0: break;
 #if MODAL_INSTANCES
+    switch (B->mp) {
+    case 0: break;
     case 1: node_share(&w, &d->con[k], d->pcon + 6 * k, 1); break;
     case 2: node_share(&w, &d->con[k], d->pcon + 6 * k, 2); break;
     case 4: node_share(&w, &d->con[k], d->pcon + 6 * k, 4); break;
     case 8: node_share(&w, &d->con[k], d->pcon + 6 * k, 8); break;
-#endif
     default: node_share(&w, &d->con[k], d->pcon + 6 * k, B->mp); break;
     }
+#else
+    node_share(&w, &d->con[k], d->pcon + 6 * k, B->mp);
+#endif
     return 1;
 }
 

@@ -308,18 +308,37 @@ VT_INLINE void sym6_to_parent(const double E[9], const double r[3], const sym6 *
     sym6_to_parent_ax(E, r, M, out, -1);
 }
 
-/* x <- (L L^T)^-1 x, L lower triangular K x K row-major (the small factors of M'_i) */
-VT_INLINE void chol_solve_lower(int K, const double *L, double *x) {
+/* loops over a small count (a factor's size, a modal body's modes) unrolled where the count is a
+ * constant; not in sanitizer and fuzzing builds (VT_SANITIZE), where clang's instrumentation of the
+ * unrolled code multiplied the compile time */
+#ifdef VT_SANITIZE
+#define VT_UNROLL_SMALL
+#else
+#define VT_UNROLL_SMALL _Pragma("GCC unroll 8")
+#endif
+/* x <- L^-1 x and x <- L^-T x, L lower triangular K x K row-major (the small factors of M'_i) */
+VT_INLINE void lower_solve(int K, const double *L, double *x) {
+    VT_UNROLL_SMALL
     for (int i = 0; i < K; i++) {
         double s = x[i];
+        VT_UNROLL_SMALL
         for (int t = 0; t < i; t++) s -= L[i * K + t] * x[t];
         x[i] = s / L[i * K + i];
     }
+}
+VT_INLINE void lower_solve_T(int K, const double *L, double *x) {
+    VT_UNROLL_SMALL
     for (int i = K - 1; i >= 0; i--) {
         double s = x[i];
+        VT_UNROLL_SMALL
         for (int t = i + 1; t < K; t++) s -= L[t * K + i] * x[t];
         x[i] = s / L[i * K + i];
     }
+}
+/* x <- (L L^T)^-1 x */
+VT_INLINE void chol_solve_lower(int K, const double *L, double *x) {
+    lower_solve(K, L, x);
+    lower_solve_T(K, L, x);
 }
 
 /* a force at the centre of mass c (body frame) and a torque, both in world axes (E: body to world),
