@@ -103,8 +103,7 @@ static void run_case(const char *name, vt_builder *b, int rounds, double dt) {
     memcpy(c.x, vt_data_qdd(c.d), sizeof(double) * (size_t)nv);
     int have_step[5] = {0};
     for (int k = 0; k < 5; k++) {
-        /* BDF's dense Newton matrix is nv^2 and its factorisation nv^3: left out beyond 200 dof */
-        if (step_method[k] == VT_INT_BDF && nv > 200) continue;
+        /* BDF: dense Newton solves on the robots, matrix-free GMRES on the trees (VT_LS_AUTO) */
         c.ds[k] = vt_data_create(m);
         vt_data_set_threads(c.ds[k], 1);
         memcpy(vt_data_v(c.ds[k]), c.v0, sizeof(double) * (size_t)nv);

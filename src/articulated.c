@@ -101,6 +101,7 @@ VT_INLINE int back_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const
                     u[5] = B[2] * a[0] + B[5] * a[1] + B[8] * a[2];
                 }
                 double D = kind == VT_K_REV ? ax_dot(a, u + 3, ax) : a[0] * u[0] + a[1] * u[1] + a[2] * u[2]; /* M'_i, Eq. 36 */
+                if (d->arm) D += d->arm[P->dof]; /* (M + A)^-1: an implicit step's shift (dynamics.c) */
                 if (!(D > 0) || !isfinite(D)) return 0;
                 double Dinv = 1.0 / D;
                 double sp = kind == VT_K_REV ? ax_dot(a, p + 3, ax) : a[0] * p[0] + a[1] * p[1] + a[2] * p[2];
@@ -134,6 +135,8 @@ VT_INLINE int back_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const
                         const double *s = S + 6 * i, *u = U + 6 * j;
                         Dm[i * K + j] = s[0] * u[0] + s[1] * u[1] + s[2] * u[2] + s[3] * u[3] + s[4] * u[4] + s[5] * u[5];
                     }
+                if (d->arm)
+                    for (int i = 0; i < K; i++) Dm[i * K + i] += d->arm[P->dof + i];
                 if (!chol(K, Dm, L)) return 0;
                 for (int i = 0; i < K; i++) {
                     const double *s = S + 6 * i, *u = U + 6 * i;

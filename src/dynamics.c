@@ -318,14 +318,16 @@ static void minv_bias_up(const vt_model *m, vt_data *d) {
     }
 }
 
-vt_status vt_mass_matrix_solve(const vt_model *m, vt_data *d, const double *y, double *x) {
-    vt_status st = check_call(m, d, "vt_mass_matrix_solve", 0, NULL);
-    if (st != VT_OK || !x || !y) return st != VT_OK ? st : VT_E_INPUT;
+/* x = (H + A)^-1 y; arm NULL: A = 0 and the factors of the last call at the same q are used */
+static vt_status minv_solve(const vt_model *m, vt_data *d, const double *arm, double g1, double g2, const double *y, double *x) {
     if (m->flex_locked) vt__flex_lock(m, d);
     const int modal = (m->plan & VT_EFFECT_FLEX) != 0, par = vt__exec_parallel(m, d);
     /* from now on forward calls record where their factors are (a copy of q, nothing for others) */
-    if (!d->want_fact) { d->want_fact = 1; d->fact_ok = 0; }
-    const int factors = modal || !d->fact_ok || memcmp(d->qfact, d->q, sizeof(double) * (size_t)m->nq) != 0;
+    if (!arm && !d->want_fact) { d->want_fact = 1; d->fact_ok = 0; }
+    const int factors = arm || modal || !d->fact_ok || memcmp(d->qfact, d->q, sizeof(double) * (size_t)m->nq) != 0;
+    d->arm = arm;
+    d->arm_g1 = g1;
+    d->arm_g2 = g2;
     for (int i = 0; i < m->nv; i++) d->tau_eff[i] = y[m->tau_src[i]];
     locked_modal(m, y, x); /* before anything writes x: y may be x */
     double *qdd = d->qdd, *acc = d->acc;
@@ -339,19 +341,35 @@ vt_status vt_mass_matrix_solve(const vt_model *m, vt_data *d, const double *y, d
         if (factors) J.bad = vt__back_range(m, d, 0, m->n);
     }
     if (J.bad < 0) {
-        if (factors) vt__factors_at_q(m, d, 1);
+        if (factors) vt__factors_at_q(m, d, !arm); /* shifted factors are nobody else's */
         else minv_bias_up(m, d); /* where step 2 ran, it did this itself */
         if (par) vt__exec_region(m, d, minv_fwd_region, NULL);
         else vt__fwd_range(m, d, 0, m->n);
     } else
         vt__factors_at_q(m, d, 0);
     d->minv = 0;
+    d->arm = NULL;
     d->qdd = qdd;
     d->acc = acc;
     if (J.bad >= 0) return VT_E_SINGULAR;
     for (int k = 0; k < m->nv; k++)
         if (!isfinite(x[k])) return VT_E_NUMERIC;
     return VT_OK;
+}
+
+vt_status vt_mass_matrix_solve(const vt_model *m, vt_data *d, const double *y, double *x) {
+    vt_status st = check_call(m, d, "vt_mass_matrix_solve", 0, NULL);
+    if (st != VT_OK || !x || !y) return st != VT_OK ? st : VT_E_INPUT;
+    return minv_solve(m, d, NULL, 0, 0, y, x);
+}
+
+/* (H + A) x = y with A = diag(arm) on the joint coordinates (pass order, nv) and g1 Dee + g2 Kee on
+ * each modal body's coordinates: the articulated passes with A as armature, O(n). What an implicit
+ * step's Newton matrix M + gamma D + gamma^2 K needs (integrate.c's preconditioner). */
+vt_status vt__shifted_solve(const vt_model *m, vt_data *d, const double *arm, double g1, double g2, const double *y, double *x) {
+    vt_status st = check_call(m, d, "vt_mass_matrix_solve", 0, NULL);
+    if (st != VT_OK) return st;
+    return minv_solve(m, d, arm, g1, g2, y, x);
 }
 
 vt_status vt_body_jacobian(const vt_model *m, vt_data *d, int body, const double point_body[3], double *J) {

@@ -1,8 +1,9 @@
 /* Integrators: (q, v, t) => (q, v, t + T). The right-hand side is y = [q; v; W] with
  * q_dot = G(q) v, v_dot = vt_forward's qdd and W_dot the power of the applied forces minus the
  * dampers' (so that E - E0 - W is the energy drift). Semi-implicit Euler and RK4 are our own;
- * Dormand-Prince 5(4) is SUNDIALS' ARKODE (ERKStep) and the implicit method CVODE's BDF with a
- * dense Newton solver. */
+ * Dormand-Prince 5(4) is SUNDIALS' ARKODE (ERKStep) and the implicit method CVODE's BDF, whose
+ * Newton solves are dense (a Jacobian by differences) for small systems and matrix-free GMRES with
+ * an articulated-body preconditioner for large ones. */
 #include "body_ops.h"
 #include <arkode/arkode_erkstep.h>
 #include <cvode/cvode.h>
@@ -12,6 +13,8 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sunlinsol/sunlinsol_dense.h>
+#include <sunlinsol/sunlinsol_spgmr.h>
+#include <sunnonlinsol/sunnonlinsol_fixedpoint.h>
 #include <sunmatrix/sunmatrix_dense.h>
 #include <lapacke.h>
 
@@ -38,6 +41,15 @@ struct vt_sim {
     void *mem;
     SUNMatrix A;
     SUNLinearSolver LS;
+    int lsolver;          /* BDF: VT_LS_DENSE or VT_LS_GMRES */
+    double *arm, *pw;     /* GMRES's preconditioner: the armature (nv, pass order); w, delta (nv), G z (nq) */
+    SUNNonlinearSolver fp; /* symplectic Euler: v* = v_n + h a2(v*) by Anderson-accelerated fixed point */
+    N_Vector fpv;
+    double fp_h, fp_best, fp_dmax, fp_smax; /* the step; the smallest change so far, the last, v*'s size */
+    int fp_it, fp_best_it;
+    vt_status fp_st;
+    vt_error *fp_err;
+    int stiff;            /* the model has springs or modal stiffness for the preconditioner to shift by */
 };
 
 /* One mass-weighted least-squares correction onto the constraint manifold: with J = C^Gamma T
@@ -198,6 +210,59 @@ static int sun_rhs(sunrealtype t, N_Vector y, N_Vector yd, void *user) {
     return st == VT_E_SINGULAR || st == VT_E_NUMERIC ? 1 : -1;
 }
 
+/* GMRES's preconditioner P^-1 r for the Newton matrix I - gamma J: J taken with the springs' and
+ * the modal bodies' stiffness K and damping D only, q_dot = G v, v_dot = -M^-1 (K dq + D v):
+ *   z_v = (M + gamma D + gamma^2 K)^-1 (M r_v - gamma K r_q) = r_v - (M + A)^-1 (gamma D r_v + gamma K (gamma r_v + r_q)),
+ *   z_q = r_q + gamma G z_v, z_W = r_W,
+ * with A = gamma D + gamma^2 K as armature in the articulated passes (vt__shifted_solve): no mass matrix
+ * formed, one O(n) solve. Exact for a linear spring-mass system; the velocity and gravity terms left
+ * out are what GMRES's few iterations make up. Without springs P = [[I, -gamma G], [0, I]]. */
+static int sun_psetup(sunrealtype t, N_Vector y, N_Vector fy, sunbooleantype jok, sunbooleantype *jcur, sunrealtype gamma,
+                      void *user) {
+    (void)t; (void)y; (void)fy; (void)jok; (void)gamma; (void)user;
+    *jcur = SUNTRUE; /* nothing kept: each solve works at its own y and gamma */
+    return 0;
+}
+
+static int sun_psolve(sunrealtype t, N_Vector yv, N_Vector fy, N_Vector rv, N_Vector zv, sunrealtype gamma,
+                      sunrealtype delta, int lr, void *user) {
+    (void)t; (void)fy; (void)delta; (void)lr;
+    vt_sim *s = user;
+    const vt_model *m = s->m;
+    vt_data *d = s->d;
+    const int nq = m->nq, nv = m->nv;
+    const double *y = N_VGetArrayPointer(yv), *r = N_VGetArrayPointer(rv), *rq = r, *rvv = r + nq;
+    double *z = N_VGetArrayPointer(zv), *zq = z, *zvv = z + nq, *w = s->pw, *dl = s->pw + nv, *gz = s->pw + 2 * nv;
+    memcpy(zvv, rvv, sizeof(double) * (size_t)nv);
+    memcpy(d->q, y, sizeof(double) * (size_t)nq);
+    if (s->stiff) {
+        memset(w, 0, sizeof(double) * (size_t)nv);
+        memset(s->arm, 0, sizeof(double) * (size_t)nv);
+        for (int k = 0; k < m->nsprings; k++) {
+            const vt_spring *sp = &m->springs[k];
+            w[sp->v] += gamma * sp->d * rvv[sp->v] + gamma * sp->k * (gamma * rvv[sp->v] + rq[sp->q]);
+            s->arm[sp->t] += gamma * sp->d + gamma * gamma * sp->k;
+        }
+        for (int i = 0; i < m->nmb && !m->flex_locked; i++) {
+            const vt_mbody *B = &m->mb[i];
+            const int nm = B->nm, ev = B->eta_v, eq = B->eta_q;
+            for (int a = 0; a < nm; a++) {
+                double x = 0;
+                for (int c = 0; c < nm; c++)
+                    x += gamma * B->Dee[a * nm + c] * rvv[ev + c] + gamma * B->Kee[a * nm + c] * (gamma * rvv[ev + c] + rq[eq + c]);
+                w[ev + a] += x;
+            }
+        }
+        vt_status st = vt__shifted_solve(m, d, s->arm, gamma, gamma * gamma, w, dl);
+        if (st != VT_OK) return 1; /* recoverable: CVODE retries with a fresh setup or a smaller step */
+        for (int k = 0; k < nv; k++) zvv[k] -= dl[k];
+    }
+    vt_qdot(m, y, zvv, gz);
+    for (int k = 0; k < nq; k++) zq[k] = rq[k] + gamma * gz[k];
+    z[nq + nv] = r[nq + nv];
+    return 0;
+}
+
 void vt_sim_free(vt_sim *s) {
     if (!s) return;
     if (s->mem) {
@@ -205,13 +270,18 @@ void vt_sim_free(vt_sim *s) {
         else CVodeFree(&s->mem);
     }
     if (s->LS) SUNLinSolFree(s->LS);
+    if (s->fp) SUNNonlinSolFree(s->fp);
+    if (s->fpv) N_VDestroy(s->fpv);
     if (s->A) SUNMatDestroy(s->A);
     if (s->nv) N_VDestroy(s->nv);
     if (s->ctx) SUNContext_Free(&s->ctx);
     free(s->y); free(s->k1); free(s->k2); free(s->k3); free(s->k4); free(s->tmp); free(s->y_int); free(s->qv_out);
-    free(s->pp); free(s->pm); free(s->vs); free(s->qs);
+    free(s->pp); free(s->pm); free(s->vs); free(s->qs); free(s->arm); free(s->pw);
     free(s);
 }
+
+static int fp_sys(N_Vector x, N_Vector g, void *user);
+static int fp_test(SUNNonlinearSolver nls, N_Vector x, N_Vector del, sunrealtype tol, N_Vector w, void *user);
 
 vt_sim *vt_sim_create(const vt_model *m, vt_data *d, const vt_sim_options *o, vt_error *err) {
     if (o->method == VT_INT_SYMPLECTIC && ((m->plan & VT_EFFECT_LOOPS) || (m->plan & VT_EFFECT_FLEX))) {
@@ -226,6 +296,10 @@ vt_sim *vt_sim_create(const vt_model *m, vt_data *d, const vt_sim_options *o, vt
     if (!fixed && (!(o->rtol > 0 && o->rtol < 1) || !(o->atol > 0 && isfinite(o->atol)) || !(o->dt >= 0 && isfinite(o->dt)))) {
         vt__fail(err, VT_E_INPUT, "simulate: rtol must be in (0, 1), atol > 0 and the first step dt >= 0 (got rtol %g, atol %g, dt %g)",
                  o->rtol, o->atol, o->dt);
+        return NULL;
+    }
+    if (o->linear_solver < VT_LS_AUTO || o->linear_solver > VT_LS_GMRES) {
+        vt__fail(err, VT_E_INPUT, "simulate: linear solver %d (VT_LS_AUTO, VT_LS_DENSE or VT_LS_GMRES)", o->linear_solver);
         return NULL;
     }
     vt_sim *s = calloc(1, sizeof *s);
@@ -245,6 +319,13 @@ vt_sim *vt_sim_create(const vt_model *m, vt_data *d, const vt_sim_options *o, vt
         s->vs = calloc((size_t)m->nv + 1, sizeof(double));
         s->qs = calloc((size_t)m->nq + 1, sizeof(double));
         if (!s->pp || !s->pm || !s->vs || !s->qs) { vt_sim_free(s); vt__fail(err, VT_E_NOMEM, "out of memory"); return NULL; }
+        if (SUNContext_Create(NULL, &s->ctx) != 0 || !(s->fpv = N_VNew_Serial(m->nv, s->ctx)) ||
+            !(s->fp = SUNNonlinSol_FixedPoint(s->fpv, 5, s->ctx)) || SUNNonlinSolSetSysFn(s->fp, fp_sys) ||
+            SUNNonlinSolSetConvTestFn(s->fp, fp_test, s) || SUNNonlinSolSetMaxIters(s->fp, 60) || SUNNonlinSolInitialize(s->fp)) {
+            vt_sim_free(s);
+            vt__fail(err, VT_E_NOMEM, "simulate: SUNDIALS could not start");
+            return NULL;
+        }
     }
     if (!s->y || !s->k1 || !s->k2 || !s->k3 || !s->k4 || !s->tmp || !s->y_int || !s->qv_out) { vt_sim_free(s); vt__fail(err, VT_E_NOMEM, "out of memory"); return NULL; }
     vt_data_set_baumgarte(d, o->stabilization == 1 ? o->alpha : 0, o->stabilization == 1 ? o->beta : 0);
@@ -279,10 +360,20 @@ vt_sim *vt_sim_create(const vt_model *m, vt_data *d, const vt_sim_options *o, vt
             if (!flag) flag = CVodeSetErrHandlerFn(s->mem, sun_quiet, NULL);
             if (!flag) flag = CVodeSetMaxNumSteps(s->mem, 100000000L);
             if (!flag && o->dt > 0) flag = CVodeSetInitStep(s->mem, o->dt);
-            if (!flag) {
+            s->lsolver = o->linear_solver == VT_LS_DENSE || o->linear_solver == VT_LS_GMRES ? o->linear_solver
+                         : m->nq + m->nv <= VT_LS_DENSE_MAX                                ? VT_LS_DENSE
+                                                                                           : VT_LS_GMRES;
+            if (!flag && s->lsolver == VT_LS_DENSE) {
                 s->A = SUNDenseMatrix(s->ny, s->ny, s->ctx);
                 s->LS = s->A ? SUNLinSol_Dense(s->nv, s->A, s->ctx) : NULL;
                 flag = s->LS ? CVodeSetLinearSolver(s->mem, s->LS, s->A) : -1;
+            } else if (!flag) { /* J w by CVODE's own directional difference: one right-hand side */
+                s->stiff = (m->plan & VT_EFFECT_SPRINGS) && (m->nsprings > 0 || (m->nmb > 0 && !m->flex_locked));
+                s->arm = calloc((size_t)m->nv + 1, sizeof(double));
+                s->pw = calloc(2 * (size_t)m->nv + (size_t)m->nq + 1, sizeof(double));
+                s->LS = s->arm && s->pw ? SUNLinSol_SPGMR(s->nv, SUN_PREC_LEFT, 0, s->ctx) : NULL;
+                flag = s->LS ? CVodeSetLinearSolver(s->mem, s->LS, NULL) : -1;
+                if (!flag) flag = CVodeSetPreconditioner(s->mem, sun_psetup, sun_psolve);
             }
         }
         if (flag) {
@@ -301,73 +392,157 @@ static void momentum(const vt_model *m, vt_data *d, double *p) { (void)vt_mass_m
  *   p_{n+1} = p_n + h p_dot(q_n, v*),  v* = M(q_n)^-1 p_{n+1},  q_{n+1} = q_n (+) h v*,
  * with p_dot = M v_dot + M_dot v (the equations of motion, dampers and applied forces included).
  * Since v_n = M(q_n)^-1 p_n: v* = v_n + h a2(v*), a2 = M^-1 (M v_dot + M_dot v*) = the forward
- * dynamics at (q_n, v*) with M_dot v* added as a generalized force, by fixed-point sweeps. M_dot v
- * by central differences of M(q (+) e v) v (O(n) momentum passes); sweeps until v* settles. Then v_{n+1} = M(q_{n+1})^-1 p_{n+1}
- * as the difference of two forward dynamics. */
+ * dynamics at (q_n, v*) with M_dot v* added as a generalized force, by an Anderson-accelerated fixed
+ * point (SUNDIALS). M_dot v by central differences of M(q (+) e v) v (O(n) momentum passes), until v*
+ * settles. Then v_{n+1} = M(q_{n+1})^-1 p_{n+1} as the difference of two forward dynamics. */
+
+/* Spherical and free joints carry quasi-velocities (body angular velocity w, and for a free joint the
+ * body-axes linear velocity u), and p = M v is then not the momentum canonical to any coordinates: the
+ * scheme above in p drifts. The step is taken instead in canonical coordinates of a chart centred at
+ * q_n (R = R_n exp(theta^), and for a free joint r = r_n + R_n x), where at theta = x = 0 the
+ * velocities and momenta coincide with w, u and p, and the chart's generalized force is that of
+ * M v_dot + M_dot v plus (Hamel's equations against the chart's Lagrange equations, first order in
+ * theta): 1/2 w x p_w on the rotation, w x p_u on a free joint's translation. After the step the
+ * chart's momenta go back to quasi-momenta at q_{n+1} through the chart's Jacobian (chart_momenta).
+ * Both maps are canonical, so the step stays symplectic. p* = M(q_n) v* is the mean of the two
+ * momenta of the M_dot difference (to O(e^2)). */
+static void chart_force(const vt_model *m, const double *v, const double *pp, const double *pm, double *f) {
+    for (int i = 0; i < m->n; i++) {
+        const vt_layout *L = &m->layout[i];
+        if (L->type != VT_JOINT_SPHERICAL && L->type != VT_JOINT_FREE) continue;
+        const int o = L->v_offset, a = L->type == VT_JOINT_FREE ? o + 3 : o; /* the rotation's rows */
+        double pw[3], t[3];
+        for (int k = 0; k < 3; k++) pw[k] = 0.5 * (pp[a + k] + pm[a + k]);
+        v3_cross(v + a, pw, t);
+        for (int k = 0; k < 3; k++) f[a + k] += 0.5 * t[k];
+        if (L->type == VT_JOINT_FREE) {
+            double pu[3];
+            for (int k = 0; k < 3; k++) pu[k] = 0.5 * (pp[o + k] + pm[o + k]);
+            v3_cross(v + a, pu, t);
+            for (int k = 0; k < 3; k++) f[o + k] += t[k];
+        }
+    }
+}
+
+/* the chart's momenta p (at q_n) as quasi-momenta at q_{n+1} = q_n (+) h v: p_w = J_r(theta)^-T p_theta
+ * with theta = h w (J_r the right Jacobian of SO(3): w = J_r theta_dot), p_u = exp(-theta^) p_x */
+static void chart_momenta(const vt_model *m, const double *v, double h, double *p) {
+    for (int i = 0; i < m->n; i++) {
+        const vt_layout *L = &m->layout[i];
+        if (L->type != VT_JOINT_SPHERICAL && L->type != VT_JOINT_FREE) continue;
+        const int o = L->v_offset, a = L->type == VT_JOINT_FREE ? o + 3 : o;
+        double th[3] = {h * v[a], h * v[a + 1], h * v[a + 2]}, t1[3], t2[3];
+        const double n2 = v3_dot(th, th), n = sqrt(n2);
+        /* J_r^-T = I - 1/2 theta^ + c theta^2, c = 1/n^2 - (1 + cos n) / (2 n sin n) (series below 1e-4) */
+        const double c = n < 1e-4 ? 1.0 / 12 + n2 / 720 : 1 / n2 - (1 + cos(n)) / (2 * n * sin(n));
+        double *pw = p + a;
+        v3_cross(th, pw, t1);
+        v3_cross(th, t1, t2);
+        for (int k = 0; k < 3; k++) pw[k] += -0.5 * t1[k] + c * t2[k];
+        if (L->type == VT_JOINT_FREE) { /* exp(-theta^) = I - sin n / n theta^ + (1 - cos n) / n^2 theta^2 */
+            const double s1 = n < 1e-4 ? 1 - n2 / 6 : sin(n) / n, s2 = n < 1e-4 ? 0.5 - n2 / 24 : (1 - cos(n)) / n2;
+            double *pu = p + o;
+            v3_cross(th, pu, t1);
+            v3_cross(th, t1, t2);
+            for (int k = 0; k < 3; k++) pu[k] += -s1 * t1[k] + s2 * t2[k];
+        }
+    }
+}
+
+/* the fixed-point map g(v*) = v_n + h a2(v*) (SUNDIALS' fixed-point solver calls it with the sim) */
+static int fp_sys(N_Vector x, N_Vector g, void *user) {
+    vt_sim *s = user;
+    const vt_model *m = s->m;
+    vt_data *d = s->d;
+    const int nq = m->nq, nv = m->nv;
+    const double *q = s->y, *v = s->y + nq, *vs = N_VGetArrayPointer(x);
+    double *out = N_VGetArrayPointer(g);
+    double vmax = 0;
+    for (int k = 0; k < nv; k++) vmax = fmax(vmax, fabs(vs[k]));
+    if (!isfinite(vmax)) return 1; /* diverging: reported as not converging */
+    const double e = vmax > 0 ? 1e-5 / vmax : 0;
+    memset(s->tmp, 0, sizeof(double) * (size_t)nv);
+    if (e > 0) { /* M_dot v* = (M(q (+) e v*) - M(q (-) e v*)) v* / 2e */
+        for (int sg = -1; sg <= 1; sg += 2) {
+            memcpy(s->qs, q, sizeof(double) * (size_t)nq);
+            vt_integrate_q(m, s->qs, vs, sg * e);
+            memcpy(d->q, s->qs, sizeof(double) * (size_t)nq);
+            memcpy(d->v, vs, sizeof(double) * (size_t)nv);
+            momentum(m, d, sg > 0 ? s->pp : s->pm);
+        }
+        for (int k = 0; k < nv; k++) s->tmp[k] = (s->pp[k] - s->pm[k]) / (2 * e);
+        chart_force(m, vs, s->pp, s->pm, s->tmp);
+    }
+    memcpy(d->q, q, sizeof(double) * (size_t)nq);
+    memcpy(d->v, vs, sizeof(double) * (size_t)nv);
+    d->tau_extra = s->tmp;
+    s->fp_st = vt_forward(m, d, s->fp_err);
+    d->tau_extra = NULL;
+    s->evals++;
+    if (s->fp_st == VT_E_NUMERIC && s->fp_it > 0) { s->fp_st = VT_OK; return 1; } /* an iterate run off: diverging */
+    if (s->fp_st != VT_OK) return -1;
+    for (int k = 0; k < nv; k++) out[k] = v[k] + s->fp_h * d->qdd[k];
+    return 0;
+}
+
+/* settled: the change below 1e-12 of v*'s size; no longer improving: settled if the best change was
+ * at the 1e-6 noise of M_dot's differences, else stalled or diverging (a failure the step reports by
+ * name) */
+static int fp_test(SUNNonlinearSolver nls, N_Vector x, N_Vector del, sunrealtype tol, N_Vector w, void *user) {
+    (void)nls; (void)tol; (void)w;
+    vt_sim *s = user;
+    const double *vs = N_VGetArrayPointer(x), *dv = N_VGetArrayPointer(del);
+    double dmax = 0, smax = 0;
+    for (int k = 0; k < s->m->nv; k++) {
+        dmax = fmax(dmax, fabs(dv[k]));
+        smax = fmax(smax, fabs(vs[k]));
+    }
+    s->fp_dmax = dmax;
+    s->fp_smax = smax;
+    const int it = s->fp_it++;
+    if (dmax < s->fp_best) { s->fp_best = dmax; s->fp_best_it = it; }
+    if (it > 0 && dmax <= 1e-12 * (1 + smax)) return 0;
+    /* Anderson's changes need not fall every iteration: stalled when 6 have not bettered the best */
+    if (it - s->fp_best_it >= 6 || !(dmax < 1e6 * (1 + smax))) return s->fp_best <= 1e-6 * (1 + smax) ? 0 : SUN_NLS_CONV_RECVR;
+    return SUN_NLS_CONTINUE;
+}
+
 static vt_status symplectic_step(vt_sim *s, double h, vt_error *err) {
     const vt_model *m = s->m;
     vt_data *d = s->d;
     d->time = s->t;
     const int nq = m->nq, nv = m->nv;
     double *q = s->y, *v = s->y + nq, *vs = s->vs;
-    memcpy(vs, v, sizeof(double) * (size_t)nv);
     vt_status st = VT_OK;
-    /* the sweeps contract by about h |d a2 / d v*| each; they run until v* settles (to 1e-12 of its
-     * size, or to the noise of the differences for M_dot, 1e-6, where they stop contracting), and a
-     * step whose sweeps stall or diverge above that is refused by name: a long thin body on a
-     * spherical joint (M^-1 M_dot large) needs a small step here, where rk4 or euler do not */
-    double prev = INFINITY, dmax = INFINITY, smax = 0;
-    int settled = 0, it = 0;
-    for (; it < 40 && st == VT_OK && !settled; it++) {
-        double vmax = 0;
-        for (int k = 0; k < nv; k++) vmax = fmax(vmax, fabs(vs[k]));
-        const double e = vmax > 0 ? 1e-5 / vmax : 0;
-        memset(s->tmp, 0, sizeof(double) * (size_t)nv);
-        if (e > 0) { /* M_dot v* = (M(q (+) e v*) - M(q (-) e v*)) v* / 2e */
-            for (int sg = -1; sg <= 1; sg += 2) {
-                memcpy(s->qs, q, sizeof(double) * (size_t)nq);
-                vt_integrate_q(m, s->qs, vs, sg * e);
-                memcpy(d->q, s->qs, sizeof(double) * (size_t)nq);
-                memcpy(d->v, vs, sizeof(double) * (size_t)nv);
-                momentum(m, d, sg > 0 ? s->pp : s->pm);
-            }
-            for (int k = 0; k < nv; k++) s->tmp[k] = (s->pp[k] - s->pm[k]) / (2 * e);
-        }
-        memcpy(d->q, q, sizeof(double) * (size_t)nq);
-        memcpy(d->v, vs, sizeof(double) * (size_t)nv);
-        d->tau_extra = s->tmp;
-        st = vt_forward(m, d, err);
-        d->tau_extra = NULL;
-        s->evals++;
-        if (st != VT_OK) break;
-        dmax = 0;
-        smax = 0;
-        for (int k = 0; k < nv; k++) {
-            const double x = v[k] + h * d->qdd[k];
-            dmax = fmax(dmax, fabs(x - vs[k]));
-            smax = fmax(smax, fabs(x));
-            vs[k] = x;
-        }
-        settled = it > 0 && dmax <= 1e-12 * (1 + smax);
-        if (!settled && it >= 2 && dmax > 0.9 * prev) { /* no longer contracting: */
-            settled = dmax <= 1e-6 * (1 + smax); /* at the noise of M_dot's differences, or */
-            break;                                /* stalled or diverging */
-        }
-        prev = dmax;
-    }
-    if (st != VT_OK) return st;
-    if (!settled && dmax > 1e-6 * (1 + smax))
+    /* v* = v_n + h a2(v*), Anderson-accelerated (depth 5) from v_n: plain sweeps contract by about
+     * h |d a2 / d v*| and stall where a long thin body on a spherical joint makes that near 1 */
+    double *x = N_VGetArrayPointer(s->fpv);
+    memcpy(x, v, sizeof(double) * (size_t)nv);
+    s->fp_h = h;
+    s->fp_it = 0;
+    s->fp_best = INFINITY;
+    s->fp_best_it = 0;
+    s->fp_dmax = INFINITY;
+    s->fp_smax = 0;
+    s->fp_st = VT_OK;
+    s->fp_err = err;
+    const int r = SUNNonlinSolSolve(s->fp, s->fpv, s->fpv, s->fpv, 0, SUNFALSE, s);
+    if (s->fp_st != VT_OK) return s->fp_st;
+    /* out of iterations at the noise of M_dot's differences: as settled as the differences allow */
+    if (r != 0 && !(s->fp_best <= 1e-6 * (1 + s->fp_smax)))
         return vt__fail(err, VT_E_NUMERIC,
                         "simulate: symplectic-euler: the fixed-point iteration for the step's velocity does not converge at "
                         "t = %.9g (the change %.3g after %d sweeps): the step is too large for this system; reduce dt or use "
                         "rk4 or euler",
-                        s->t, dmax, it);
+                        s->t, s->fp_dmax, s->fp_it);
+    memcpy(vs, x, sizeof(double) * (size_t)nv);
     /* the work of the non-conservative forces over the step, at (q_n, v*) */
     memcpy(d->v, vs, sizeof(double) * (size_t)nv);
     if (!(m->plan & VT_EFFECT_VELOCITY) || m->napplied) vt_kinematics(m, d);
     s->W += h * power(m, d);
     /* p_{n+1} = M(q_n) v*, q_{n+1} = q_n (+) h v*, v_{n+1} = M(q_{n+1})^-1 p_{n+1} */
     momentum(m, d, s->pp);
+    chart_momenta(m, vs, h, s->pp);
     vt_integrate_q(m, q, vs, h);
     memcpy(d->q, q, sizeof(double) * (size_t)nq);
     memcpy(d->v, vs, sizeof(double) * (size_t)nv);
@@ -678,6 +853,19 @@ void vt_sim_options_init(vt_sim_options *o) {
     o->atol = 1e-10;
     o->stabilization = 0;
     o->alpha = o->beta = 10;
+}
+
+void vt_sim_newton_stats(const vt_sim *s, long *newton_iters, long *newton_fails, long *linear_iters, int *solver) {
+    long ni = 0, nf = 0, li = 0;
+    if (s && s->mem && s->o.method == VT_INT_BDF) {
+        CVodeGetNumNonlinSolvIters(s->mem, &ni);
+        CVodeGetNumNonlinSolvConvFails(s->mem, &nf);
+        if (s->lsolver == VT_LS_GMRES) CVodeGetNumLinIters(s->mem, &li);
+    }
+    if (newton_iters) *newton_iters = ni;
+    if (newton_fails) *newton_fails = nf;
+    if (linear_iters) *linear_iters = li;
+    if (solver) *solver = s && s->o.method == VT_INT_BDF ? s->lsolver : 0;
 }
 
 double vt_sim_time(const vt_sim *s) { return s->t; }

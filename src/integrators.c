@@ -23,3 +23,11 @@ const char *vt_integrator_name(vt_integrator method) {
         if (table[i].method == method) return table[i].name;
     return "";
 }
+
+int vt_linear_solver_from_name(const char *n) {
+    static const char *const names[] = {"auto", "dense", "gmres"}; /* VT_LS_AUTO, _DENSE, _GMRES */
+    if (!n) return -1;
+    for (int i = 0; i < 3; i++)
+        if (!strcmp(n, names[i])) return i;
+    return -1;
+}

@@ -385,6 +385,11 @@ struct vt_data {
      * constraint correction -M^-1 C^T K^+ e runs them with y = 0 and the loop stage, whose d is -e
      * (minv 2, proj_e) */
     int minv;
+    /* minv 1 with a shift, (M + A)^-1 y (an implicit step's Newton matrix, integrate.c): arm adds to
+     * each joint coordinate's M'_i diagonal (pass order), g1 Dee + g2 Kee to each modal block; NULL
+     * otherwise */
+    const double *arm;
+    double arm_g1, arm_g2;
     const double *proj_e;
     double *pwork;       /* the projection's phi and correction (integrate.c): nv + 2 rows */
     /* the articulated factors (U, L of step 2) are those of q = qfact when fact_ok; recorded only once
@@ -503,6 +508,11 @@ VT_HIDDEN vt_status vt__forward_impl(const vt_model *m, vt_data *d, int allow_pa
  * least-squares correction onto the manifold, through the loop stage (K's rank and minimum-norm
  * solve), O(n + rows^3) */
 VT_HIDDEN vt_status vt__constraint_correction(const vt_model *m, vt_data *d, const double *e, double *x, vt_error *err);
+/* dynamics.c: (H + A) x = y, A = diag(arm) on the joint coordinates (pass order) and g1 Dee + g2 Kee
+ * on the modal ones (springs on): the articulated passes with A as armature, O(n), no allocation.
+ * arm may not be NULL; free joints take no armature (no springs act on them). */
+VT_HIDDEN vt_status vt__shifted_solve(const vt_model *m, vt_data *d, const double *arm, double g1, double g2,
+                                      const double *y, double *x);
 VT_HIDDEN vt_status vt__mass_and_constraint_jacobian(const vt_model *m, const vt_data *d, double *H, double *J,
                                                      vt_error *err);
 

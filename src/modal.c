@@ -405,6 +405,8 @@ static inline __attribute__((always_inline)) int modal_back(const vt_model *m, v
     }
     /* condense the modes: Lc, W, A~ = A - W^T W, z0 and p6 - W^T z0 */
     double *Lc = w.Lc, *W = w.W, *z = w.z;
+    if (nm && d->arm && (m->plan & VT_EFFECT_SPRINGS)) /* (M + g1 D + g2 K)^-1: an implicit step's shift */
+        for (int i = 0; i < nm * nm; i++) C[i] += d->arm_g1 * B->Dee[i] + d->arm_g2 * B->Kee[i];
     if (nm) {
         memcpy(Lc, C, sizeof(double) * (size_t)(nm * nm));
         if (!chol_inplace(nm, Lc)) return 0;
@@ -439,6 +441,8 @@ static inline __attribute__((always_inline)) int modal_back(const vt_model *m, v
     for (int a = 0; a < nvj; a++)
         for (int c = 0; c <= a; c++) /* symmetrised (ERRATA: M* is symmetric in exact arithmetic only) */
             Ld[a * nvj + c] = Ld[c * nvj + a] = 0.5 * (dot6(S + 6 * a, As + 6 * c) + dot6(S + 6 * c, As + 6 * a));
+    if (d->arm)
+        for (int a = 0; a < nvj; a++) Ld[a * nvj + a] += d->arm[P->dof + a];
     if (nvj && !chol_inplace(nvj, Ld)) return 0;
     for (int a = 0; a < nvj; a++) rho[a] = tqj[a] + dot6(S + 6 * a, p);
     if (nvj) chol_solve_lower(nvj, Ld, rho);

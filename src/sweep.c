@@ -82,9 +82,10 @@ vt_sweep *vt_sweep_create(vt_builder *b, const vt_sweep_options *o, vt_error *er
     s->fp_scene = vt__hash_bytes(VT_FNV_OFFSET, json, strlen(json));
     free(json);
     char ob[512];
-    const int nob = snprintf(ob, sizeof ob, "%d %d %.17g %.17g %.17g %d %.17g %.17g %.17g %.17g %d", s->o.simulate,
+    const int nob = snprintf(ob, sizeof ob, "%d %d %.17g %.17g %.17g %d %.17g %.17g %.17g %.17g %d %d", s->o.simulate,
                              (int)s->o.sim.method, s->o.sim.dt, s->o.sim.rtol, s->o.sim.atol, s->o.sim.stabilization,
-                             s->o.sim.alpha, s->o.sim.beta, s->o.t_end, s->o.output_dt, s->o.output_every);
+                             s->o.sim.alpha, s->o.sim.beta, s->o.t_end, s->o.output_dt, s->o.output_every,
+                             s->o.sim.linear_solver);
     s->fp_options = vt__hash_bytes(VT_FNV_OFFSET, ob, (size_t)nob);
     /* the header */
     const int nq = s->m->nq, nv = s->m->nv;

@@ -18,9 +18,11 @@ foreach(t ${VT_TESTS})
     add_test(NAME ${t}_threads${nt} COMMAND ${t})
     set_tests_properties(${t}_threads${nt} PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=${nt};VTDYN_GRAIN=4;OMP_WAIT_POLICY=passive")
   endforeach()
+
   add_test(NAME ${t}_threads1 COMMAND ${t})
   set_tests_properties(${t}_threads1 PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1;VTDYN_GRAIN=4;OMP_WAIT_POLICY=passive")
 endforeach()
+target_include_directories(test_simulate PRIVATE ${PROJECT_SOURCE_DIR}/src) # the preconditioner's solve, an internal
 
 # the command line's help, manual page and documentation against its parser: once (no threads involved)
 add_executable(test_cli test_cli.c)

@@ -430,6 +430,8 @@ static const struct { const char *args, *expect; int status; } cli_cases[] = {
     {"simulate {S} --dt 0", "vtdyn simulate: --dt: expected a number > 0, got '0'", 2},
     {"simulate {S} --integrator leapfrog", "vtdyn simulate: --integrator: unknown 'leapfrog'", 2},
     {"simulate {S} --stabilization magic", "vtdyn simulate: --stabilization: unknown 'magic'", 2},
+    {"simulate {S} --linear-solver lu", "vtdyn simulate: --linear-solver: unknown 'lu' (auto, dense, gmres)", 2},
+    {"simulate {S} --t-end 0.01 --integrator implicit --linear-solver gmres", "simulate: implicit, gmres Newton solves: ", 0},
     {"simulate {S} --dt 1e-300", "rows and 1e+300 steps (at most 1e9 rows and 1e15 steps)", 2},
     {"simulate {S} -o /nonexistent/dir/out.csv", "vtdyn simulate: /nonexistent/dir/out.csv: cannot write (No such file", 2},
     {"simulate {L} --integrator symplectic-euler", "vtdyn simulate: simulate: symplectic-euler handles rigid trees without loops", 2},

@@ -1,6 +1,7 @@
 /* Integrators: measured orders of convergence, Dormand-Prince against its tolerance, energy
  * conservation and bounded drift, loop stabilization, and the spinning body through its
  * intermediate-axis flip. */
+#include "internal.h" /* vt__shifted_solve, the preconditioner's solve, checked against a dense one */
 #include "testutil.h"
 #include <math.h>
 #include <stdio.h>
@@ -66,6 +67,132 @@ static void test_stiff_modal_arm(void **s) {
     assert_true(best[0] >= 10 * best[1]);
     free(ref); free(y);
     vt_model_free(m);
+}
+
+/* (H + A) x = y through the articulated passes with armature (the matrix-free BDF's preconditioner)
+ * against the dense H + A: armature on every joint coordinate but a free joint's, g1 Dee + g2 Kee on
+ * the modal ones; a tree of every joint type with a free base and the stiff modal arm; one and two
+ * threads give the same bits */
+static void test_shifted_solve(void **st) {
+    (void)st;
+    vt_generate_options gs[2] = {{.kind = "random", .n = 25, .joint = "mixed", .free_base = 1, .seed = 3},
+                                 {.kind = "chain", .n = 5, .joint = "revolute", .flex = 2, .flex_stiffness = 1e4, .flex_damping = 0.05}};
+    for (int c = 0; c < 2; c++) {
+        vt_model *m = generated_model(&gs[c], 0);
+        const int nv = m->nv;
+        vt_data *d = vt_data_create(m), *d2 = vt_data_create(m);
+        vt_data_set_threads(d, 1);
+        vt_data_set_threads(d2, 2);
+        for (int k = 0; k < m->nq; k++) /* small on the arm: large eta leaves M(eta) indefinite */
+            vt_data_q(d)[k] = vt_data_q(d2)[k] = vt_data_q(d)[k] + (c ? 1e-3 : 0.1) * sin(1.7 * k);
+        double *arm = calloc((size_t)nv, sizeof(double)), *y = malloc(sizeof(double) * (size_t)nv),
+               *x = malloc(sizeof(double) * (size_t)nv), *x2 = malloc(sizeof(double) * (size_t)nv),
+               *H = malloc(sizeof(double) * (size_t)nv * (size_t)nv);
+        for (int i = 0; i < nv; i++) arm[i] = 0.3 + 0.2 * cos(0.9 * i);
+        for (int k = 0; k < m->n; k++) /* a free joint's and the modal coordinates take none */
+            if (m->pb[k].kind == VT_K_FREE) memset(arm + m->pb[k].dof, 0, 6 * sizeof(double));
+        for (int i = 0; i < m->nmb; i++) memset(arm + m->mb[i].tau_m, 0, sizeof(double) * (size_t)m->mb[i].nm);
+        for (int i = 0; i < nv; i++) y[i] = sin(2.3 * i + 1);
+        const double g1 = 3e-3, g2 = 9e-6;
+        vt_error err;
+        assert_int_equal(vt_reference_mass_matrix(m, d, H, &err), VT_OK);
+        for (int i = 0; i < nv; i++) H[m->tau_src[i] * nv + m->tau_src[i]] += arm[i];
+        int modal = 0;
+        for (int i = 0; i < m->nmb && (m->plan & VT_EFFECT_SPRINGS); i++) {
+            const vt_mbody *B = &m->mb[i];
+            for (int a = 0; a < B->nm; a++)
+                for (int b = 0; b < B->nm; b++)
+                    H[(B->eta_v + a) * nv + B->eta_v + b] += g1 * B->Dee[a * B->nm + b] + g2 * B->Kee[a * B->nm + b];
+            modal += B->nm;
+        }
+        assert_true(c == 0 || modal == 10);
+        assert_int_equal(vt__shifted_solve(m, d, arm, g1, g2, y, x), VT_OK);
+        assert_int_equal(vt__shifted_solve(m, d2, arm, g1, g2, y, x2), VT_OK);
+        assert_memory_equal(x, x2, sizeof(double) * (size_t)nv);
+        double res = 0, ny = 0;
+        for (int i = 0; i < nv; i++) {
+            double r = -y[i];
+            for (int j = 0; j < nv; j++) r += H[i * nv + j] * x[j];
+            res = fmax(res, fabs(r));
+            ny = fmax(ny, fabs(y[i]));
+        }
+        print_message("shifted solve, %s: |(H + A) x - y| = %.1e of |y|\n", c ? "stiff modal arm" : "mixed tree, free base", res / ny);
+        assert_true(res <= 1e-11 * ny);
+        /* the shift is the solve's alone: the next plain solve is H^-1 y again */
+        assert_int_equal(vt_mass_matrix_solve(m, d, y, x2), VT_OK);
+        assert_true(fabs(x2[0] - x[0]) > 1e-9 * fabs(x[0]) || nv == 0);
+        free(arm); free(y); free(x); free(x2); free(H);
+        vt_data_free(d);
+        vt_data_free(d2);
+        vt_model_free(m);
+    }
+}
+
+/* BDF with matrix-free GMRES against the dense Newton solver: the stiff modal arm (6 links, 2 modes
+ * each) and a looped tree of mixed joints with a free base, both against an rk4 reference; the same
+ * trajectory to the tolerance, and no more Newton convergence failures */
+static void test_bdf_gmres_matches_dense(void **st) {
+    (void)st;
+    vt_generate_options gs[2] = {{.kind = "chain", .n = 6, .joint = "revolute", .flex = 2, .flex_stiffness = 1e4, .flex_damping = 0.05},
+                                 {.kind = "random", .n = 12, .joint = "mixed", .free_base = 1, .loops = 1, .seed = 2}};
+    const double T[2] = {0.05, 0.3}, dt_ref[2] = {2e-6, 1e-4};
+    for (int c = 0; c < 2; c++) {
+        vt_model *m = generated_model(&gs[c], 0);
+        const int nq = vt_model_nq(m), ny = nq + vt_model_nv(m);
+        double *y[3];
+        long fails[2];
+        for (int k = 0; k < 3; k++) y[k] = malloc(sizeof(double) * (size_t)ny);
+        for (int k = 0; k < 3; k++) {
+            vt_data *d = vt_data_create(m);
+            vt_data_set_threads(d, 1);
+            vt_sim_options o;
+            vt_sim_options_init(&o);
+            o.method = k == 2 ? VT_INT_RK4 : VT_INT_BDF;
+            o.dt = k == 2 ? dt_ref[c] : 0;
+            o.rtol = 1e-9;
+            o.atol = 1e-12;
+            o.linear_solver = k == 0 ? VT_LS_DENSE : VT_LS_GMRES;
+            vt_error err;
+            vt_sim *s = vt_sim_create(m, d, &o, &err);
+            assert_non_null(s);
+            if (vt_sim_advance(s, T[c], &err) != VT_OK) fail_msg("%s", err.msg);
+            memcpy(y[k], vt_data_q(d), sizeof(double) * (size_t)nq);
+            memcpy(y[k] + nq, vt_data_v(d), sizeof(double) * (size_t)(ny - nq));
+            if (k < 2) {
+                long ni, li;
+                int ls;
+                vt_sim_newton_stats(s, &ni, &fails[k], &li, &ls);
+                assert_int_equal(ls, k == 0 ? VT_LS_DENSE : VT_LS_GMRES);
+                assert_true(k == 0 ? li == 0 : li > 0);
+                print_message("%s: %s, %ld steps, %ld evaluations, %ld Newton iterations, %ld failures, %ld linear iterations\n",
+                              c ? "looped mixed tree" : "stiff modal arm", k ? "gmres" : "dense", vt_sim_steps(s),
+                              vt_sim_evaluations(s), ni, fails[k], li);
+            }
+            vt_sim_free(s);
+            vt_data_free(d);
+        }
+        const double e0 = max_diff(y[0], y[2], ny), e1 = max_diff(y[1], y[2], ny), e01 = max_diff(y[0], y[1], ny);
+        print_message("  against rk4: dense %.1e, gmres %.1e; between them %.1e\n", e0, e1, e01);
+        assert_true(e0 <= 1e-6 && e1 <= 1e-6 && e01 <= 1e-6);
+        assert_true(fails[1] <= fails[0]);
+        for (int k = 0; k < 3; k++) free(y[k]);
+        vt_model_free(m);
+    }
+    /* auto: dense up to VT_LS_DENSE_MAX unknowns, gmres above */
+    for (int n = 4; n <= 40; n += 36) {
+        vt_model *m = generated_model(&(vt_generate_options){.kind = "chain", .n = n, .joint = "revolute"}, 0);
+        vt_data *d = vt_data_create(m);
+        vt_sim_options o;
+        vt_sim_options_init(&o);
+        o.method = VT_INT_BDF;
+        vt_sim *s = vt_sim_create(m, d, &o, NULL);
+        int ls;
+        vt_sim_newton_stats(s, NULL, NULL, NULL, &ls);
+        assert_int_equal(ls, 2 * n <= VT_LS_DENSE_MAX ? VT_LS_DENSE : VT_LS_GMRES);
+        vt_sim_free(s);
+        vt_data_free(d);
+        vt_model_free(m);
+    }
 }
 
 static void test_orders(void **s) {
@@ -182,6 +309,73 @@ static void test_symplectic_euler_bounded(void **s) {
                   fl[0][0], fl[0][1], fl[1][0], fl[1][1]);
     assert_true(fl[1][1] <= 2 * fl[1][0]);
     assert_true(fl[0][1] > 2 * fl[0][0]); /* the velocity form does drift: the test can tell them apart */
+}
+
+/* symplectic-euler on joints with quasi-velocities (spherical: body angular velocity; free: body-axes
+ * linear and angular velocity), where p = M v is not a canonical momentum and the step runs in the
+ * chart of canonical coordinates about q_n: a random tree of every joint type on a free base and a
+ * spherical chain, both in zero gravity (under gravity a free base falls, and symplectic Euler's
+ * energy error in free fall grows as m g^2 h t / 2 by construction). 10^5 steps of 1e-3: no secular
+ * drift, and the order against rk4 between 0.9 and 1.1. */
+static void test_symplectic_quasi_velocities(void **st) {
+    (void)st;
+    vt_generate_options gs[2] = {{.kind = "random", .n = 6, .joint = "mixed", .free_base = 1, .seed = 2},
+                                 {.kind = "chain", .n = 4, .joint = "spherical"}};
+    for (int c = 0; c < 2; c++) {
+        vt_builder *b = generated_builder(&gs[c]);
+        vt_builder_set_effect(b, VT_EFFECT_GRAVITY, 0);
+        vt_model *m = compile_ok(b);
+        vt_builder_free(b);
+        int sph = 0, fre = 0;
+        for (int k = 0; k < vt_model_nbodies(m); k++) {
+            sph += m->layout[k].type == VT_JOINT_SPHERICAL;
+            fre += m->layout[k].type == VT_JOINT_FREE;
+        }
+        assert_true(sph > 0 && (c == 1 || fre == 1));
+        vt_data *d = vt_data_create(m);
+        vt_data_set_threads(d, 1);
+        const double e0 = energy_of(m, d), scale = fmax(1, fabs(e0));
+        vt_sim_options o = {.method = VT_INT_SYMPLECTIC, .dt = 1e-3};
+        vt_error err;
+        vt_sim *sim = vt_sim_create(m, d, &o, &err);
+        assert_non_null(sim);
+        double first = 0, last = 0, worst = 0;
+        for (int i = 1; i <= 100; i++) {
+            if (vt_sim_advance(sim, 1.0 * i, &err) != VT_OK) fail_msg("%s", err.msg);
+            const double dr = fabs(energy_of(m, d) - e0 - vt_sim_work(sim)) / scale;
+            worst = fmax(worst, dr);
+            if (i <= 10) first = fmax(first, dr);
+            if (i > 90) last = fmax(last, dr);
+        }
+        assert_int_equal(vt_sim_steps(sim), 100000);
+        vt_sim_free(sim);
+        vt_data_free(d);
+        /* the order: dt 4e-4 and 2e-4 against rk4 at 1e-5, 0.2 s */
+        const int ny = vt_model_nq(m) + vt_model_nv(m);
+        double *y[3];
+        const double dts[3] = {1e-5, 4e-4, 2e-4};
+        for (int k = 0; k < 3; k++) {
+            y[k] = malloc(sizeof(double) * (size_t)ny);
+            vt_data *dk = vt_data_create(m);
+            vt_data_set_threads(dk, 1);
+            vt_sim_options ok = {.method = k ? VT_INT_SYMPLECTIC : VT_INT_RK4, .dt = dts[k]};
+            vt_sim *sk = vt_sim_create(m, dk, &ok, &err);
+            if (vt_sim_advance(sk, 0.2, &err) != VT_OK) fail_msg("%s", err.msg);
+            memcpy(y[k], vt_data_q(dk), sizeof(double) * (size_t)vt_model_nq(m));
+            memcpy(y[k] + vt_model_nq(m), vt_data_v(dk), sizeof(double) * (size_t)vt_model_nv(m));
+            vt_sim_free(sk);
+            vt_data_free(dk);
+        }
+        const double p = log2(max_diff(y[1], y[0], ny) / max_diff(y[2], y[0], ny));
+        print_message("symplectic-euler, %s, zero gravity, 1e5 steps of 1e-3: drift first / last tenth %.2e / %.2e (max %.2e); order %.3f\n",
+                      c ? "spherical chain" : "mixed tree on a free base", first, last, worst, p);
+        /* the tree: bounded, no growth; the chain's error wanders (1e-8 to 1e-6) but stays under 2e-6,
+         * where the same step in p = M v without the chart's terms drifts steadily to 1.6e-5 */
+        assert_true(c ? worst <= 2e-6 : last <= 2 * first && worst <= 5e-5);
+        assert_true(p >= 0.9 && p <= 1.1);
+        for (int k = 0; k < 3; k++) free(y[k]);
+        vt_model_free(m);
+    }
 }
 
 /* a four-bar under gravity, 10 s: Baumgarte keeps phi bounded, no stabilization lets it grow */
@@ -343,8 +537,10 @@ static void test_layout_invariance(void **s) {
                 worst = fmax(worst, fabs(vt_data_v(da)[la.v_offset + k] - vt_data_v(db)[lb.v_offset + k]));
         }
         print_message("method %d: the two layouts differ by %.3g after 0.2 s (q moved by up to %.3g)\n", t, worst, moved);
-        /* fixed steps: the same operations on the same numbers; dopri5's error norm sums in layout order */
-        if (!(worst <= (methods[t] == VT_INT_DOPRI5 ? 1e-9 : 0))) fail_msg("method %d: layouts differ by %.3g", t, worst);
+        /* fixed steps: the same operations on the same numbers; dopri5's error norm and the symplectic
+         * step's Anderson least squares sum in layout order */
+        const double tol = methods[t] == VT_INT_DOPRI5 ? 1e-9 : methods[t] == VT_INT_SYMPLECTIC ? 1e-8 : 0;
+        if (!(worst <= tol)) fail_msg("method %d: layouts differ by %.3g", t, worst);
         assert_true(moved > 1e-2);
         vt_sim_free(sa); vt_sim_free(sb); vt_data_free(da); vt_data_free(db);
     }
@@ -371,13 +567,13 @@ static void test_symplectic_converges_or_says_so(void **st) {
         vt_sim_options o;
         vt_sim_options_init(&o);
         o.method = k == 0 ? VT_INT_RK4 : VT_INT_SYMPLECTIC;
-        o.dt = k == 0 ? 1e-4 : k == 1 ? 1e-3 : 2e-5;
+        o.dt = k == 0 ? 1e-4 : k == 1 ? 5e-3 : 2e-5; /* 1e-3 converges (error 7e-3), 2e-3 does not */
         vt_sim *s = vt_sim_create(m, d, &o, &err);
         const vt_status r = vt_sim_advance(s, 0.1, &err);
         if (k == 1) {
             assert_int_equal(r, VT_E_NUMERIC);
             assert_non_null(strstr(err.msg, "does not converge"));
-            print_message("symplectic-euler, thin spherical rods, dt 1e-3: '%.100s...'\n", err.msg);
+            print_message("symplectic-euler, thin spherical rods, dt 5e-3: '%.100s...'\n", err.msg);
         } else {
             if (r != VT_OK) fail_msg("%s", err.msg);
             memcpy(k == 0 ? qr : qs[1], vt_data_q(d), sizeof(double) * (size_t)nq);
@@ -396,8 +592,11 @@ int main(void) {
         cmocka_unit_test(test_orders),
         cmocka_unit_test(test_dopri_meets_tolerance),
         cmocka_unit_test(test_stiff_modal_arm),
+        cmocka_unit_test(test_shifted_solve),
+        cmocka_unit_test(test_bdf_gmres_matches_dense),
         cmocka_unit_test(test_symplectic_euler_bounded),
         cmocka_unit_test(test_symplectic_converges_or_says_so),
+        cmocka_unit_test(test_symplectic_quasi_velocities),
         cmocka_unit_test(test_energy),
         cmocka_unit_test(test_loop_stabilization),
         cmocka_unit_test(test_intermediate_axis),

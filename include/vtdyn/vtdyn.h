@@ -304,9 +304,10 @@ typedef enum { VT_INT_EULER = 0, VT_INT_RK4, VT_INT_DOPRI5, VT_INT_BDF, VT_INT_S
 /* "euler" (semi-implicit, in velocities: v_{n+1} = v_n + h a(q_n, v_n), q_{n+1} = q_n (+) h v_{n+1}),
  * "symplectic-euler" (semi-implicit Euler in the momenta p = M(q) v, which stays symplectic when the
  * mass matrix depends on q: p_{n+1} = p_n + h p_dot(q_n, v*), v* = M(q_n)^-1 p_{n+1} by fixed-point
- * iteration, q_{n+1} = q_n (+) h v*; rigid trees without loops; about 10 passes per step),
+ * iteration (Anderson-accelerated), q_{n+1} = q_n (+) h v*; spherical and free joints in canonical
+ * coordinates of a chart about q_n; rigid trees without loops; 10-30 passes per step),
  * "rk4" (fixed step), "dopri5" (adaptive Dormand-Prince 5(4), ARKODE), "implicit" or "bdf"
- * (variable-order BDF with a dense Newton solver, CVODE); -1 if unknown */
+ * (variable-order BDF, CVODE, with the Newton solver of vt_sim_options.linear_solver); -1 if unknown */
 VT_API int vt_integrator_from_name(const char *name);
 /* the name of a method ("implicit" for VT_INT_BDF); "" if unknown */
 VT_API const char *vt_integrator_name(vt_integrator method);
@@ -318,7 +319,16 @@ typedef struct {
                            (fixed-step methods) or each output time (adaptive ones): vt_project_state,
                            O(n) per Gauss-Newton iteration */
     double alpha, beta;
+    /* BDF's Newton solves: VT_LS_AUTO (0, the default) picks dense up to VT_LS_DENSE_MAX unknowns
+     * (nq + nv), GMRES above; VT_LS_DENSE: a dense Jacobian by differences (nq + nv evaluations)
+     * and its LU; VT_LS_GMRES: matrix-free GMRES, J w by one directional difference of the
+     * right-hand side, preconditioned by (M + gamma D + gamma^2 K)^-1 (springs and modal stiffness
+     * and damping as armature in the articulated passes, O(n)) */
+    int linear_solver;
 } vt_sim_options;
+enum { VT_LS_AUTO = 0, VT_LS_DENSE = 1, VT_LS_GMRES = 2, VT_LS_DENSE_MAX = 40 };
+/* "auto", "dense", "gmres" => VT_LS_*; -1 if unknown */
+VT_API int vt_linear_solver_from_name(const char *name);
 typedef struct vt_sim vt_sim;
 /* The defaults: rk4, dt 1e-3, rtol 1e-8, atol 1e-10, no stabilisation (alpha = beta = 10 for when
  * Baumgarte is chosen). Start from these and set what differs. */
@@ -351,6 +361,9 @@ VT_API vt_status vt_sim_load(vt_sim *s, const double *buf, vt_error *err);
 VT_API double vt_sim_time(const vt_sim *s);
 VT_API long vt_sim_steps(const vt_sim *s);
 VT_API long vt_sim_evaluations(const vt_sim *s);
+/* BDF's solver counts so far (0 for other methods): Newton iterations, Newton convergence failures,
+ * linear (GMRES) iterations, and the linear solver in use (VT_LS_DENSE or VT_LS_GMRES) */
+VT_API void vt_sim_newton_stats(const vt_sim *s, long *newton_iters, long *newton_fails, long *linear_iters, int *solver);
 /* work done so far by applied forces (the scene's tau and body loads, and the forces a callback adds)
  * minus the energy the dampers took: total energy - initial energy - work stays 0 for an exact
  * integration (the energy balance) */

@@ -67,6 +67,9 @@ const cli_option cli_options[] = {
      "euler (semi-implicit), symplectic-euler, rk4, dopri5 (adaptive) or implicit (BDF; also 'bdf')", SIM_CMDS},
     {OPT_RTOL, "--rtol", NULL, "R", "the scene's, else 1e-8", "relative tolerance of the adaptive methods", SIM_CMDS},
     {OPT_ATOL, "--atol", NULL, "A", "the scene's, else 1e-10", "absolute tolerance of the adaptive methods", SIM_CMDS},
+    {OPT_LINEAR_SOLVER, "--linear-solver", NULL, "NAME", "auto",
+     "implicit's Newton solves: dense (Jacobian by differences, LU), gmres (matrix-free, articulated-body preconditioner) "
+     "or auto (dense up to 40 unknowns)", SIM_CMDS},
     {OPT_STABILIZATION, "--stabilization", NULL, "METHOD", "the scene's, else none",
      "loop stabilisation: none, baumgarte (alpha and beta from the scene, else 10 and 10) or projection", SIM_CMDS},
     {OPT_PROGRESS, "--progress", NULL, NULL, "when standard error is a terminal", "show a progress bar", CMD_SIMULATE},

@@ -296,6 +296,12 @@ int cmd_simulate(int argc, char **argv) {
         fprintf(stderr, "simulate: %ld steps, %ld evaluations, %.3f s wall, %.0f ns of it per body per evaluation, final "
                 "relative drift %.3g\n", vt_sim_steps(s), vt_sim_evaluations(s), wall, evals > 0 ? 1e9 * wall / evals / nbodies : 0,
                 drift);
+        long ni, nf, li;
+        int ls;
+        vt_sim_newton_stats(s, &ni, &nf, &li, &ls);
+        if (ls)
+            fprintf(stderr, "simulate: implicit, %s Newton solves: %ld iterations, %ld convergence failures, %ld linear iterations\n",
+                    ls == VT_LS_GMRES ? "gmres" : "dense", ni, nf, li);
     }
     signal(SIGINT, old_int);
     signal(SIGTERM, old_term);

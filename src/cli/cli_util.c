@@ -164,6 +164,7 @@ int cli_sim_arg(int cmd, cli_sim_args *s, int id, const char *opt, const char *v
     case OPT_ATOL: return cli_positive_arg(cmd, opt, v, &s->atol) ? -1 : 1;
     case OPT_OUTPUT_DT: return cli_positive_arg(cmd, opt, v, &s->output_dt) ? -1 : 1;
     case OPT_INTEGRATOR: s->integ = v; return 1;
+    case OPT_LINEAR_SOLVER: s->lsolver = v; return 1;
     case OPT_STABILIZATION: s->stab = v; return 1;
     case OPT_EVERY:
         if (cli_positive_arg(cmd, opt, v, &s->every)) return -1;
@@ -190,6 +191,14 @@ int cli_sim_apply(int cmd, const cli_sim_args *s, cli_common *c, vt_sim_options 
             return -1;
         }
         o->method = (vt_integrator)k;
+    }
+    if (s->lsolver) {
+        const int k = vt_linear_solver_from_name(s->lsolver);
+        if (k < 0) {
+            fprintf(stderr, "vtdyn %s: --linear-solver: unknown '%s' (auto, dense, gmres)\n", cli_command_name(cmd), s->lsolver);
+            return -1;
+        }
+        o->linear_solver = k;
     }
     if (s->stab) {
         if (!strcmp(s->stab, "none")) o->stabilization = 0;
