@@ -1,6 +1,8 @@
 /* What a simulation step costs against n, with loops: ns per body per step of euler and rk4 without
- * stabilisation, with Baumgarte and with projection (through the loop stage), beside forward
- * dynamics, and the projection's own cost in forward calls. One thread.
+ * stabilisation, with Baumgarte and with projection (through the loop stage), of dopri5 and bdf (its
+ * Newton solves matrix-free GMRES past 40 unknowns) with Baumgarte, beside forward dynamics, and the
+ * projection's own cost in forward calls. One thread. Adaptive methods: one step of their own
+ * choosing per vt_sim_step (rtol 1e-8, first step 1e-4).
  *   bench_sim [NMAX] [SECONDS]   CSV on stdout: case,n,loops,method,ns_per_body_step,fd_per_step */
 #include "bench_util.h"
 #include <math.h>
@@ -70,9 +72,11 @@ typedef struct {
     vt_integrator method;
     int stab;
 } variant;
+/* the adaptive methods with Baumgarte: projection would restart their history after every step */
 static const variant variants[] = {{"euler", VT_INT_EULER, 0},          {"rk4", VT_INT_RK4, 0},
                                    {"rk4+baumgarte", VT_INT_RK4, 1},     {"rk4+projection", VT_INT_RK4, 2},
-                                   {"euler+projection", VT_INT_EULER, 2}};
+                                   {"euler+projection", VT_INT_EULER, 2}, {"dopri5+baumgarte", VT_INT_DOPRI5, 1},
+                                   {"bdf+baumgarte", VT_INT_BDF, 1}};
 enum { NVAR = sizeof variants / sizeof variants[0] };
 
 /* ns per step of one variant, fastest of 3 runs of `steps` steps from the initial state; NAN when
