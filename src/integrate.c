@@ -501,7 +501,9 @@ static int fp_test(SUNNonlinearSolver nls, N_Vector x, N_Vector del, sunrealtype
     s->fp_smax = smax;
     const int it = s->fp_it++;
     if (dmax < s->fp_best) { s->fp_best = dmax; s->fp_best_it = it; }
-    if (it > 0 && dmax <= 1e-12 * (1 + smax)) return 0;
+    if (it > 0 && dmax <= 1e-10 * (1 + smax)) return 0;
+    /* at the differences' noise (about 1e-10 of v*): done once an iteration no longer betters it */
+    if (it > 0 && s->fp_best <= 1e-9 * (1 + smax) && it > s->fp_best_it) return 0;
     /* Anderson's changes need not fall every iteration: stalled when 6 have not bettered the best */
     if (it - s->fp_best_it >= 6 || !(dmax < 1e6 * (1 + smax))) return s->fp_best <= 1e-6 * (1 + smax) ? 0 : SUN_NLS_CONV_RECVR;
     return SUN_NLS_CONTINUE;
