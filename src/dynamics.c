@@ -367,7 +367,7 @@ vt_status vt_mass_matrix_solve(const vt_model *m, vt_data *d, const double *y, d
  * each modal body's coordinates: the articulated passes with A as armature, O(n). What an implicit
  * step's Newton matrix M + gamma D + gamma^2 K needs (integrate.c's preconditioner). */
 vt_status vt__shifted_solve(const vt_model *m, vt_data *d, const double *arm, double g1, double g2, const double *y, double *x) {
-    vt_status st = check_call(m, d, "vt_mass_matrix_solve", 0, NULL);
+    vt_status st = check_call(m, d, "vt__shifted_solve", 0, NULL);
     if (st != VT_OK) return st;
     return minv_solve(m, d, arm, g1, g2, y, x);
 }

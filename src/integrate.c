@@ -485,9 +485,10 @@ static int fp_sys(N_Vector x, N_Vector g, void *user) {
     return 0;
 }
 
-/* settled: the change below 1e-12 of v*'s size; no longer improving: settled if the best change was
- * at the 1e-6 noise of M_dot's differences, else stalled or diverging (a failure the step reports by
- * name) */
+/* settled: the change below 1e-10 of v*'s size, or at the differences' noise (1e-9) once an
+ * iteration no longer betters it; no longer improving for 6 iterations: settled if the best change
+ * was within the 1e-6 floor of M_dot's differences, else stalled or diverging (a failure the step
+ * reports by name) */
 static int fp_test(SUNNonlinearSolver nls, N_Vector x, N_Vector del, sunrealtype tol, N_Vector w, void *user) {
     (void)nls; (void)tol; (void)w;
     vt_sim *s = user;
@@ -502,7 +503,6 @@ static int fp_test(SUNNonlinearSolver nls, N_Vector x, N_Vector del, sunrealtype
     const int it = s->fp_it++;
     if (dmax < s->fp_best) { s->fp_best = dmax; s->fp_best_it = it; }
     if (it > 0 && dmax <= 1e-10 * (1 + smax)) return 0;
-    /* at the differences' noise (about 1e-10 of v*): done once an iteration no longer betters it */
     if (it > 0 && s->fp_best <= 1e-9 * (1 + smax) && it > s->fp_best_it) return 0;
     /* Anderson's changes need not fall every iteration: stalled when 6 have not bettered the best */
     if (it - s->fp_best_it >= 6 || !(dmax < 1e6 * (1 + smax))) return s->fp_best <= 1e-6 * (1 + smax) ? 0 : SUN_NLS_CONV_RECVR;
