@@ -371,7 +371,9 @@ struct vt_data {
     int profile;         /* time the stages (vt_data_set_profile) */
     double prof_ns[4];   /* passes, steps 3-5 (a_i, H, G, K, d), step 6 (solve), step 7 */
     double baum_alpha, baum_beta; /* Baumgarte terms in d (integration only) */
-    int loop_solver;     /* how K lambda = d was solved last: 0 Cholesky, 1 certified by the shifted factor, 2 eigen, 3 certified by the bound */
+    int loop_solver;     /* how K lambda = d was solved last: 0 Cholesky, 1 certified by the shifted factor, 2 eigen,
+                          * 3 certified by the bound, 4 pivoted Cholesky of certified rank */
+    int loop_eigen_only; /* tests: rank-deficient Ks by their eigenvalues (no pivoted certificate) */
     double k_cond;       /* condition estimate of K (1 / rcond, or the eigenvalue ratio) */
     vt_force_callback cb;
     void *cb_user;

@@ -397,19 +397,20 @@ static double anorm_upper(const double *K, int r, double *s) {
 /* An upper bound on ||L^-1||_2^2 (= ||K^-1||_2 for K = L L^T) from the comparison matrix M(L) (|diagonal|,
  * -|off-diagonal|): |L^-1| <= M(L)^-1 entrywise (Higham, Accuracy and Stability, Thm. 8.12), so
  * ||L^-1||_inf <= max(M^-1 e) and ||L^-1||_1 <= max(M^-T e), and ||.||_2^2 <= ||.||_1 ||.||_inf. Two
- * triangular solves of positive terms (no cancellation). L: dpotrf's lower factor, column-major. */
-static double inv_factor_bound(const double *L, int r, double *y) {
+ * triangular solves of positive terms (no cancellation). L: a lower factor, column-major, leading
+ * dimension ld. */
+static double inv_factor_bound(const double *L, int r, int ld, double *y) {
     double ninf = 0, n1 = 0;
     for (int i = 0; i < r; i++) y[i] = 1;
     for (int j = 0; j < r; j++) { /* M y = e, by columns */
-        const double *c = L + (size_t)j * r;
+        const double *c = L + (size_t)j * ld;
         const double yj = y[j] / fabs(c[j]);
         y[j] = yj;
         ninf = fmax(ninf, yj);
         for (int i = j + 1; i < r; i++) y[i] += fabs(c[i]) * yj;
     }
     for (int i = r - 1; i >= 0; i--) { /* M^T z = e: z_i = (1 + sum_{j > i} |L_ji| z_j) / |L_ii| */
-        const double *c = L + (size_t)i * r;
+        const double *c = L + (size_t)i * ld;
         double x = 1;
         for (int j = i + 1; j < r; j++) x += fabs(c[j]) * y[j];
         y[i] = x / fabs(c[i]);
@@ -783,9 +784,92 @@ vt_status vt__loop_ends(const vt_model *m, vt_data *d, vt_error *err) {
     return VT_OK;
 }
 
-/* step 6: (K, d) => lambda, K lambda = d (Eq. 53): Cholesky where K has full rank for certain, the
- * minimum-norm solution over K's eigenvalues above the rank tolerance otherwise (model.md); the
- * rank, the condition estimate and the solver used into the data */
+/* A rank-deficient K without its eigenvalues: pivoted Cholesky P^T K P = L L^T + S stops at rank k
+ * once every pivot left is below tol_p, and certifies that k is model.md's rank (the singular values
+ * above rank_tol times the largest) when
+ *  - the ones it drops are below it: S is positive semidefinite with its diagonal below tol_p, so
+ *    ||S||_2 <= trace(S) <= (r - k) tol_p; with Cholesky's backward error (about r u ||K||) that
+ *    stays under rank_tol max(diag K) <= rank_tol lambda_max (Weyl);
+ *  - the ones it keeps are above it: lambda_k(K) >= sigma_min(L)^2 - error >= 1 / B2(L_11) - error
+ *    (S adds a semidefinite term; L's rows below L_11 only raise sigma_min), against
+ *    rank_tol ||K||_1 >= rank_tol lambda_max, as the full-rank bound does.
+ * Then lambda = (B B^T)^+ d with B = P L (the minimum-norm least-squares solution, as the eigenvalues
+ * would give it: a correction's d need not be in K's range): B^+ = R^-1 Q^T P^T from L = Q R
+ * (Householder), so lambda = P Q [R^-T R^-1 (Q^T P^T d)_1..k; 0]. About r^3 / 3 + 2 r k^2 flops
+ * against the eigen-decomposition's 9 r^3. Returns 0 where the certificate fails (the eigenvalues
+ * decide), else the rank; ||K||_1 into *anorm_out. */
+static int solve_pivoted(const vt_model *m, vt_data *d, double *anorm_out) {
+    const int r = m->nrows;
+    double maxdiag = 0;
+    for (int i = 0; i < r; i++) maxdiag = fmax(maxdiag, d->K[(size_t)i * r + i]);
+    if (!(maxdiag > 0) || 4.0 * r * r * DBL_EPSILON > 0.5 * m->rank_tol) return 0;
+    const double tol_p = 0.25 * m->rank_tol * maxdiag / r;
+    int *piv = d->iwork, k = 0;
+    double *work = d->lwork; /* dpstrf's 2 r, then L's r x k copy, tau (k) and the QR's work (k) */
+    memcpy(d->Kf, d->K, sizeof(double) * (size_t)r * (size_t)r);
+    const int info = LAPACKE_dpstrf_work(LAPACK_COL_MAJOR, 'L', r, d->Kf, r, piv, &k, tol_p, work);
+    if (info < 0 || k < 1) return 0;
+    const double anorm = *anorm_out = anorm_upper(d->K, r, d->ev);
+    if ((r - k) * tol_p + 4.0 * r * DBL_EPSILON * anorm >= 0.5 * m->rank_tol * maxdiag) return 0;
+    const double B2 = inv_factor_bound(d->Kf, k, r, d->Gs);
+    if (!(1 / B2 > 2 * (m->rank_tol + 4 * r * DBL_EPSILON) * anorm)) return 0;
+    double *Lc = work, *tau = work + (size_t)r * k, *qw = tau + k;
+    for (int j = 0; j < k; j++)
+        for (int i = 0; i < r; i++) Lc[(size_t)j * r + i] = i < j ? 0 : d->Kf[(size_t)j * r + i];
+    if (LAPACKE_dgeqrf_work(LAPACK_COL_MAJOR, r, k, Lc, r, tau, qw, k) != 0) return 0;
+    double *lp = d->ev; /* r: P^T d, then P^T lambda */
+    for (int i = 0; i < r; i++) lp[i] = d->dvec[piv[i] - 1];
+    if (LAPACKE_dormqr_work(LAPACK_COL_MAJOR, 'L', 'T', r, 1, k, Lc, r, tau, lp, r, qw, k) != 0) return 0;
+    LAPACKE_dtrtrs_work(LAPACK_COL_MAJOR, 'U', 'N', 'N', k, 1, Lc, r, lp, r);
+    LAPACKE_dtrtrs_work(LAPACK_COL_MAJOR, 'U', 'T', 'N', k, 1, Lc, r, lp, r);
+    for (int i = k; i < r; i++) lp[i] = 0;
+    if (LAPACKE_dormqr_work(LAPACK_COL_MAJOR, 'L', 'N', r, 1, k, Lc, r, tau, lp, r, qw, k) != 0) return 0;
+    for (int i = 0; i < r; i++) d->lambda[piv[i] - 1] = lp[i];
+    /* the condition over the kept part: kappa(L L^T) = kappa(R)^2, R's from its 1-norm estimate */
+    double rc = 0;
+    LAPACKE_dtrcon_work(LAPACK_COL_MAJOR, '1', 'U', 'N', k, Lc, r, &rc, qw, d->iwork + r);
+    d->k_cond = rc > 0 ? 1 / (rc * rc) : INFINITY;
+    return k;
+}
+
+/* the minimum-norm lambda = V diag(1/e) V^T d over K's eigenvalues above the rank tolerance;
+ * the rank, the condition over the kept eigenvalues, and lambda_max into *emax */
+static vt_status solve_eigen(const vt_model *m, vt_data *d, double *emax_out, vt_error *err) {
+    const int r = m->nrows;
+    memcpy(d->Kf, d->K, sizeof(double) * (size_t)r * (size_t)r);
+    int info = LAPACKE_dsyevd_work(LAPACK_COL_MAJOR, 'V', 'L', r, d->Kf, r, d->ev, d->lwork, m->nlwork, d->iwork, m->niwork);
+    if (info != 0) return vt__fail(err, VT_E_NUMERIC, "loops: the eigen-decomposition of K failed (%d)", info);
+    double emax = 0;
+    for (int i = 0; i < r; i++) emax = fmax(emax, fabs(d->ev[i]));
+    double tol = m->rank_tol * emax;
+    int rank = 0;
+    double emin = emax;
+    for (int i = 0; i < r; i++) {
+        rank += fabs(d->ev[i]) > tol;
+        if (fabs(d->ev[i]) > tol) emin = fmin(emin, fabs(d->ev[i]));
+    }
+    d->k_cond = emin > 0 ? emax / emin : INFINITY; /* over the retained eigenvalues */
+    /* eigenvector j is column j in column-major order: V(i, j) = Kf[j r + i] */
+    double *c = d->Gs; /* r scratch: V^T d */
+    for (int j = 0; j < r; j++) {
+        double s = 0;
+        for (int i = 0; i < r; i++) s += d->Kf[(size_t)j * r + i] * d->dvec[i];
+        c[j] = fabs(d->ev[j]) > tol ? s / d->ev[j] : 0;
+    }
+    for (int i = 0; i < r; i++) {
+        double s = 0;
+        for (int j = 0; j < r; j++) s += d->Kf[(size_t)j * r + i] * c[j];
+        d->lambda[i] = s;
+    }
+    d->loop_rank = rank;
+    *emax_out = emax;
+    return VT_OK;
+}
+
+/* step 6: (K, d) => lambda, K lambda = d (Eq. 53): Cholesky where K has full rank for certain; the
+ * minimum-norm solution otherwise (model.md), by pivoted Cholesky where its rank is certified, else
+ * over K's eigenvalues above the rank tolerance; the rank, the condition estimate and the solver
+ * used into the data */
 vt_status vt__loop_solve(const vt_model *m, vt_data *d, vt_error *err) {
     const int r = m->nrows;
     char lab[160];
@@ -812,7 +896,7 @@ vt_status vt__loop_solve(const vt_model *m, vt_data *d, vt_error *err) {
          * backward error (about r u ||K||), so lambda_min(K) > tol ||K||_1 >= tol lambda_max when 1 / B2
          * clears it with that error and a factor 2 to spare; two triangular solves instead of a
          * factorisation. The bound can be pessimistic; then the shifted factorisation decides. */
-        const double B2 = inv_factor_bound(d->Kf, r, d->Gs);
+        const double B2 = inv_factor_bound(d->Kf, r, r, d->Gs);
         if (1 / B2 > 2 * (m->rank_tol + 4 * r * DBL_EPSILON) * anorm) full = 4;
     }
     if (info == 0 && !full) {
@@ -829,34 +913,17 @@ vt_status vt__loop_solve(const vt_model *m, vt_data *d, vt_error *err) {
         d->loop_rank = r;
         d->k_cond = 1 / rcond;
     } else {
-        memcpy(d->Kf, d->K, sizeof(double) * (size_t)r * (size_t)r);
-        info = LAPACKE_dsyevd_work(LAPACK_COL_MAJOR, 'V', 'L', r, d->Kf, r, d->ev, d->lwork, m->nlwork, d->iwork, m->niwork);
-        if (info != 0) return vt__fail(err, VT_E_NUMERIC, "loops: the eigen-decomposition of K failed (%d)", info);
-        double emax = 0;
-        for (int i = 0; i < r; i++) emax = fmax(emax, fabs(d->ev[i]));
-        double tol = m->rank_tol * emax;
-        int rank = 0;
-        double emin = emax;
-        for (int i = 0; i < r; i++) {
-            rank += fabs(d->ev[i]) > tol;
-            if (fabs(d->ev[i]) > tol) emin = fmin(emin, fabs(d->ev[i]));
-        }
-        d->k_cond = emin > 0 ? emax / emin : INFINITY; /* over the retained eigenvalues */
-        /* minimum-norm lambda = V diag(1/e) V^T d over the retained eigenvalues; eigenvector j is
-         * column j in column-major order: V(i, j) = Kf[j r + i] */
-        double *c = d->Gs; /* r scratch: V^T d */
-        for (int j = 0; j < r; j++) {
-            double s = 0;
-            for (int i = 0; i < r; i++) s += d->Kf[(size_t)j * r + i] * d->dvec[i];
-            c[j] = fabs(d->ev[j]) > tol ? s / d->ev[j] : 0;
-        }
-        for (int i = 0; i < r; i++) {
-            double s = 0;
-            for (int j = 0; j < r; j++) s += d->Kf[(size_t)j * r + i] * c[j];
-            d->lambda[i] = s;
+        double scale = 0; /* lambda_max(K), or the bound ||K||_1 on it */
+        const int rank = d->loop_eigen_only ? 0 : solve_pivoted(m, d, &scale);
+        if (rank > 0) {
+            d->loop_solver = 4;
+            d->loop_rank = rank;
+        } else {
+            vt_status st = solve_eigen(m, d, &scale, err);
+            if (st != VT_OK) return st;
         }
         /* consistency: d must lie in the range of K */
-        double res = 0, dn = 0, ln = 0, *y = d->Gs; /* c is spent */
+        double res = 0, dn = 0, ln = 0, *y = d->Gs;
         int worst = 0;
         residual_upper(d->K, r, d->lambda, d->dvec, y);
         for (int i = 0; i < r; i++) {
@@ -864,14 +931,12 @@ vt_status vt__loop_solve(const vt_model *m, vt_data *d, vt_error *err) {
             dn = fmax(dn, fabs(d->dvec[i]));
             ln = fmax(ln, fabs(d->lambda[i]));
         }
-        if (res > 1e-8 * dn + 1e-14 * emax * ln + 1e-300 && !d->minv) { /* a correction: least squares */
+        if (res > 1e-8 * dn + 1e-14 * scale * ln + 1e-300 && !d->minv) /* a correction: least squares */
             return vt__fail(err, VT_E_SINGULAR,
                             "%s: the cut-joint constraints are inconsistent at this state (K is singular, rank %d of %d, "
                             "and d is not in its range): the state is off the constraint manifold; project it first "
                             "(vtdyn simulate --stabilization projection, or vt_project_state)",
-                            loop_label(m, loop_of_row(m, worst), lab, sizeof lab), rank, r);
-        }
-        d->loop_rank = rank;
+                            loop_label(m, loop_of_row(m, worst), lab, sizeof lab), d->loop_rank, r);
     }
     for (int i = 0; i < r; i++)
         if (!isfinite(d->lambda[i]))
@@ -884,7 +949,8 @@ vt_status vt__loop_solve(const vt_model *m, vt_data *d, vt_error *err) {
 int vt_data_loop_rank(const vt_data *d) { return d->m->nloops ? d->loop_rank : 0; }
 double vt_data_loop_condition(const vt_data *d) { return d->m->nloops ? d->k_cond : 1; }
 const char *vt_data_loop_solver(const vt_data *d) {
-    static const char *const names[] = {"cholesky", "cholesky, certified", "eigen", "cholesky, certified by a bound"};
+    static const char *const names[] = {"cholesky", "cholesky, certified", "eigen", "cholesky, certified by a bound",
+                                        "pivoted cholesky, certified rank"};
     return d->m->nloops ? names[d->loop_solver] : "";
 }
 const double *vt_data_loop_lambda(const vt_data *d) { return d->lambda; }

@@ -23,6 +23,7 @@ foreach(t ${VT_TESTS})
   set_tests_properties(${t}_threads1 PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1;VTDYN_GRAIN=4;OMP_WAIT_POLICY=passive")
 endforeach()
 target_include_directories(test_simulate PRIVATE ${PROJECT_SOURCE_DIR}/src) # the preconditioner's solve, an internal
+target_include_directories(test_loops PRIVATE ${PROJECT_SOURCE_DIR}/src) # loop_eigen_only, to compare the two rank-deficient solves
 
 # the command line's help, manual page and documentation against its parser: once (no threads involved)
 add_executable(test_cli test_cli.c)

@@ -3,6 +3,7 @@
  * redundant hinge rows), a parallelogram closed twice, a closed chain of 50 bodies, near-toggle
  * four-bars, and the loop wrenches as external loads on the cut system. */
 #include "testutil.h"
+#include "internal.h" /* loop_eigen_only: the rank-deficient solve by eigenvalues, to compare */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -228,7 +229,7 @@ static void test_planar_four_bar_redundant(void **s) {
     forward_ok(mb, db);
     assert_int_equal(vt_data_loop_rank(dh), 2);
     assert_int_equal(vt_data_loop_rank(db), 2);
-    assert_string_equal(vt_data_loop_solver(dh), "eigen");
+    assert_string_equal(vt_data_loop_solver(dh), "pivoted cholesky, certified rank");
     assert_true(rel_err(vt_data_qdd(dh), vt_data_qdd(db), 3) <= 1e-10);
     check_reference(mh, dh, 1e-10);
     /* the minimum-norm multipliers carry nothing on the redundant rows */
@@ -252,6 +253,81 @@ static void test_parallelogram_closed_twice(void **s) {
     const double *l2 = vt_data_loop_lambda(d2), *l1 = vt_data_loop_lambda(d1);
     for (int i = 0; i < 3; i++) assert_true(fabs(l2[i] - 0.5 * l1[i]) <= 1e-9 * (1 + fabs(l1[i])));
     vt_data_free(d2); vt_data_free(d1); vt_model_free(m2); vt_model_free(m1);
+}
+
+/* forward on d with the rank-deficient K solved by pivoted Cholesky, then by eigenvalues: the same
+ * rank and minimum-norm multipliers, and both sets of accelerations as near the long-double
+ * reference as K's condition allows; the worst errors over that allowance into *eq, the multipliers'
+ * difference into *el */
+static void pivoted_vs_eigen(vt_model *m, vt_data *d, const char *what, double *eq, double *el) {
+    const int nv = vt_model_nv(m), r = vt_model_loop_rows(m);
+    double *q1 = malloc(sizeof(double) * (size_t)(2 * nv + r)), *ref = q1 + nv + r;
+    vt_error err;
+    d->loop_eigen_only = 0;
+    forward_ok(m, d);
+    const int rank = vt_data_loop_rank(d);
+    assert_true(rank < r);
+    assert_string_equal(vt_data_loop_solver(d), "pivoted cholesky, certified rank");
+    memcpy(q1, vt_data_qdd(d), sizeof(double) * (size_t)nv);
+    memcpy(q1 + nv, vt_data_loop_lambda(d), sizeof(double) * (size_t)r);
+    const double cond = vt_data_loop_condition(d);
+    assert_int_equal(vt_reference_forward(m, d, 1, ref, NULL, &err), VT_OK);
+    d->loop_eigen_only = 1;
+    forward_ok(m, d);
+    assert_string_equal(vt_data_loop_solver(d), "eigen");
+    assert_int_equal(vt_data_loop_rank(d), rank);
+    const double allow = fmax(1e-13, 1e-15 * vt_data_loop_condition(d) * 100);
+    const double ep = rel_err(q1, ref, nv), ee = rel_err(vt_data_qdd(d), ref, nv);
+    const double dl = rel_err(q1 + nv, vt_data_loop_lambda(d), r);
+    print_message("%-34s rank %2d of %d, cond %.1e (eigen %.1e): qdd error %.1e pivoted, %.1e eigen; lambda differ by %.1e\n",
+                  what, rank, r, cond, vt_data_loop_condition(d), ep, ee, dl);
+    *eq = fmax(*eq, fmax(ep, ee) / allow);
+    *el = fmax(*el, dl / fmax(1e-6, 1e-15 * vt_data_loop_condition(d) * 100));
+    d->loop_eigen_only = 0;
+    free(q1);
+}
+
+/* Redundant loops solved without K's eigenvalues: the pivoted Cholesky's certified rank and its
+ * minimum-norm multipliers equal the eigen-decomposition's on the planar four-bar closed by a hinge,
+ * the parallelogram closed twice, and random trees of 20 to 200 bodies anchored to the world at
+ * 4 to 10 bodies each (rows shared by the anchors' common joints) */
+static void test_pivoted_matches_eigen(void **s) {
+    (void)s;
+    double eq = 0, el = 0;
+    vt_model *mh = four_bar(1.0, 0.4, 1.2, 0.8, 0.7, "hinge", 0, NULL, NULL);
+    vt_model *m2 = four_bar(1.0, 0.5, 1.0, 0.5, 1.1, "ball", 1, NULL, NULL);
+    vt_data *dh = vt_data_create(mh), *d2 = vt_data_create(m2);
+    pivoted_vs_eigen(mh, dh, "four-bar closed by a hinge", &eq, &el);
+    pivoted_vs_eigen(m2, d2, "parallelogram closed twice", &eq, &el);
+    vt_data_free(dh); vt_data_free(d2); vt_model_free(mh); vt_model_free(m2);
+    const int sizes[6][2] = {{20, 4}, {50, 6}, {100, 10}, {200, 10}, {100, 10}, {300, 20}};
+    for (int c = 0; c < 6; c++) {
+        const int n = sizes[c][0], nl = sizes[c][1];
+        vt_generate_options o = {.kind = "random", .n = n, .joint = c % 2 ? "mixed" : "revolute", .seed = 3u + c};
+        vt_builder *b = generated_builder(&o);
+        vt_model *m0 = compile_ok(b);
+        vt_data *d0 = vt_data_create(m0);
+        vt_kinematics(m0, d0);
+        vt_error err;
+        for (int l = 0; l < nl; l++) {
+            const int k = n - 1 - l * n / nl;
+            double r[3], E[9];
+            const double zero[3] = {0, 0, 0};
+            vt_data_body_pose(d0, k, r, E);
+            char name[16];
+            snprintf(name, sizeof name, "anchor%d", l);
+            assert_true(vt_builder_add_loop(b, name, "ball", vt_model_body_name(m0, k), zero, NULL, "world", r, NULL, 1, &err) >= 0);
+        }
+        vt_model *m = compile_ok(b);
+        vt_data *d = vt_data_create(m);
+        assert_int_equal(vt_project_state(m, d, 0, NULL, NULL, &err), VT_OK); /* C v = 0: d in K's range */
+        char what[64];
+        snprintf(what, sizeof what, "random %s, n %d, %d anchors", o.joint, n, nl);
+        pivoted_vs_eigen(m, d, what, &eq, &el);
+        vt_data_free(d); vt_data_free(d0); vt_model_free(m); vt_model_free(m0); vt_builder_free(b);
+    }
+    assert_true(eq <= 1); /* within 1e-13, or 1e-13 cond(K) */
+    assert_true(el <= 1); /* within 1e-6, or 1e-13 cond(K) */
 }
 
 /* a chain of 50 bodies closed onto the world where its tip is */
@@ -310,9 +386,9 @@ static void test_near_toggle(void **s) {
  * at rest and in equilibrium both are zero */
 /* Ill-conditioned Ks of full rank (1e8 < cond < 1e10): the solve must call them full rank, not by the
  * cheap condition estimate (too near the tolerance) but by a certificate, and solve them by Cholesky;
- * the accelerations agree with the long-double reference. The first (150 rows, cond 4.9e9) is too
- * near the tolerance for the bound on ||K^-1|| from the factor, so K - sigma I is factored; the
- * second (90 rows, cond 2.6e8) is settled by the bound alone. */
+ * the accelerations agree with the long-double reference. The first (150 rows, condition estimate
+ * 2.8e8) is too near the tolerance for the bound on ||K^-1|| from the factor, so K - sigma I is
+ * factored; the second (90 rows, 2.6e8) is settled by the bound alone. */
 static void test_ill_conditioned_full_rank(void **s) {
     (void)s;
     const struct { int n, loops, seed; const char *solver; } cases[2] = {
@@ -395,6 +471,7 @@ int main(void) {
         cmocka_unit_test(test_spatial_four_bar),
         cmocka_unit_test(test_planar_four_bar_redundant),
         cmocka_unit_test(test_parallelogram_closed_twice),
+        cmocka_unit_test(test_pivoted_matches_eigen),
         cmocka_unit_test(test_closed_chain_50),
         cmocka_unit_test(test_near_toggle),
         cmocka_unit_test(test_ill_conditioned_full_rank),
