@@ -3,7 +3,8 @@
  * Newton solves matrix-free GMRES past 40 unknowns) with Baumgarte, beside forward dynamics, and the
  * projection's own cost in forward calls. One thread. Adaptive methods: one step of their own
  * choosing per vt_sim_step (rtol 1e-8, first step 1e-4).
- *   bench_sim [NMAX] [SECONDS]   CSV on stdout: case,n,loops,method,ns_per_body_step,fd_per_step */
+ *   bench_sim [NMAX] [SECONDS] [NMIN] [CASE]   CSV on stdout: case,n,loops,method,ns_per_body_step,fd_per_step
+ * n = NMIN (100), 10 NMIN, .. NMAX; CASE: chain, random1 or random10 alone (default all three) */
 #include "bench_util.h"
 #include <math.h>
 #ifndef M_PI
@@ -155,14 +156,20 @@ int main(int argc, char **argv) {
     single_thread_blas(argv);
     const int nmax = argc > 1 ? atoi(argv[1]) : 100000;
     const double seconds = argc > 2 ? atof(argv[2]) : 1;
+    const int nmin = argc > 3 ? atoi(argv[3]) : 100;
+    const char *only = argc > 4 ? argv[4] : "";
     printf("# bench_sim on %s, one thread, dt 1e-4\n", cpu_label());
     printf("case,n,loops,method,ns_per_body_step,fd_per_step\n");
-    for (int n = 100; n <= nmax; n *= 10) {
-        vt_builder *b = coiled_chain(n);
-        anchor_loops(b, 1);
-        run("chain", b, 1, seconds);
-        vt_builder_free(b);
+    for (int n = nmin > 0 ? nmin : 100; n <= nmax; n *= 10) {
+        vt_builder *b;
+        if (!*only || !strcmp(only, "chain")) {
+            b = coiled_chain(n);
+            anchor_loops(b, 1);
+            run("chain", b, 1, seconds);
+            vt_builder_free(b);
+        }
         for (int nl = 1; nl <= 10; nl += 9) {
+            if (*only && strcmp(only, nl == 1 ? "random1" : "random10")) continue;
             vt_generate_options g = {.kind = "random", .n = n, .joint = "mixed", .seed = 7};
             char *json = vt_generate(&g, &(vt_error){0});
             vt_error err;

@@ -409,9 +409,16 @@ vt_status vt_body_jacobian(const vt_model *m, vt_data *d, int body, const double
  * with y = 0 (minv mode 2): step 1 (positions, world poses for the loop ends), step 2 (the factors;
  * a'_i = 0), steps 3-7 with d = -e (K = C M^-1 C^T, its rank and minimum-norm solve, least squares
  * where e is outside K's range), step 8 (x = M^-1 C^T lambda). O(n + rows^3), serial, no allocation;
- * the dense reference's manifold step (integrate.c) computes the same. */
-vt_status vt__constraint_correction(const vt_model *m, vt_data *d, const double *e, double *x, vt_error *err) {
-    if (m->flex_locked) vt__flex_lock(m, d);
+ * the dense reference's manifold step (integrate.c) computes the same.
+ * how: FULL; POSED, where vt_kinematics has just run at d->q (vt_loop_rates), so step 1 is not
+ * repeated; AGAIN, a chord step of Gauss-Newton: the last correction's operator (its articulated
+ * factors, H rows and K, at the q it ran at; K's solve redone, rows^3 / 3) on new errors, with the
+ * poses of the current q in step 8: x = -M0^-1 C0^T K0^+ e, steps 6-8 only. For the iterations after
+ * a small correction, where the operator's change, O(|dq|), only slows the convergence by that
+ * factor; the data's passes must not have run since that correction (positions may). */
+enum { CORR_FULL, CORR_POSED, CORR_AGAIN };
+static vt_status correction(const vt_model *m, vt_data *d, const double *e, double *x, int how, vt_error *err) {
+    if (m->flex_locked && how == CORR_FULL) vt__flex_lock(m, d);
     memset(d->tau_eff, 0, sizeof(double) * (size_t)m->nv);
     locked_modal(m, NULL, x);
     double *qdd = d->qdd, *acc = d->acc;
@@ -420,27 +427,31 @@ vt_status vt__constraint_correction(const vt_model *m, vt_data *d, const double 
     d->minv = 2;
     d->proj_e = e;
     vt__factors_at_q(m, d, 0);
-    vt__kin_range(m, d, 0, m->n, 0, 1, 0);
-    const int bad = vt__back_range(m, d, 0, m->n);
     vt_status st = VT_OK;
-    if (bad >= 0) {
-        const int i = m->scene_of_pass[bad];
-        st = !vt__modal_mass_ok(m, d, bad)
-                 ? vt__fail(err, VT_E_SINGULAR, "projection: body '%s': the modal mass matrix M_i(eta) is not positive definite",
-                            m->body_name[i])
-                 : vt__fail(err, VT_E_SINGULAR, "projection: joint '%s' (body '%s'): the articulated inertia is singular",
-                            m->joint_name[i], m->body_name[i]);
+    if (how == CORR_AGAIN) {
+        for (int i = 0; i < m->nrows; i++) d->dvec[i] = -e[i];
+    } else {
+        if (how == CORR_FULL) vt__kin_range(m, d, 0, m->n, 0, 1, 0);
+        const int bad = vt__back_range(m, d, 0, m->n);
+        if (bad >= 0) {
+            const int i = m->scene_of_pass[bad];
+            st = !vt__modal_mass_ok(m, d, bad)
+                     ? vt__fail(err, VT_E_SINGULAR, "projection: body '%s': the modal mass matrix M_i(eta) is not positive definite",
+                                m->body_name[i])
+                     : vt__fail(err, VT_E_SINGULAR, "projection: joint '%s' (body '%s'): the articulated inertia is singular",
+                                m->joint_name[i], m->body_name[i]);
+        }
+        if (st == VT_OK) st = vt__loop_ends(m, d, err);
+        if (st == VT_OK) {
+            for (int q = m->npath - 1; q >= 0; q--) vt__loop_h_body(m, d, m->path_bodies[q], 1);
+            vt__loop_k_reduce(m, d);
+        }
     }
-    if (st == VT_OK) st = vt__loop_ends(m, d, err);
-    if (st == VT_OK) {
-        for (int q = m->npath - 1; q >= 0; q--) vt__loop_h_body(m, d, m->path_bodies[q], 1);
-        vt__loop_k_reduce(m, d);
-        st = vt__loop_solve(m, d, err);
-    }
+    if (st == VT_OK) st = vt__loop_solve(m, d, err);
     if (st == VT_OK) {
         for (int q = 0; q < m->nfpath; q++) vt__loop_f_body(m, d, m->fpath_bodies[q]);
         vt__fwd_range(m, d, 0, m->n);
-        vt__factors_at_q(m, d, 1);
+        if (how != CORR_AGAIN) vt__factors_at_q(m, d, 1); /* the chord's factors are not at d->q */
     }
     d->minv = 0;
     d->proj_e = NULL;
@@ -449,4 +460,13 @@ vt_status vt__constraint_correction(const vt_model *m, vt_data *d, const double 
     for (int k = 0; st == VT_OK && k < m->nv; k++)
         if (!isfinite(x[k])) st = vt__fail(err, VT_E_NUMERIC, "projection: the correction is not finite");
     return st;
+}
+vt_status vt__constraint_correction(const vt_model *m, vt_data *d, const double *e, double *x, vt_error *err) {
+    return correction(m, d, e, x, CORR_FULL, err);
+}
+vt_status vt__constraint_correction_posed(const vt_model *m, vt_data *d, const double *e, double *x, vt_error *err) {
+    return correction(m, d, e, x, CORR_POSED, err);
+}
+vt_status vt__constraint_correction_again(const vt_model *m, vt_data *d, const double *e, double *x, vt_error *err) {
+    return correction(m, d, e, x, CORR_AGAIN, err);
 }

@@ -101,15 +101,17 @@ out:
 
 /* positions by Gauss-Newton onto phi(q) = 0 (until |phi| <= 1e-12, or an iteration that does not
  * decrease it: the floor of rounding), then velocities onto phi_dot = J v = 0, each step
- * x = -H^-1 J^T K^+ e: through the loop stage (O(n) per iteration, no allocation: the data's pwork)
- * or, dense, by the reference; returns the largest corrections */
+ * x = -H^-1 J^T K^+ e: through the loop stage (O(n) per iteration, no allocation: the data's pwork;
+ * once a correction is small, the next ones with its operator) or, dense, by the reference; returns
+ * the largest corrections */
 static vt_status project_with(const vt_model *m, vt_data *d, int dense, double *dq_out, double *dv_out, vt_error *err) {
     const int nv = m->nv, r = m->nrows;
     double *phi = d->pwork, *phidot = d->pwork + r, *x = d->pwork + 2 * r + 1;
     double dq = 0, dv = 0, e_prev = INFINITY;
     vt_status (*const correction)(const vt_model *, vt_data *, const double *, double *, vt_error *) =
-        dense ? manifold_step_dense : vt__constraint_correction;
+        dense ? manifold_step_dense : vt__constraint_correction_posed; /* each right after vt_loop_rates */
     vt_status st = VT_OK;
+    double last = INFINITY; /* the largest coordinate change of the last correction */
     for (int it = 0; it < 20 && st == VT_OK; it++) {
         vt_loop_rates(m, d, phi, phidot); /* phi_dot too: where the loop ends, it is that of the final q */
         double e = 0;
@@ -117,9 +119,13 @@ static vt_status project_with(const vt_model *m, vt_data *d, int dense, double *
         /* converged, or at the floor of rounding: an iteration that did not decrease |phi| */
         if (e <= 1e-12 || e >= e_prev) break;
         e_prev = e;
-        st = correction(m, d, phi, x, err);
+        /* after a correction below 1e-4 (rad or m) the operator barely moved: reuse it (a chord
+         * step: no step 1 or 2, K not re-assembled), which contracts |phi| by about that factor */
+        st = !dense && last <= 1e-4 ? vt__constraint_correction_again(m, d, phi, x, err) : correction(m, d, phi, x, err);
         if (st != VT_OK) break;
-        for (int i = 0; i < nv; i++) dq = fmax(dq, fabs(x[i]));
+        last = 0;
+        for (int i = 0; i < nv; i++) last = fmax(last, fabs(x[i]));
+        dq = fmax(dq, last);
         vt_integrate_q(m, d->q, x, 1.0);
         if (it == 19) vt_loop_rates(m, d, NULL, phidot);
     }

@@ -510,6 +510,11 @@ VT_HIDDEN vt_status vt__forward_impl(const vt_model *m, vt_data *d, int allow_pa
  * least-squares correction onto the manifold, through the loop stage (K's rank and minimum-norm
  * solve), O(n + rows^3) */
 VT_HIDDEN vt_status vt__constraint_correction(const vt_model *m, vt_data *d, const double *e, double *x, vt_error *err);
+/* dynamics.c: the same where vt_kinematics has just run at d->q (its step 1 not repeated) */
+VT_HIDDEN vt_status vt__constraint_correction_posed(const vt_model *m, vt_data *d, const double *e, double *x, vt_error *err);
+/* dynamics.c: the same with the last correction's operator (a chord step; see there), where the
+ * data's passes have not run since it */
+VT_HIDDEN vt_status vt__constraint_correction_again(const vt_model *m, vt_data *d, const double *e, double *x, vt_error *err);
 /* dynamics.c: (H + A) x = y, A = diag(arm) on the joint coordinates (pass order) and g1 Dee + g2 Kee
  * on the modal ones (springs on): the articulated passes with A as armature, O(n), no allocation.
  * arm may not be NULL; free joints take no armature (no springs act on them). */
