@@ -410,8 +410,10 @@ VT_API double vt_data_loop_condition(const vt_data *d);
 /* after vt_forward: how K lambda = d was solved: "cholesky" (full rank by the condition estimate),
  * "cholesky, certified by a bound" (an estimate near the rank tolerance, but a rigorous bound on
  * ||K^-1|| from the factor shows full rank), "cholesky, certified" (the bound could not tell;
- * K - tol ||K||_1 I factored too, so full rank for certain), "eigen" (rank-deficient or too near the
- * tolerance: minimum-norm lambda), or "" without loops */
+ * K - tol ||K||_1 I factored too, so full rank for certain), "pivoted cholesky, certified rank"
+ * (rank-deficient for certain: the rank from a pivoted factor whose dropped and kept pivots prove it,
+ * minimum-norm lambda by QR), "eigen" (rank-deficient or too near the tolerance where that proof
+ * fails: minimum-norm lambda from the eigenvalues), or "" without loops */
 VT_API const char *vt_data_loop_solver(const vt_data *d);
 VT_API void vt_data_loop_wrench(const vt_data *d, int loop, double wrench[6]);
 /* The same for other multipliers (all rows, e.g. the dense reference's), at the geometry of the
