@@ -2,9 +2,11 @@
  * by the library alone, no formatting or files, so that the sweep's cases per second can be read
  * against it.
  *   bench_sweep cases SCENE N [SEED]          N random cases of SCENE as JSON lines (stdout)
- *   bench_sweep batch SCENE CASES THREADS [T_END DT]
- *       forward evaluations by vt_forward_batch, or (T_END) one rk4 simulation per case in an
- *       OpenMP loop; prints "cases_per_s X" of the fastest of 5 rounds. */
+ *   bench_sweep batch SCENE CASES THREADS [T_END DT [ROUNDS]]
+ *       forward evaluations by vt_forward_batch (T_END 0 or absent), or one rk4 simulation per case
+ *       in an OpenMP loop; prints "cases_per_s X" of the fastest of ROUNDS rounds (5). bench_sweep.sh
+ *       asks for 1, so that the batch and the sweep are each the fastest of the same alternated
+ *       rounds (the fastest of 5 per round would favour the batch by the host's noise). */
 #include "bench_util.h"
 #include <math.h>
 #include <omp.h>
@@ -63,6 +65,7 @@ int main(int argc, char **argv) {
     vt_model *m = vt_compile(b, NULL);
     const int threads = atoi(argv[4]);
     const double t_end = argc > 6 ? atof(argv[5]) : 0, dt = argc > 6 ? atof(argv[6]) : 0;
+    const int rounds = argc > 7 && atoi(argv[7]) > 0 ? atoi(argv[7]) : 5;
     char *text = NULL;
     size_t len = 0;
     FILE *f = fopen(argv[3], "rb");
@@ -93,7 +96,7 @@ int main(int argc, char **argv) {
         memcpy(q0 + (size_t)c * (size_t)(nq + nv) + nq, vt_data_v(ds[c]), sizeof(double) * (size_t)nv);
     }
     double best = 1e300;
-    for (int round = 0; round < 5; round++) {
+    for (int round = 0; round < rounds; round++) {
         const double t0 = now();
         if (t_end <= 0) {
             vt_forward_batch(m, ds, n, threads, NULL, NULL);

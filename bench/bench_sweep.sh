@@ -27,7 +27,7 @@ for scene in $scenes; do
   big=0; [ "$name" = tree1024 ] && big=1
   for kind in ${KINDS:-forward simulate}; do
     if [ $kind = forward ]; then
-      n=$([ $big = 1 ] && echo 2000 || echo 20000); sim=""; base_sim=""
+      n=$([ $big = 1 ] && echo 2000 || echo 20000); sim=""; base_sim="0 0"
     else
       n=$([ $big = 1 ] && echo ${SIM_N_BIG:-200} || echo ${SIM_N:-400})
       tend=$([ $big = 1 ] && echo ${SIM_T_BIG:-0.01} || echo 0.25)
@@ -37,7 +37,7 @@ for scene in $scenes; do
     declare -A best=()
     for r in $(seq "$R"); do
       for t in 1 2; do
-        x=$("$S" batch "$scene" "$W/cases.jsonl" $t $base_sim | awk '{print $2}')
+        x=$("$S" batch "$scene" "$W/cases.jsonl" $t $base_sim 1 | awk '{print $2}')   # one round: each side the fastest of R
         k="batch_t$t"; [ -z "${best[$k]:-}" ] || awk "BEGIN{exit !($x > ${best[$k]})}" && best[$k]=$x
       done
       for np in 1 2; do

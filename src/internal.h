@@ -222,6 +222,9 @@ typedef struct {
     double schur0[36];   /* M_rr - P Mee^-1 P^T at eta = 0 (P = [Pt; Pr]): only S moves it with eta */
     double pd_gain;      /* M_i(eta) is positive definite while |Pt eta| pd_gain < 1 (modal.c) */
     int ws;              /* its workspace in data->mws (flex on) */
+    int jrev;            /* the joint is one rotation (T_joint = [0; ja], r_j = 0): step 1's revolute kernel */
+    int r0_eye;          /* the joint's input frame is not rotated (R0 = E3): the node's pose skips R0 */
+    double ja[3];        /* jrev: the axis */
 } vt_mbody;
 
 typedef struct {

@@ -28,9 +28,11 @@ static int ws_size(int mp, int nvj, int nm) {
     return 6 * mp + 6 * nvj + nm * nm + 6 * nm + nm * nvj + 6 * nvj + nvj * nvj + nvj + nm + 6 * mp + mp * mp + mp;
 }
 
-static inline mws_t ws_of(const vt_model *m, const vt_data *d, const vt_mbody *B) {
+/* the workspace of a body with mp node modes, nvj joint and nm own coordinates (constants where
+ * the caller's are) */
+static inline __attribute__((always_inline)) mws_t ws_at(const vt_data *d, const vt_mbody *B, const int mp,
+                                                          const int nvj, const int nm) {
     mws_t w;
-    const int mp = B->mp, nvj = m->pb[B->body].nv, nm = B->nm;
     double *p = d->mws + B->ws;
     w.Gp = p; p += 6 * mp;
     w.S = p; p += 6 * nvj;
@@ -45,6 +47,10 @@ static inline mws_t ws_of(const vt_model *m, const vt_data *d, const vt_mbody *B
     w.hm = p; p += mp * mp;
     w.hp = p;
     return w;
+}
+
+static inline mws_t ws_of(const vt_model *m, const vt_data *d, const vt_mbody *B) {
+    return ws_at(d, B, B->mp, m->pb[B->body].nv, B->nm);
 }
 
 /* the loops over a body's modes: fully unrolled where step 2's dispatch makes their count a constant
@@ -205,6 +211,12 @@ vt_status vt__modal_compile(vt_model *m, const vt_builder *b, vt_error *err) {
             for (int t = 0; t < 2 * nm * nm; t++) any_strain |= B->Kee[t] != 0;
         }
         if (B->nm) schur_at_rest(P, B);
+        const vt_jgeom *g = &m->jg[k];
+        B->jrev = g->type != VT_JOINT_FIXED && g->type != VT_JOINT_SPHERICAL && g->type != VT_JOINT_FREE &&
+                  g->nprim == 1 && g->prim_kind[0] == VT_PRIM_ROTATION;
+        if (B->jrev) memcpy(B->ja, g->prim_axis[0], sizeof B->ja);
+        B->r0_eye = 1;
+        for (int t = 0; t < 9; t++) B->r0_eye &= P->R0[t] == (t % 4 == 0);
         memcpy(B->mc0, P->mc, sizeof B->mc0);
         memcpy(B->p00, P->p0, sizeof B->p00);
         memcpy(B->R00, P->R0, sizeof B->R00);
@@ -246,8 +258,127 @@ void vt__flex_lock(const vt_model *m, vt_data *d) {
 
 #ifndef VT_NO_MODAL
 /* ---- step 1 ------------------------------------------------------------------------------ */
+/* The node's pose and velocity matrix at once (modal_t.h's node_pose and node_rates, whose numbers
+ * the reference checks): the SO(3) coefficients taken once, exp([th]x) as E3 + sinc [th]x + alpha
+ * (th th^T - |th|^2 E3) without a matrix product, R0 skipped where it is E3, the mode count MP a
+ * constant. => pn, Rn, G (6 x MP) and, when etad is given, G_dot eta_dot. */
+static inline __attribute__((always_inline)) void node_kin(const int MP, const vt_mbody *B, const double *eta,
+                                                            const double *etad, const double p0[3], const double R0[9],
+                                                            double pn[3], double Rn[9], double *G, double gd[6]) {
+    const double *Phi = B->Phi, *Psi = B->Psi;
+    double th[3];
+    UNROLL for (int r = 0; r < 3; r++) {
+        double x = p0[r], t = 0;
+        UNROLL for (int i = 0; i < MP; i++) { x += Phi[r * MP + i] * eta[i]; t += Psi[r * MP + i] * eta[i]; }
+        pn[r] = x;
+        th[r] = t;
+    }
+    const double a2 = v3_dot(th, th);
+    double sinc, al, be, da, db;
+    so3_coeffs(a2, &sinc, &al, &be, &da, &db);
+    const double c0 = 1 - al * a2;
+    double En[9] = {c0 + al * th[0] * th[0], al * th[0] * th[1] - sinc * th[2], al * th[0] * th[2] + sinc * th[1],
+                    al * th[1] * th[0] + sinc * th[2], c0 + al * th[1] * th[1], al * th[1] * th[2] - sinc * th[0],
+                    al * th[2] * th[0] - sinc * th[1], al * th[2] * th[1] + sinc * th[0], c0 + al * th[2] * th[2]};
+    if (B->r0_eye) memcpy(Rn, En, sizeof En);
+    else m3_mul(En, R0, Rn);
+    UNROLL for (int i = 0; i < MP; i++) {
+        const double sv[3] = {Psi[i], Psi[MP + i], Psi[2 * MP + i]};
+        double t1[3], t2[3], w[3], lin[3];
+        v3_cross(th, sv, t1);
+        v3_cross(th, t1, t2);
+        UNROLL for (int r = 0; r < 3; r++) w[r] = sv[r] + al * t1[r] + be * t2[r]; /* J_l Psi_i */
+        v3_cross(pn, w, lin);
+        double *g = G + 6 * i;
+        UNROLL for (int r = 0; r < 3; r++) { g[r] = Phi[r * MP + i] + lin[r]; g[3 + r] = w[r]; }
+    }
+    if (!etad) return;
+    double thd[3] = {0, 0, 0}, pd[3] = {0, 0, 0};
+    UNROLL for (int r = 0; r < 3; r++)
+        UNROLL for (int i = 0; i < MP; i++) { thd[r] += Psi[r * MP + i] * etad[i]; pd[r] += Phi[r * MP + i] * etad[i]; }
+    double t1[3], t2[3], t3[3], wn[3], dw[3], a[3], b[3];
+    v3_cross(th, thd, t1);
+    v3_cross(th, t1, t2);
+    v3_cross(thd, t1, t3);
+    const double tt = v3_dot(th, thd);
+    UNROLL for (int r = 0; r < 3; r++) {
+        wn[r] = thd[r] + al * t1[r] + be * t2[r];
+        dw[r] = da * tt * t1[r] + db * tt * t2[r] + be * t3[r];
+    }
+    v3_cross(pd, wn, a);
+    v3_cross(pn, dw, b);
+    UNROLL for (int r = 0; r < 3; r++) { gd[r] = a[r] + b[r]; gd[3 + r] = dw[r]; }
+}
+
+/* step 1 of a modal body or node whose joint is one rotation about ja (B->jrev): T_joint = [0; ja]
+ * and r_j = 0, so E = Rn Rot(ja, q), r = pn and T_joint rho = [0; ja qd]; MP (the node's modes) a
+ * constant. The same quantities as the generic kernel below. */
+static inline __attribute__((always_inline)) void modal_kin_rev(const vt_model *m, vt_data *d, int k, int want_vel,
+                                                                 int want_world, int want_grav, const int MP) {
+    const vt_pbody *P = &m->pb[k];
+    const vt_mbody *B = &m->mb[P->mi];
+    double *const Gp = d->mws + B->ws, *const S = Gp + 6 * MP; /* the workspace's first two (ws_of) */
+    const double *a = B->ja;
+    S[0] = S[1] = S[2] = 0;
+    S[3] = a[0]; S[4] = a[1]; S[5] = a[2];
+    double Ej[9], pn[3], Rn[9], gd[6] = {0, 0, 0, 0, 0, 0};
+    rot_axis(a, d->q[P->qoff], Ej);
+    const double *etad_p = MP ? d->v + B->peta_v : NULL;
+    if (MP) node_kin(MP, B, d->q + B->peta_q, want_vel ? etad_p : NULL, P->p0, P->R0, pn, Rn, Gp, gd);
+    double *E = d->El + 9 * k, *r = d->rl + 3 * k, t[3];
+    m3_mul(MP ? Rn : P->R0, Ej, E);
+    memcpy(r, MP ? pn : P->p0, sizeof pn);
+    if (want_world) {
+        static const double eye3[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+        const double *Ep = P->parent >= 0 ? d->Ew + 9 * P->parent : eye3;
+        m3_mul(Ep, E, d->Ew + 9 * k);
+        m3_mulv(Ep, r, t);
+        const double *rp = P->parent >= 0 ? d->rw + 3 * P->parent : zero6;
+        for (int c = 0; c < 3; c++) d->rw[3 * k + c] = rp[c] + t[c];
+    }
+    if (want_grav) m3t_mulv(E, P->parent >= 0 ? d->gb + 3 * P->parent : m->gravity, d->gb + 3 * k);
+    if (!want_vel) return;
+    const double qd = d->v[P->voff];
+    const double *vp = P->parent >= 0 ? d->vel + 6 * P->parent : zero6;
+    double *v = d->vel + 6 * k, *b = d->bias + 6 * k;
+    const double u[6] = {0, 0, 0, a[0] * qd, a[1] * qd, a[2] * qd}; /* T_joint rho */
+    double n[6] = {0, 0, 0, 0, 0, 0}, ur[6], x[6];
+    if (MP) { /* X G eta_dot_{i-1}: G eta_dot summed in the parent's axes, then carried */
+        double gs[6] = {0, 0, 0, 0, 0, 0};
+        UNROLL for (int i = 0; i < MP; i++)
+            UNROLL for (int c = 0; c < 6; c++) gs[c] += Gp[6 * i + c] * etad_p[i];
+        sv_xform_motion(E, r, gs, n);
+    }
+    sv_xform_motion(E, r, vp, v);
+    UNROLL for (int c = 0; c < 6; c++) { ur[c] = u[c] + n[c]; v[c] += ur[c]; }
+    /* b_i = v_i x u_rel + X G_dot eta_dot_{i-1} - (T rho) x (X G eta_dot_{i-1}) */
+    sv_crm(v, ur, x);
+    if (MP) {
+        double g[6], y[6];
+        sv_xform_motion(E, r, gd, g);
+        sv_crm(u, n, y);
+        UNROLL for (int c = 0; c < 6; c++) b[c] = x[c] + (g[c] - y[c]);
+    } else
+        UNROLL for (int c = 0; c < 6; c++) b[c] = x[c];
+}
+
 /* (q, v) => (R_{i,i-1} with the node, G, v_i by Eq. 6 with v_i = R v_{i-1} + T_ii v'_i, b_i by Eq. 8) */
 void vt__modal_kin(const vt_model *m, vt_data *d, int k, int want_vel, int want_world, int want_grav) {
+#if MODAL_INSTANCES
+    if (m->mb[m->pb[k].mi].jrev)
+        switch (m->mb[m->pb[k].mi].mp) {
+        case 0: modal_kin_rev(m, d, k, want_vel, want_world, want_grav, 0); return;
+        case 1: modal_kin_rev(m, d, k, want_vel, want_world, want_grav, 1); return;
+        case 2: modal_kin_rev(m, d, k, want_vel, want_world, want_grav, 2); return;
+        case 3: modal_kin_rev(m, d, k, want_vel, want_world, want_grav, 3); return;
+        case 4: modal_kin_rev(m, d, k, want_vel, want_world, want_grav, 4); return;
+        case 5: modal_kin_rev(m, d, k, want_vel, want_world, want_grav, 5); return;
+        case 6: modal_kin_rev(m, d, k, want_vel, want_world, want_grav, 6); return;
+        case 7: modal_kin_rev(m, d, k, want_vel, want_world, want_grav, 7); return;
+        case 8: modal_kin_rev(m, d, k, want_vel, want_world, want_grav, 8); return;
+        default: break;
+        }
+#endif
     const vt_pbody *P = &m->pb[k];
     const vt_mbody *B = &m->mb[P->mi];
     mws_t w = ws_of(m, d, B);
@@ -353,11 +484,15 @@ static inline __attribute__((always_inline)) void node_share(const mws_t *w, con
  * z = z0 - W b, the joint part is rho' = D^-1 (tau_j + S^T p~), the modes' eta' = Lc^-T (z - W S rho'),
  * and the parent gets p~ - As rho' and A~ - As D^-1 As^T: the rigid joint's step on A~.
  * 0: M'_i singular; -1: M_i(eta) not PD. */
+/* MPC: the node's modes as a constant (-1: B->mp); JREV: the joint is one rotation (B->jrev, nvj 1),
+ * T_joint = [0; ja], so that A~ T_joint, D and T^T p read three columns and rows */
 static inline __attribute__((always_inline)) int modal_back(const vt_model *m, vt_data *d, int k, int vel, int grav,
-                                                             int app, const int nm, const int nvj) {
+                                                             int app, const int nm, const int nvj, const int MPC,
+                                                             const int JREV) {
     const vt_pbody *P = &m->pb[k];
     const vt_mbody *B = &m->mb[P->mi];
-    mws_t w = ws_of(m, d, B);
+    const int mp = MPC >= 0 ? MPC : B->mp;
+    mws_t w = ws_at(d, B, mp, nvj, nm);
     const double *eta = d->q + B->eta_q, *etad = d->v + B->eta_v;
     double dS[3], S3[3];
     first_moment_change(B, eta, dS);
@@ -375,7 +510,7 @@ static inline __attribute__((always_inline)) int modal_back(const vt_model *m, v
         double V[6 + VT_MAX_MODES], MV[6];
         for (int c = 0; c < 6; c++) V[c] = d->vel[6 * k + c];
         UNROLL for (int i = 0; i < nm; i++) V[6 + i] = etad[i];
-        sym6_mulv(&A, V, MV);
+        rb_momentum(P->mass, S3, P->Io, V, MV); /* M_rr v, M_rr's zeros left out */
         UNROLL for (int i = 0; i < nm; i++)
             UNROLL for (int c = 0; c < 6; c++) MV[c] += Bm[6 * i + c] * etad[i];
         modal_inertial(nm, B->Pt, V, MV, p);
@@ -437,17 +572,31 @@ static inline __attribute__((always_inline)) int modal_back(const vt_model *m, v
     /* the joint on A~ */
     const double *S = w.S, *tqj = d->tau_eff + P->dof;
     double *As = w.As, *Ld = w.Ld, *rho = w.rho;
-    for (int a = 0; a < nvj; a++) sym6_mulv(&A, S + 6 * a, As + 6 * a);
-    for (int a = 0; a < nvj; a++)
-        for (int c = 0; c <= a; c++) /* symmetrised (ERRATA: M* is symmetric in exact arithmetic only) */
-            Ld[a * nvj + c] = Ld[c * nvj + a] = 0.5 * (dot6(S + 6 * a, As + 6 * c) + dot6(S + 6 * c, As + 6 * a));
-    if (d->arm)
-        for (int a = 0; a < nvj; a++) Ld[a * nvj + a] += d->arm[P->dof + a];
-    if (nvj && !chol_inplace(nvj, Ld)) return 0;
-    for (int a = 0; a < nvj; a++) rho[a] = tqj[a] + dot6(S + 6 * a, p);
-    if (nvj) chol_solve_lower(nvj, Ld, rho);
-    UNROLL for (int i = 0; i < nm; i++)
-        UNROLL for (int a = 0; a < nvj; a++) w.WS[i * nvj + a] = dot6(W + 6 * i, S + 6 * a);
+    if (JREV) { /* A~ [0; a] = [B a; C a]; D = a . (C a); T^T p = a . p_w; (W S)_i = a . W_i,w */
+        const double *ja = B->ja, *Bb = A.B;
+        As[0] = Bb[0] * ja[0] + Bb[1] * ja[1] + Bb[2] * ja[2];
+        As[1] = Bb[3] * ja[0] + Bb[4] * ja[1] + Bb[5] * ja[2];
+        As[2] = Bb[6] * ja[0] + Bb[7] * ja[1] + Bb[8] * ja[2];
+        s3_mulv(A.C, ja, As + 3);
+        double D = ja[0] * As[3] + ja[1] * As[4] + ja[2] * As[5];
+        if (d->arm) D += d->arm[P->dof];
+        if (!(D > 0) || !isfinite(D)) return 0;
+        Ld[0] = sqrt(D);
+        rho[0] = (tqj[0] + (ja[0] * p[3] + ja[1] * p[4] + ja[2] * p[5])) / D;
+        UNROLL for (int i = 0; i < nm; i++) w.WS[i] = ja[0] * W[6 * i + 3] + ja[1] * W[6 * i + 4] + ja[2] * W[6 * i + 5];
+    } else {
+        for (int a = 0; a < nvj; a++) sym6_mulv(&A, S + 6 * a, As + 6 * a);
+        for (int a = 0; a < nvj; a++)
+            for (int c = 0; c <= a; c++) /* symmetrised (ERRATA: M* is symmetric in exact arithmetic only) */
+                Ld[a * nvj + c] = Ld[c * nvj + a] = 0.5 * (dot6(S + 6 * a, As + 6 * c) + dot6(S + 6 * c, As + 6 * a));
+        if (d->arm)
+            for (int a = 0; a < nvj; a++) Ld[a * nvj + a] += d->arm[P->dof + a];
+        if (nvj && !chol_inplace(nvj, Ld)) return 0;
+        for (int a = 0; a < nvj; a++) rho[a] = tqj[a] + dot6(S + 6 * a, p);
+        if (nvj) chol_solve_lower(nvj, Ld, rho);
+        UNROLL for (int i = 0; i < nm; i++)
+            UNROLL for (int a = 0; a < nvj; a++) w.WS[i * nvj + a] = dot6(W + 6 * i, S + 6 * a);
+    }
     if (P->parent < 0) return 1;
     double pa[6], Y[6 * 6];
     for (int c = 0; c < 6; c++) {
@@ -467,38 +616,61 @@ static inline __attribute__((always_inline)) int modal_back(const vt_model *m, v
     sym6_to_parent(E, rr, &A, &d->con[k]);
     sv_xform_force_T(E, rr, pa, d->pcon + 6 * k);
 #if MODAL_INSTANCES
-    switch (B->mp) {
-    case 0: break;
-    case 1: node_share(&w, &d->con[k], d->pcon + 6 * k, 1); break;
-    case 2: node_share(&w, &d->con[k], d->pcon + 6 * k, 2); break;
-    case 4: node_share(&w, &d->con[k], d->pcon + 6 * k, 4); break;
-    case 8: node_share(&w, &d->con[k], d->pcon + 6 * k, 8); break;
-    default: node_share(&w, &d->con[k], d->pcon + 6 * k, B->mp); break;
-    }
+    if (MPC >= 0) {
+        if (MPC) node_share(&w, &d->con[k], d->pcon + 6 * k, MPC);
+    } else
+        switch (mp) {
+        case 0: break;
+        case 1: node_share(&w, &d->con[k], d->pcon + 6 * k, 1); break;
+        case 2: node_share(&w, &d->con[k], d->pcon + 6 * k, 2); break;
+        case 4: node_share(&w, &d->con[k], d->pcon + 6 * k, 4); break;
+        case 8: node_share(&w, &d->con[k], d->pcon + 6 * k, 8); break;
+        default: node_share(&w, &d->con[k], d->pcon + 6 * k, mp); break;
+        }
 #else
-    node_share(&w, &d->con[k], d->pcon + 6 * k, B->mp);
+    node_share(&w, &d->con[k], d->pcon + 6 * k, mp);
 #endif
     return 1;
 }
 
 int vt__modal_back(const vt_model *m, vt_data *d, int k, int vel, int grav, int app) {
-    const int nm = m->mb[m->pb[k].mi].nm;
+    const vt_mbody *B = &m->mb[m->pb[k].mi];
+    const int nm = B->nm;
 #if MODAL_INSTANCES
+    /* a revolute joint with a few modes, on no node or on one with as many modes as its own (a chain of
+     * flexible links), and a rigid body on a node: every bound a constant */
+    if (B->jrev && m->pb[k].nv == 1 && nm <= 8 && (B->mp == 0 || B->mp == nm || nm == 0)) {
+#define REV_CASE(N) case N: return B->mp == 0 ? modal_back(m, d, k, vel, grav, app, N, 1, 0, 1) \
+                                           : modal_back(m, d, k, vel, grav, app, N, 1, N, 1);
+        if (nm == 0)
+            switch (B->mp) {
+            case 1: return modal_back(m, d, k, vel, grav, app, 0, 1, 1, 1);
+            case 2: return modal_back(m, d, k, vel, grav, app, 0, 1, 2, 1);
+            case 4: return modal_back(m, d, k, vel, grav, app, 0, 1, 4, 1);
+            case 8: return modal_back(m, d, k, vel, grav, app, 0, 1, 8, 1);
+            default: return modal_back(m, d, k, vel, grav, app, 0, 1, -1, 1);
+            }
+        switch (nm) {
+        REV_CASE(1) REV_CASE(2) REV_CASE(3) REV_CASE(4) REV_CASE(5) REV_CASE(6) REV_CASE(7) REV_CASE(8)
+        default: break;
+        }
+#undef REV_CASE
+    }
     if (m->pb[k].nv == 1) /* a 1-DOF joint with a few modes unrolled: the loops' bounds are constants */
         switch (nm) {
-        case 0: return modal_back(m, d, k, vel, grav, app, 0, 1);
-        case 1: return modal_back(m, d, k, vel, grav, app, 1, 1);
-        case 2: return modal_back(m, d, k, vel, grav, app, 2, 1);
-        case 3: return modal_back(m, d, k, vel, grav, app, 3, 1);
-        case 4: return modal_back(m, d, k, vel, grav, app, 4, 1);
-        case 5: return modal_back(m, d, k, vel, grav, app, 5, 1);
-        case 6: return modal_back(m, d, k, vel, grav, app, 6, 1);
-        case 7: return modal_back(m, d, k, vel, grav, app, 7, 1);
-        case 8: return modal_back(m, d, k, vel, grav, app, 8, 1);
+        case 0: return modal_back(m, d, k, vel, grav, app, 0, 1, -1, 0);
+        case 1: return modal_back(m, d, k, vel, grav, app, 1, 1, -1, 0);
+        case 2: return modal_back(m, d, k, vel, grav, app, 2, 1, -1, 0);
+        case 3: return modal_back(m, d, k, vel, grav, app, 3, 1, -1, 0);
+        case 4: return modal_back(m, d, k, vel, grav, app, 4, 1, -1, 0);
+        case 5: return modal_back(m, d, k, vel, grav, app, 5, 1, -1, 0);
+        case 6: return modal_back(m, d, k, vel, grav, app, 6, 1, -1, 0);
+        case 7: return modal_back(m, d, k, vel, grav, app, 7, 1, -1, 0);
+        case 8: return modal_back(m, d, k, vel, grav, app, 8, 1, -1, 0);
         default: break;
         }
 #endif
-    return modal_back(m, d, k, vel, grav, app, nm, m->pb[k].nv);
+    return modal_back(m, d, k, vel, grav, app, nm, m->pb[k].nv, -1, 0);
 }
 
 /* M'_i y = [rj; rm] by the block factor: zz = Lc^-1 rm, Ld Ld^T yj = rj - (W S)^T zz, ym = Lc^-T (zz - W S yj) */
@@ -517,45 +689,58 @@ static void solve_Mp(const mws_t *w, int nvj, int nm, const double *rj, const do
 }
 
 /* v'_dot_i = a'_i - M'^-1 U^T x for x = R_{i,i-1} v_dot_{i-1}: rho1 = rho' - D^-1 As^T x and
- * eta1 = Lc^-T (z - W (x + S rho1)); acc = x + b + S rho1 */
-static inline void accel_from(const mws_t *w, int nvj, int nm, const double x[6], double *rho1, double *eta1) {
+ * eta1 = Lc^-T (z - W (x + S rho1)); acc = x + b + S rho1. JREV: S = [0; ja] (nvj 1). */
+static inline __attribute__((always_inline)) void accel_from_t(const mws_t *w, const vt_mbody *B, const int nvj,
+                                                                const int nm, const int JREV, const double x[6],
+                                                                double *rho1, double *eta1) {
     double y[6], u[6];
     for (int a = 0; a < nvj; a++) y[a] = dot6(w->As + 6 * a, x);
     if (nvj) chol_solve_lower(nvj, w->Ld, y);
     for (int c = 0; c < 6; c++) u[c] = x[c];
-    for (int a = 0; a < nvj; a++) {
-        rho1[a] = w->rho[a] - y[a];
-        for (int c = 0; c < 6; c++) u[c] += w->S[6 * a + c] * rho1[a];
-    }
+    if (JREV) {
+        rho1[0] = w->rho[0] - y[0];
+        UNROLL for (int c = 0; c < 3; c++) u[3 + c] += B->ja[c] * rho1[0];
+    } else
+        for (int a = 0; a < nvj; a++) {
+            rho1[a] = w->rho[a] - y[a];
+            for (int c = 0; c < 6; c++) u[c] += w->S[6 * a + c] * rho1[a];
+        }
     UNROLL for (int i = 0; i < nm; i++) eta1[i] = w->z[i] - dot6(w->W + 6 * i, u);
     lower_solve_T(nm, w->Lc, eta1);
 }
+static void accel_from(const mws_t *w, const vt_mbody *B, int nvj, int nm, const double x[6], double *rho1, double *eta1) {
+    accel_from_t(w, B, nvj, nm, 0, x, rho1, eta1);
+}
 
-/* R_{i,i-1} x for the parent's [x6; xm]: X (x6 + G xm) */
-static void through_R(const vt_model *m, const vt_data *d, int k, const double *x6, const double *xm, double out[6]) {
-    const vt_pbody *P = &m->pb[k];
-    const vt_mbody *B = &m->mb[P->mi];
-    mws_t w = ws_of(m, d, B);
+/* R_{i,i-1} x for the parent's [x6; xm]: X (x6 + G xm), mp the node's modes */
+static inline __attribute__((always_inline)) void through_R_t(const vt_data *d, int k, const mws_t *w, const int mp,
+                                                               const double *x6, const double *xm, double out[6]) {
     double y[6];
     for (int c = 0; c < 6; c++) y[c] = x6 ? x6[c] : 0;
-    if (B->mp && xm)
-        UNROLL for (int i = 0; i < B->mp; i++)
-            UNROLL for (int c = 0; c < 6; c++) y[c] += w.Gp[6 * i + c] * xm[i];
+    if (mp && xm)
+        UNROLL for (int i = 0; i < mp; i++)
+            UNROLL for (int c = 0; c < 6; c++) y[c] += w->Gp[6 * i + c] * xm[i];
     sv_xform_motion(d->El + 9 * k, d->rl + 3 * k, y, out);
+}
+static void through_R(const vt_model *m, const vt_data *d, int k, const double *x6, const double *xm, double out[6]) {
+    const vt_mbody *B = &m->mb[m->pb[k].mi];
+    const mws_t w = ws_of(m, d, B);
+    through_R_t(d, k, &w, B->mp, x6, xm, out);
 }
 
 /* ---- step 8 ------------------------------------------------------------------------------ */
 /* v'_dot_i = a'_i - M'^-1 U^T R_{i,i-1} v_dot_{i-1} + N'_ii f^Gamma*_i, N'_ii = M'^-1 T^T (Eq. 25);
  * v_dot_i = R v_dot_{i-1} + T_ii v'_dot_i + b_i */
-void vt__modal_fwd(const vt_model *m, vt_data *d, int k, int vel, int loops) {
+static inline __attribute__((always_inline)) void modal_fwd(const vt_model *m, vt_data *d, int k, int vel, int loops,
+                                                             const int nm, const int nvj, const int MPC, const int JREV) {
     const vt_pbody *P = &m->pb[k];
     const vt_mbody *B = &m->mb[P->mi];
-    mws_t w = ws_of(m, d, B);
-    const int nm = B->nm, nvj = P->nv;
+    const int mp = MPC >= 0 ? MPC : B->mp;
+    const mws_t w = ws_at(d, B, mp, nvj, nm);
     double x[6];
-    through_R(m, d, k, P->parent >= 0 ? d->acc + 6 * P->parent : NULL, B->mp ? d->qdd + B->peta_v : NULL, x);
+    through_R_t(d, k, &w, mp, P->parent >= 0 ? d->acc + 6 * P->parent : NULL, mp ? d->qdd + B->peta_v : NULL, x);
     double *qdd = d->qdd + P->voff, *acc = d->acc + 6 * k;
-    accel_from(&w, nvj, nm, x, qdd, qdd + nvj);
+    accel_from_t(&w, B, nvj, nm, JREV, x, qdd, qdd + nvj);
     if (loops && m->act_n[k]) { /* + N'_ii f^Gamma*_i */
         const double *f6 = d->fG + 6 * k, *fm = m->lmoff[k] >= 0 ? d->fG_m + m->lmoff[k] : NULL;
         double rj[6], yj[6], ym[VT_MAX_MODES];
@@ -566,8 +751,28 @@ void vt__modal_fwd(const vt_model *m, vt_data *d, int k, int vel, int loops) {
     }
     const double *b = vel ? d->bias + 6 * k : zero6;
     for (int c = 0; c < 6; c++) acc[c] = x[c] + b[c];
-    for (int a = 0; a < nvj; a++)
-        for (int c = 0; c < 6; c++) acc[c] += w.S[6 * a + c] * qdd[a];
+    if (JREV)
+        UNROLL for (int c = 0; c < 3; c++) acc[3 + c] += B->ja[c] * qdd[0];
+    else
+        for (int a = 0; a < nvj; a++)
+            for (int c = 0; c < 6; c++) acc[c] += w.S[6 * a + c] * qdd[a];
+}
+
+void vt__modal_fwd(const vt_model *m, vt_data *d, int k, int vel, int loops) {
+    const vt_mbody *B = &m->mb[m->pb[k].mi];
+    const int nm = B->nm;
+#if MODAL_INSTANCES
+    if (B->jrev && m->pb[k].nv == 1 && nm >= 1 && nm <= 8 && (B->mp == 0 || B->mp == nm)) { /* as step 2's */
+#define REV_CASE(N) case N: { if (B->mp == 0) modal_fwd(m, d, k, vel, loops, N, 1, 0, 1); \
+                              else modal_fwd(m, d, k, vel, loops, N, 1, N, 1); } return;
+        switch (nm) {
+        REV_CASE(1) REV_CASE(2) REV_CASE(3) REV_CASE(4) REV_CASE(5) REV_CASE(6) REV_CASE(7) REV_CASE(8)
+        default: break;
+        }
+#undef REV_CASE
+    }
+#endif
+    modal_fwd(m, d, k, vel, loops, nm, m->pb[k].nv, -1, 0);
 }
 
 #else
@@ -585,7 +790,7 @@ void vt__modal_wdot(const vt_model *m, const vt_data *d, int k, const double *wp
     const int nm = B->nm, nvj = P->nv;
     double x[6], rho1[6], eta1[VT_MAX_MODES];
     through_R(m, d, k, wp, wpm, x);
-    accel_from(&ws, nvj, nm, x, rho1, eta1);
+    accel_from(&ws, B, nvj, nm, x, rho1, eta1);
     for (int c = 0; c < 6; c++) w[c] = x[c] + (vel ? d->bias[6 * k + c] : 0);
     for (int a = 0; a < nvj; a++)
         for (int c = 0; c < 6; c++) w[c] += ws.S[6 * a + c] * rho1[a];

@@ -122,7 +122,7 @@ static inline void F_(modal_mass)(int m, double mass, const double mc[3], const 
 /* f_inertial (model.md, Boltzmann-Hamel in body coordinates) of body velocity V = [v; w; etad]
  * given M V = [p; h; pi]: -[w x p + w x (Pt etad); w x h + v x p + (Pt etad) x v; -Pt^T (v x w)].
  * Adds into f (nb). */
-static inline void F_(modal_inertial)(int m, const double *Pt, const R_ *V, const R_ *MV, R_ *f) {
+static inline __attribute__((always_inline)) void F_(modal_inertial)(int m, const double *Pt, const R_ *V, const R_ *MV, R_ *f) {
     const R_ *v = V, *w = V + 3, *etad = V + 6, *p = MV, *h = MV + 3;
     R_ pe[3] = {0, 0, 0}, t[3], u[3], vw[3];
     for (int r = 0; r < 3; r++)
