@@ -7,6 +7,9 @@
 #include <stdlib.h>
 #include <string.h>
 #include <unistd.h>
+#ifdef __GLIBC__
+#include <malloc.h>
+#endif
 #ifdef VTDYN_HAVE_MPI
 #include "vtdyn/vtdyn_mpi.h"
 #endif
@@ -16,6 +19,13 @@ static void on_signal(int sig) { stop_flag = sig; }
 
 int cmd_sweep(int argc, char **argv) {
     int rank = 0, ranks = 1, mpi = 0, saved_err = -1;
+#ifdef __GLIBC__
+    /* A block's lines (about 25 bytes a number: 50 KB a case of a 1024-body tree) are freed once
+     * written; with glibc's default 128 KiB trim threshold the heap gave them back to the kernel
+     * after every block and faulted them in again for the next (an 800-case run of the tree: 20 000
+     * minor faults, 13 800 with the heap kept). The process keeps them instead. */
+    mallopt(M_TRIM_THRESHOLD, 256 << 20);
+#endif
 #ifdef VTDYN_HAVE_MPI
     if (cli_under_mpirun()) {
         int provided;
