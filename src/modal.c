@@ -7,13 +7,11 @@
  * These kernels (kind VT_K_MODAL) run only for modal bodies and for joints on nodes; the rest of a
  * mixed model keeps the rigid kernels of kinematics.c and articulated.c. With the flex effect off no body runs them: the
  * modal bodies become rigid at their current eta (vt__flex_lock). */
-#include "joints.h"
+#include "body_ops.h"
 #include <lapacke.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
-
-static const double zero6[6] __attribute__((unused)) = {0, 0, 0, 0, 0, 0};
 
 /* a kernel's workspace in data->mws. Step 2 condenses the modes out of M*_i before the joint
  * (M'_i = T^T M*_i T is factored in blocks, eta first): with M*_i = [[A, B], [B^T, C]] (A 6 x 6,
@@ -329,7 +327,6 @@ static inline __attribute__((always_inline)) void modal_kin_rev(const vt_model *
     m3_mul(MP ? Rn : P->R0, Ej, E);
     memcpy(r, MP ? pn : P->p0, sizeof pn);
     if (want_world) {
-        static const double eye3[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
         const double *Ep = P->parent >= 0 ? d->Ew + 9 * P->parent : eye3;
         m3_mul(Ep, E, d->Ew + 9 * k);
         m3_mulv(Ep, r, t);
@@ -365,19 +362,17 @@ static inline __attribute__((always_inline)) void modal_kin_rev(const vt_model *
 /* (q, v) => (R_{i,i-1} with the node, G, v_i by Eq. 6 with v_i = R v_{i-1} + T_ii v'_i, b_i by Eq. 8) */
 void vt__modal_kin(const vt_model *m, vt_data *d, int k, int want_vel, int want_world, int want_grav) {
 #if MODAL_INSTANCES
-    if (m->mb[m->pb[k].mi].jrev)
-        switch (m->mb[m->pb[k].mi].mp) {
-        case 0: modal_kin_rev(m, d, k, want_vel, want_world, want_grav, 0); return;
-        case 1: modal_kin_rev(m, d, k, want_vel, want_world, want_grav, 1); return;
-        case 2: modal_kin_rev(m, d, k, want_vel, want_world, want_grav, 2); return;
-        case 3: modal_kin_rev(m, d, k, want_vel, want_world, want_grav, 3); return;
-        case 4: modal_kin_rev(m, d, k, want_vel, want_world, want_grav, 4); return;
-        case 5: modal_kin_rev(m, d, k, want_vel, want_world, want_grav, 5); return;
-        case 6: modal_kin_rev(m, d, k, want_vel, want_world, want_grav, 6); return;
-        case 7: modal_kin_rev(m, d, k, want_vel, want_world, want_grav, 7); return;
-        case 8: modal_kin_rev(m, d, k, want_vel, want_world, want_grav, 8); return;
+    const vt_mbody *Bk = &m->mb[m->pb[k].mi];
+    if (Bk->jrev && Bk->mp <= 8) {
+        /* (instances per axis e_0..e_2 as well, Rot and T_joint with their zeros left out, saved 130
+         * instructions a body and no time that this host could resolve: not kept) */
+#define KIN_CASE(MP) case MP: modal_kin_rev(m, d, k, want_vel, want_world, want_grav, MP); return;
+        switch (Bk->mp) {
+        KIN_CASE(0) KIN_CASE(1) KIN_CASE(2) KIN_CASE(3) KIN_CASE(4) KIN_CASE(5) KIN_CASE(6) KIN_CASE(7) KIN_CASE(8)
         default: break;
         }
+#undef KIN_CASE
+    }
 #endif
     const vt_pbody *P = &m->pb[k];
     const vt_mbody *B = &m->mb[P->mi];
@@ -392,7 +387,6 @@ void vt__modal_kin(const vt_model *m, vt_data *d, int k, int want_vel, int want_
     m3_mulv(Rn, rj, t);
     r[0] = pn[0] + t[0]; r[1] = pn[1] + t[1]; r[2] = pn[2] + t[2];
     if (want_world) {
-        static const double eye3[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
         const double *Ep = P->parent >= 0 ? d->Ew + 9 * P->parent : eye3;
         m3_mul(Ep, E, d->Ew + 9 * k);
         m3_mulv(Ep, r, t);
@@ -572,6 +566,7 @@ static inline __attribute__((always_inline)) int modal_back(const vt_model *m, v
     /* the joint on A~ */
     const double *S = w.S, *tqj = d->tau_eff + P->dof;
     double *As = w.As, *Ld = w.Ld, *rho = w.rho;
+    double Dj = 1; /* JREV: D */
     if (JREV) { /* A~ [0; a] = [B a; C a]; D = a . (C a); T^T p = a . p_w; (W S)_i = a . W_i,w */
         const double *ja = B->ja, *Bb = A.B;
         As[0] = Bb[0] * ja[0] + Bb[1] * ja[1] + Bb[2] * ja[2];
@@ -582,6 +577,7 @@ static inline __attribute__((always_inline)) int modal_back(const vt_model *m, v
         if (d->arm) D += d->arm[P->dof];
         if (!(D > 0) || !isfinite(D)) return 0;
         Ld[0] = sqrt(D);
+        Dj = D;
         rho[0] = (tqj[0] + (ja[0] * p[3] + ja[1] * p[4] + ja[2] * p[5])) / D;
         UNROLL for (int i = 0; i < nm; i++) w.WS[i] = ja[0] * W[6 * i + 3] + ja[1] * W[6 * i + 4] + ja[2] * W[6 * i + 5];
     } else {
@@ -604,14 +600,17 @@ static inline __attribute__((always_inline)) int modal_back(const vt_model *m, v
         for (int a = 0; a < nvj; a++) x -= As[6 * a + c] * rho[a];
         pa[c] = x;
     }
-    for (int a = 0; a < nvj; a++) { /* Y = Ld^-1 As^T: A~ - Y^T Y */
-        for (int c = 0; c < 6; c++) {
-            double x = As[6 * a + c];
-            for (int t = 0; t < a; t++) x -= Ld[a * nvj + t] * Y[6 * t + c];
-            Y[6 * a + c] = x / Ld[a * nvj + a];
+    if (JREV) /* A~ - As As^T / D, as the rigid revolute kernel: one division, not six */
+        sym6_sub_outer(&A, As, 1.0 / Dj);
+    else
+        for (int a = 0; a < nvj; a++) { /* Y = Ld^-1 As^T: A~ - Y^T Y */
+            for (int c = 0; c < 6; c++) {
+                double x = As[6 * a + c];
+                for (int t = 0; t < a; t++) x -= Ld[a * nvj + t] * Y[6 * t + c];
+                Y[6 * a + c] = x / Ld[a * nvj + a];
+            }
+            sym6_sub_outer(&A, Y + 6 * a, 1.0);
         }
-        sym6_sub_outer(&A, Y + 6 * a, 1.0);
-    }
     const double *E = d->El + 9 * k, *rr = d->rl + 3 * k;
     sym6_to_parent(E, rr, &A, &d->con[k]);
     sv_xform_force_T(E, rr, pa, d->pcon + 6 * k);

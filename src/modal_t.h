@@ -13,13 +13,15 @@
 /* alpha = (1 - cos a) / a^2, beta = (a - sin a) / a^3, sinc = sin a / a and the derivatives
  * alpha'(a) / a, beta'(a) / a, by series below a = 0.1 (the closed forms cancel there) */
 static inline void F_(so3_coeffs)(R_ a2, R_ *sinc, R_ *alpha, R_ *beta, R_ *dalpha, R_ *dbeta) {
-    if (a2 < (R_)0.01) {
+    if (a2 < (R_)0.01) { /* the series' divisors as reciprocals folded at compile time: no division here */
         R_ x = a2;
-        *sinc = 1 - x / 6 * (1 - x / 20 * (1 - x / 42 * (1 - x / 72)));
-        *alpha = (R_)0.5 * (1 - x / 12 * (1 - x / 30 * (1 - x / 56 * (1 - x / 90))));
-        *beta = (1 - x / 20 * (1 - x / 42 * (1 - x / 72 * (1 - x / 110)))) / 6;
-        *dalpha = -(R_)1 / 12 + x / 180 - x * x / 6720 + x * x * x / 453600;
-        *dbeta = -(R_)1 / 60 + x / 1260 - x * x / 60480 + x * x * x / 4989600;
+#define INV_(c) ((R_)1 / (R_)(c))
+        *sinc = 1 - x * INV_(6) * (1 - x * INV_(20) * (1 - x * INV_(42) * (1 - x * INV_(72))));
+        *alpha = (R_)0.5 * (1 - x * INV_(12) * (1 - x * INV_(30) * (1 - x * INV_(56) * (1 - x * INV_(90)))));
+        *beta = (1 - x * INV_(20) * (1 - x * INV_(42) * (1 - x * INV_(72) * (1 - x * INV_(110))))) * INV_(6);
+        *dalpha = -INV_(12) + x * INV_(180) - x * x * INV_(6720) + x * x * x * INV_(453600);
+        *dbeta = -INV_(60) + x * INV_(1260) - x * x * INV_(60480) + x * x * x * INV_(4989600);
+#undef INV_
         return;
     }
     R_ a = VT_SQRT(a2), s = VT_SIN(a), c1 = 1 - VT_COS(a);
