@@ -308,6 +308,22 @@ static inline __attribute__((always_inline)) void node_kin(const int MP, const v
     UNROLL for (int r = 0; r < 3; r++) { gd[r] = a[r] + b[r]; gd[3 + r] = dw[r]; }
 }
 
+/* step 1's world pose (rotation, origin) and gravity in body axes of body k from its (E, r) */
+static inline __attribute__((always_inline)) void world_and_gravity(const vt_model *m, vt_data *d, int k,
+                                                                     const double E[9], const double r[3],
+                                                                     int want_world, int want_grav) {
+    const int parent = m->pb[k].parent;
+    if (want_world) {
+        const double *Ep = parent >= 0 ? d->Ew + 9 * parent : eye3;
+        double t[3];
+        m3_mul(Ep, E, d->Ew + 9 * k);
+        m3_mulv(Ep, r, t);
+        const double *rp = parent >= 0 ? d->rw + 3 * parent : zero6;
+        for (int c = 0; c < 3; c++) d->rw[3 * k + c] = rp[c] + t[c];
+    }
+    if (want_grav) m3t_mulv(E, parent >= 0 ? d->gb + 3 * parent : m->gravity, d->gb + 3 * k);
+}
+
 /* step 1 of a modal body or node whose joint is one rotation about ja (B->jrev): T_joint = [0; ja]
  * and r_j = 0, so E = Rn Rot(ja, q), r = pn and T_joint rho = [0; ja qd]; MP (the node's modes) a
  * constant. The same quantities as the generic kernel below. */
@@ -323,17 +339,10 @@ static inline __attribute__((always_inline)) void modal_kin_rev(const vt_model *
     rot_axis(a, d->q[P->qoff], Ej);
     const double *etad_p = MP ? d->v + B->peta_v : NULL;
     if (MP) node_kin(MP, B, d->q + B->peta_q, want_vel ? etad_p : NULL, P->p0, P->R0, pn, Rn, Gp, gd);
-    double *E = d->El + 9 * k, *r = d->rl + 3 * k, t[3];
+    double *E = d->El + 9 * k, *r = d->rl + 3 * k;
     m3_mul(MP ? Rn : P->R0, Ej, E);
     memcpy(r, MP ? pn : P->p0, sizeof pn);
-    if (want_world) {
-        const double *Ep = P->parent >= 0 ? d->Ew + 9 * P->parent : eye3;
-        m3_mul(Ep, E, d->Ew + 9 * k);
-        m3_mulv(Ep, r, t);
-        const double *rp = P->parent >= 0 ? d->rw + 3 * P->parent : zero6;
-        for (int c = 0; c < 3; c++) d->rw[3 * k + c] = rp[c] + t[c];
-    }
-    if (want_grav) m3t_mulv(E, P->parent >= 0 ? d->gb + 3 * P->parent : m->gravity, d->gb + 3 * k);
+    world_and_gravity(m, d, k, E, r, want_world, want_grav);
     if (!want_vel) return;
     const double qd = d->v[P->voff];
     const double *vp = P->parent >= 0 ? d->vel + 6 * P->parent : zero6;
@@ -386,14 +395,7 @@ void vt__modal_kin(const vt_model *m, vt_data *d, int k, int want_vel, int want_
     m3_mul(Rn, Ej, E);
     m3_mulv(Rn, rj, t);
     r[0] = pn[0] + t[0]; r[1] = pn[1] + t[1]; r[2] = pn[2] + t[2];
-    if (want_world) {
-        const double *Ep = P->parent >= 0 ? d->Ew + 9 * P->parent : eye3;
-        m3_mul(Ep, E, d->Ew + 9 * k);
-        m3_mulv(Ep, r, t);
-        const double *rp = P->parent >= 0 ? d->rw + 3 * P->parent : zero6;
-        for (int c = 0; c < 3; c++) d->rw[3 * k + c] = rp[c] + t[c];
-    }
-    if (want_grav) m3t_mulv(E, P->parent >= 0 ? d->gb + 3 * P->parent : m->gravity, d->gb + 3 * k);
+    world_and_gravity(m, d, k, E, r, want_world, want_grav);
     double gd[6] = {0, 0, 0, 0, 0, 0};
     const double *etad_p = B->mp ? d->v + B->peta_v : NULL;
     if (B->mp) {
