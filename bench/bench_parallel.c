@@ -136,6 +136,8 @@ int main(int argc, char **argv) {
     printf("case,topology,n,threads,tasks,ns_1_thread,ns_n_threads,speedup\n");
     one_case("binary 2^16", "binary", 65536, 0, threads, sec, grain);
     one_case("random 1e5", "random", 100000, 0, threads, sec, grain);
+    one_case("binary 2^13", "binary", 8192, 0, threads, sec, grain); /* issue 21: trees that fit the caches */
+    one_case("random 2^13", "random", 8192, 0, threads, sec, grain);
     one_case("16-body tree", "binary", 16, 0, threads, sec, grain);
     one_case("chain 4096", "chain", 4096, 0, threads, sec, grain);
     /* the loop stage's steps 3-5 and 7 as tasks, K's row blocks as a task loop (step 6 serial) */

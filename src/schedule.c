@@ -160,8 +160,10 @@ void vt__schedule_build(vt_model *m) {
          * 1.56 and 1.67x, as 11 1.82 and 1.81x: an uneven tree needs the slack of more tasks. */
         const int p = m->default_threads > 1 ? m->default_threads : 1;
         for (int k = 1; k <= 4 && !ok && p > 1; k++) {
-            const long gk = (long)m->n / ((long)k * p);
-            if (gk < floor_grain) break;
+            /* a subtree is heavy from 2% under the even share: the halves of a binary tree of 2^13
+             * bodies (4096 and 4095 below the root) are both tasks at n / 2 - 2%, one alone at n / 2 */
+            const long base = (long)m->n / ((long)k * p), gk = base - base / 50;
+            if (base < floor_grain) break;
             if (schedule_with(m, (int)gk) < 0) break;
             if (m->ntasks >= 2 && makespan(m, p, w) * 50 <= 51 * (((long)m->n + p - 1) / p)) ok = 1;
         }
