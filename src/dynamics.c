@@ -410,15 +410,14 @@ vt_status vt_body_jacobian(const vt_model *m, vt_data *d, int body, const double
  * a'_i = 0), steps 3-7 with d = -e (K = C M^-1 C^T, its rank and minimum-norm solve, least squares
  * where e is outside K's range), step 8 (x = M^-1 C^T lambda). O(n + rows^3), serial, no allocation;
  * the dense reference's manifold step (integrate.c) computes the same.
- * how: FULL; POSED, where vt_kinematics has just run at d->q (vt_loop_rates), so step 1 is not
- * repeated; AGAIN, a chord step of Gauss-Newton: the last correction's operator (its articulated
+ * how: POSED, where vt_kinematics has just run at d->q (vt_loop_rates: step 1 is not repeated, the
+ * only way the projection calls it); AGAIN, a chord step of Gauss-Newton: the last correction's operator (its articulated
  * factors, H rows and K, at the q it ran at; K's solve redone, rows^3 / 3) on new errors, with the
  * poses of the current q in step 8: x = -M0^-1 C0^T K0^+ e, steps 6-8 only. For the iterations after
  * a small correction, where the operator's change, O(|dq|), only slows the convergence by that
  * factor; the data's passes must not have run since that correction (positions may). */
-enum { CORR_FULL, CORR_POSED, CORR_AGAIN };
+enum { CORR_POSED, CORR_AGAIN };
 static vt_status correction(const vt_model *m, vt_data *d, const double *e, double *x, int how, vt_error *err) {
-    if (m->flex_locked && how == CORR_FULL) vt__flex_lock(m, d);
     memset(d->tau_eff, 0, sizeof(double) * (size_t)m->nv);
     locked_modal(m, NULL, x);
     double *qdd = d->qdd, *acc = d->acc;
@@ -431,7 +430,6 @@ static vt_status correction(const vt_model *m, vt_data *d, const double *e, doub
     if (how == CORR_AGAIN) {
         for (int i = 0; i < m->nrows; i++) d->dvec[i] = -e[i];
     } else {
-        if (how == CORR_FULL) vt__kin_range(m, d, 0, m->n, 0, 1, 0);
         const int bad = vt__back_range(m, d, 0, m->n);
         if (bad >= 0) {
             const int i = m->scene_of_pass[bad];
@@ -460,9 +458,6 @@ static vt_status correction(const vt_model *m, vt_data *d, const double *e, doub
     for (int k = 0; st == VT_OK && k < m->nv; k++)
         if (!isfinite(x[k])) st = vt__fail(err, VT_E_NUMERIC, "projection: the correction is not finite");
     return st;
-}
-vt_status vt__constraint_correction(const vt_model *m, vt_data *d, const double *e, double *x, vt_error *err) {
-    return correction(m, d, e, x, CORR_FULL, err);
 }
 vt_status vt__constraint_correction_posed(const vt_model *m, vt_data *d, const double *e, double *x, vt_error *err) {
     return correction(m, d, e, x, CORR_POSED, err);

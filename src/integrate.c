@@ -55,7 +55,7 @@ struct vt_sim {
 /* One mass-weighted least-squares correction onto the constraint manifold: with J = C^Gamma T
  * and H the mass matrix at the data's q, x = -H^-1 J^T (J H^-1 J^T)^+ e (minimum norm over K's
  * eigenvalues above the rank tolerance). Dense, O(nv^3), allocating: the reference that the O(n)
- * correction through the loop stage (vt__constraint_correction) is tested against. */
+ * correction through the loop stage (vt__constraint_correction_posed) is tested against. */
 static vt_status manifold_step_dense(const vt_model *m, vt_data *d, const double *e, double *x, vt_error *err) {
     const int nv = m->nv, r = m->nrows;
     double *H = malloc(sizeof(double) * (size_t)nv * nv), *J = malloc(sizeof(double) * (size_t)r * nv);

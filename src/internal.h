@@ -511,9 +511,8 @@ static inline void vt__factors_at_q(const vt_model *m, vt_data *d, int ok) {
 VT_HIDDEN vt_status vt__forward_impl(const vt_model *m, vt_data *d, int allow_parallel, vt_error *err);
 /* dynamics.c: x = -M^-1 C^T K^+ e (nv) for constraint errors e (rows): one mass-weighted
  * least-squares correction onto the manifold, through the loop stage (K's rank and minimum-norm
- * solve), O(n + rows^3) */
-VT_HIDDEN vt_status vt__constraint_correction(const vt_model *m, vt_data *d, const double *e, double *x, vt_error *err);
-/* dynamics.c: the same where vt_kinematics has just run at d->q (its step 1 not repeated) */
+ * solve), O(n + rows^3), where vt_kinematics has just run at d->q (vt_loop_rates: its step 1 is not
+ * repeated) */
 VT_HIDDEN vt_status vt__constraint_correction_posed(const vt_model *m, vt_data *d, const double *e, double *x, vt_error *err);
 /* dynamics.c: the same with the last correction's operator (a chord step; see there), where the
  * data's passes have not run since it */
