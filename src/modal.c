@@ -634,23 +634,28 @@ static inline __attribute__((always_inline)) int modal_back(const vt_model *m, v
     return 1;
 }
 
+/* the revolute instances of steps 2 and 8: 1 to 8 own modes on no node or on a node of as many (a
+ * chain of flexible links). A jrev joint is one primitive, so nv = 1. */
+static inline int rev_instance(const vt_mbody *B) {
+    return B->jrev && B->nm >= 1 && B->nm <= 8 && (B->mp == 0 || B->mp == B->nm);
+}
+
 int vt__modal_back(const vt_model *m, vt_data *d, int k, int vel, int grav, int app) {
     const vt_mbody *B = &m->mb[m->pb[k].mi];
     const int nm = B->nm;
 #if MODAL_INSTANCES
-    /* a revolute joint with a few modes, on no node or on one with as many modes as its own (a chain of
-     * flexible links), and a rigid body on a node: every bound a constant */
-    if (B->jrev && m->pb[k].nv == 1 && nm <= 8 && (B->mp == 0 || B->mp == nm || nm == 0)) {
+    /* the revolute instances, and a rigid body on a node on a revolute joint: every bound a constant */
+    if (B->jrev && nm == 0)
+        switch (B->mp) {
+        case 1: return modal_back(m, d, k, vel, grav, app, 0, 1, 1, 1);
+        case 2: return modal_back(m, d, k, vel, grav, app, 0, 1, 2, 1);
+        case 4: return modal_back(m, d, k, vel, grav, app, 0, 1, 4, 1);
+        case 8: return modal_back(m, d, k, vel, grav, app, 0, 1, 8, 1);
+        default: return modal_back(m, d, k, vel, grav, app, 0, 1, -1, 1);
+        }
+    if (rev_instance(B)) {
 #define REV_CASE(N) case N: return B->mp == 0 ? modal_back(m, d, k, vel, grav, app, N, 1, 0, 1) \
                                            : modal_back(m, d, k, vel, grav, app, N, 1, N, 1);
-        if (nm == 0)
-            switch (B->mp) {
-            case 1: return modal_back(m, d, k, vel, grav, app, 0, 1, 1, 1);
-            case 2: return modal_back(m, d, k, vel, grav, app, 0, 1, 2, 1);
-            case 4: return modal_back(m, d, k, vel, grav, app, 0, 1, 4, 1);
-            case 8: return modal_back(m, d, k, vel, grav, app, 0, 1, 8, 1);
-            default: return modal_back(m, d, k, vel, grav, app, 0, 1, -1, 1);
-            }
         switch (nm) {
         REV_CASE(1) REV_CASE(2) REV_CASE(3) REV_CASE(4) REV_CASE(5) REV_CASE(6) REV_CASE(7) REV_CASE(8)
         default: break;
@@ -763,7 +768,7 @@ void vt__modal_fwd(const vt_model *m, vt_data *d, int k, int vel, int loops) {
     const vt_mbody *B = &m->mb[m->pb[k].mi];
     const int nm = B->nm;
 #if MODAL_INSTANCES
-    if (B->jrev && m->pb[k].nv == 1 && nm >= 1 && nm <= 8 && (B->mp == 0 || B->mp == nm)) { /* as step 2's */
+    if (rev_instance(B)) {
 #define REV_CASE(N) case N: { if (B->mp == 0) modal_fwd(m, d, k, vel, loops, N, 1, 0, 1); \
                               else modal_fwd(m, d, k, vel, loops, N, 1, N, 1); } return;
         switch (nm) {
