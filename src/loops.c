@@ -794,10 +794,26 @@ vt_status vt__loop_ends(const vt_model *m, vt_data *d, vt_error *err) {
  *    (S adds a semidefinite term; L's rows below L_11 only raise sigma_min), against
  *    rank_tol ||K||_1 >= rank_tol lambda_max, as the full-rank bound does.
  * Then lambda = (B B^T)^+ d with B = P L (the minimum-norm least-squares solution, as the eigenvalues
- * would give it: a correction's d need not be in K's range): B^+ = R^-1 Q^T P^T from L = Q R
- * (Householder), so lambda = P Q [R^-T R^-1 (Q^T P^T d)_1..k; 0]. About r^3 / 3 + 2 r k^2 flops
- * against the eigen-decomposition's 9 r^3. Returns 0 where the certificate fails (the eigenvalues
- * decide), else the rank; ||K||_1 into *anorm_out. */
+ * would give it: a correction's d need not be in K's range). With L = [L_11; L_21] = [I; W] L_11,
+ * W = L_21 L_11^-1, and G = I + W^T W (B's columns have full rank, so B^+ = L_11^-1 G^-1 [I W^T] P^T):
+ *   lambda = P [I; W] G^-1 L_11^-T L_11^-1 G^-1 (y_1 + W^T y_2),  y = P^T d,
+ * G^-1 by Woodbury, G^-1 x = x - W^T H^-1 W x with H = I + W W^T, (r - k) x (r - k). G and H have
+ * their eigenvalues at 1 or above, so the only ill conditioning is L_11's, as in a QR of L; the
+ * flops are about r^3 / 3 (dpstrf) + (r - k) k^2 + 2 k^2 instead of a Householder QR's 2 r k^2.
+ * Returns 0 where the certificate fails (the eigenvalues decide), else the rank; ||K||_1 into
+ * *anorm_out. */
+/* x -= W^T H^-1 W x: Woodbury's G^-1 (W is m x k, row-major; Hf H's Cholesky factor; t m scratch) */
+static void woodbury_ginv(const double *W, const double *Hf, int m, int k, double *x, double *t) {
+    for (int i = 0; i < m; i++) {
+        double s = 0;
+        for (int j = 0; j < k; j++) s += W[(size_t)i * k + j] * x[j];
+        t[i] = s;
+    }
+    if (m) LAPACKE_dpotrs_work(LAPACK_COL_MAJOR, 'L', m, 1, Hf, m, t, m);
+    for (int i = 0; i < m; i++)
+        for (int j = 0; j < k; j++) x[j] -= W[(size_t)i * k + j] * t[i];
+}
+
 static int solve_pivoted(const vt_model *m, vt_data *d, double *anorm_out) {
     const int r = m->nrows;
     double maxdiag = 0;
@@ -805,30 +821,52 @@ static int solve_pivoted(const vt_model *m, vt_data *d, double *anorm_out) {
     if (!(maxdiag > 0) || 4.0 * r * r * DBL_EPSILON > 0.5 * m->rank_tol) return 0;
     const double tol_p = 0.25 * m->rank_tol * maxdiag / r;
     int *piv = d->iwork, k = 0;
-    double *work = d->lwork; /* dpstrf's 2 r, then L's r x k copy, tau (k) and the QR's work (k) */
     memcpy(d->Kf, d->K, sizeof(double) * (size_t)r * (size_t)r);
-    const int info = LAPACKE_dpstrf_work(LAPACK_COL_MAJOR, 'L', r, d->Kf, r, piv, &k, tol_p, work);
+    const int info = LAPACKE_dpstrf_work(LAPACK_COL_MAJOR, 'L', r, d->Kf, r, piv, &k, tol_p, d->lwork);
     if (info < 0 || k < 1) return 0;
     const double anorm = *anorm_out = anorm_upper(d->K, r, d->ev);
     if ((r - k) * tol_p + 4.0 * r * DBL_EPSILON * anorm >= 0.5 * m->rank_tol * maxdiag) return 0;
     const double B2 = inv_factor_bound(d->Kf, k, r, d->Gs);
     if (!(1 / B2 > 2 * (m->rank_tol + 4 * r * DBL_EPSILON) * anorm)) return 0;
-    double *Lc = work, *tau = work + (size_t)r * k, *qw = tau + k;
-    for (int j = 0; j < k; j++)
-        for (int i = 0; i < r; i++) Lc[(size_t)j * r + i] = i < j ? 0 : d->Kf[(size_t)j * r + i];
-    if (LAPACKE_dgeqrf_work(LAPACK_COL_MAJOR, r, k, Lc, r, tau, qw, k) != 0) return 0;
-    double *lp = d->ev; /* r: P^T d, then P^T lambda */
-    for (int i = 0; i < r; i++) lp[i] = d->dvec[piv[i] - 1];
-    if (LAPACKE_dormqr_work(LAPACK_COL_MAJOR, 'L', 'T', r, 1, k, Lc, r, tau, lp, r, qw, k) != 0) return 0;
-    LAPACKE_dtrtrs_work(LAPACK_COL_MAJOR, 'U', 'N', 'N', k, 1, Lc, r, lp, r);
-    LAPACKE_dtrtrs_work(LAPACK_COL_MAJOR, 'U', 'T', 'N', k, 1, Lc, r, lp, r);
-    for (int i = k; i < r; i++) lp[i] = 0;
-    if (LAPACKE_dormqr_work(LAPACK_COL_MAJOR, 'L', 'N', r, 1, k, Lc, r, tau, lp, r, qw, k) != 0) return 0;
-    for (int i = 0; i < r; i++) d->lambda[piv[i] - 1] = lp[i];
-    /* the condition over the kept part: kappa(L L^T) = kappa(R)^2, R's from its 1-norm estimate */
+    const int mr = r - k; /* the dropped rows */
+    const double *Lf = d->Kf; /* L(i, j) = Lf[j r + i], i >= j, j < k */
+    /* the data's dsyevd workspace (1 + 6 r + 2 r^2): W (mr x k), H (mr x mr), y (r), t (r) */
+    double *W = d->lwork, *H = W + (size_t)mr * k, *y = H + (size_t)mr * mr, *t = y + r;
+    double wf = 0; /* ||W||_F^2 */
+    for (int i = 0; i < mr; i++) { /* row i of W: w L_11 = L_21(i, :), back substitution */
+        double *w = W + (size_t)i * k;
+        for (int j = k - 1; j >= 0; j--) {
+            double s = Lf[(size_t)j * r + k + i];
+            for (int c = j + 1; c < k; c++) s -= w[c] * Lf[(size_t)j * r + c];
+            w[j] = s / Lf[(size_t)j * r + j];
+            wf += w[j] * w[j];
+        }
+    }
+    for (int a = 0; a < mr; a++) /* H = I + W W^T, lower triangle, column-major */
+        for (int b = a; b < mr; b++) {
+            double s = a == b;
+            for (int j = 0; j < k; j++) s += W[(size_t)a * k + j] * W[(size_t)b * k + j];
+            H[(size_t)a * mr + b] = s;
+        }
+    if (mr && LAPACKE_dpotrf_work(LAPACK_COL_MAJOR, 'L', mr, H, mr) != 0) return 0;
+    for (int i = 0; i < r; i++) y[i] = d->dvec[piv[i] - 1];
+    for (int i = 0; i < mr; i++) /* y_1 + W^T y_2 */
+        for (int j = 0; j < k; j++) y[j] += W[(size_t)i * k + j] * y[k + i];
+    woodbury_ginv(W, H, mr, k, y, t);
+    LAPACKE_dtrtrs_work(LAPACK_COL_MAJOR, 'L', 'N', 'N', k, 1, Lf, r, y, r);
+    LAPACKE_dtrtrs_work(LAPACK_COL_MAJOR, 'L', 'T', 'N', k, 1, Lf, r, y, r);
+    woodbury_ginv(W, H, mr, k, y, t);
+    for (int i = 0; i < mr; i++) { /* the dropped rows of [I; W] w */
+        double s = 0;
+        for (int j = 0; j < k; j++) s += W[(size_t)i * k + j] * y[j];
+        y[k + i] = s;
+    }
+    for (int i = 0; i < r; i++) d->lambda[piv[i] - 1] = y[i];
+    /* the condition over the kept part: kappa(B^T B) <= kappa(L_11)^2 (1 + ||W||_2^2), L_11's from its
+     * 1-norm estimate and ||W||_F for ||W||_2 (an estimate on the safe side) */
     double rc = 0;
-    LAPACKE_dtrcon_work(LAPACK_COL_MAJOR, '1', 'U', 'N', k, Lc, r, &rc, qw, d->iwork + r);
-    d->k_cond = rc > 0 ? 1 / (rc * rc) : INFINITY;
+    LAPACKE_dtrcon_work(LAPACK_COL_MAJOR, '1', 'L', 'N', k, Lf, r, &rc, t, d->iwork + r);
+    d->k_cond = rc > 0 ? (1 + wf) / (rc * rc) : INFINITY;
     return k;
 }
 
