@@ -832,16 +832,12 @@ static int solve_pivoted(const vt_model *m, vt_data *d, double *anorm_out) {
     const double *Lf = d->Kf; /* L(i, j) = Lf[j r + i], i >= j, j < k */
     /* the data's dsyevd workspace (1 + 6 r + 2 r^2): W (mr x k), H (mr x mr), y (r), t (r) */
     double *W = d->lwork, *H = W + (size_t)mr * k, *y = H + (size_t)mr * mr, *t = y + r;
+    /* W row-major is W^T column-major (k x mr): L_11^T W^T = L_21^T */
+    for (int i = 0; i < mr; i++)
+        for (int j = 0; j < k; j++) W[(size_t)i * k + j] = Lf[(size_t)j * r + k + i];
+    if (mr && LAPACKE_dtrtrs_work(LAPACK_COL_MAJOR, 'L', 'T', 'N', k, mr, Lf, r, W, k) != 0) return 0;
     double wf = 0; /* ||W||_F^2 */
-    for (int i = 0; i < mr; i++) { /* row i of W: w L_11 = L_21(i, :), back substitution */
-        double *w = W + (size_t)i * k;
-        for (int j = k - 1; j >= 0; j--) {
-            double s = Lf[(size_t)j * r + k + i];
-            for (int c = j + 1; c < k; c++) s -= w[c] * Lf[(size_t)j * r + c];
-            w[j] = s / Lf[(size_t)j * r + j];
-            wf += w[j] * w[j];
-        }
-    }
+    for (size_t i = 0; i < (size_t)mr * k; i++) wf += W[i] * W[i];
     for (int a = 0; a < mr; a++) /* H = I + W W^T, lower triangle, column-major */
         for (int b = a; b < mr; b++) {
             double s = a == b;
@@ -862,8 +858,8 @@ static int solve_pivoted(const vt_model *m, vt_data *d, double *anorm_out) {
         y[k + i] = s;
     }
     for (int i = 0; i < r; i++) d->lambda[piv[i] - 1] = y[i];
-    /* the condition over the kept part: kappa(B^T B) <= kappa(L_11)^2 (1 + ||W||_2^2), L_11's from its
-     * 1-norm estimate and ||W||_F for ||W||_2 (an estimate on the safe side) */
+    /* the condition over the kept part, kappa(L)^2, with kappa(L) <= kappa(L_11) sqrt(1 + ||W||_2^2):
+     * L_11's from dtrcon's 1-norm estimate, ||W||_F in place of ||W||_2 (an estimate, as dtrcon's is) */
     double rc = 0;
     LAPACKE_dtrcon_work(LAPACK_COL_MAJOR, '1', 'L', 'N', k, Lf, r, &rc, t, d->iwork + r);
     d->k_cond = rc > 0 ? (1 + wf) / (rc * rc) : INFINITY;
