@@ -802,16 +802,24 @@ vt_status vt__loop_ends(const vt_model *m, vt_data *d, vt_error *err) {
  * flops are about r^3 / 3 (dpstrf) + (r - k) k^2 + 2 k^2 instead of a Householder QR's 2 r k^2.
  * Returns 0 where the certificate fails (the eigenvalues decide), else the rank; ||K||_1 into
  * *anorm_out. */
-/* x -= W^T H^-1 W x: Woodbury's G^-1 (W is m x k, row-major; Hf H's Cholesky factor; t m scratch) */
-static void woodbury_ginv(const double *W, const double *Hf, int m, int k, double *x, double *t) {
+/* out = W x and x += s W^T v, W m x k row-major: the products of the pivoted solve below */
+static void w_mulv(const double *W, int m, int k, const double *x, double *out) {
     for (int i = 0; i < m; i++) {
         double s = 0;
         for (int j = 0; j < k; j++) s += W[(size_t)i * k + j] * x[j];
-        t[i] = s;
+        out[i] = s;
     }
-    if (m) LAPACKE_dpotrs_work(LAPACK_COL_MAJOR, 'L', m, 1, Hf, m, t, m);
+}
+static void wt_muladd(const double *W, int m, int k, double s, const double *v, double *x) {
     for (int i = 0; i < m; i++)
-        for (int j = 0; j < k; j++) x[j] -= W[(size_t)i * k + j] * t[i];
+        for (int j = 0; j < k; j++) x[j] += s * W[(size_t)i * k + j] * v[i];
+}
+
+/* x -= W^T H^-1 W x: Woodbury's G^-1 (Hf H's Cholesky factor; t m scratch) */
+static void woodbury_ginv(const double *W, const double *Hf, int m, int k, double *x, double *t) {
+    w_mulv(W, m, k, x, t);
+    if (m) LAPACKE_dpotrs_work(LAPACK_COL_MAJOR, 'L', m, 1, Hf, m, t, m);
+    wt_muladd(W, m, k, -1, t, x);
 }
 
 static int solve_pivoted(const vt_model *m, vt_data *d, double *anorm_out) {
@@ -846,17 +854,12 @@ static int solve_pivoted(const vt_model *m, vt_data *d, double *anorm_out) {
         }
     if (mr && LAPACKE_dpotrf_work(LAPACK_COL_MAJOR, 'L', mr, H, mr) != 0) return 0;
     for (int i = 0; i < r; i++) y[i] = d->dvec[piv[i] - 1];
-    for (int i = 0; i < mr; i++) /* y_1 + W^T y_2 */
-        for (int j = 0; j < k; j++) y[j] += W[(size_t)i * k + j] * y[k + i];
+    wt_muladd(W, mr, k, 1, y + k, y); /* y_1 + W^T y_2 */
     woodbury_ginv(W, H, mr, k, y, t);
     LAPACKE_dtrtrs_work(LAPACK_COL_MAJOR, 'L', 'N', 'N', k, 1, Lf, r, y, r);
     LAPACKE_dtrtrs_work(LAPACK_COL_MAJOR, 'L', 'T', 'N', k, 1, Lf, r, y, r);
     woodbury_ginv(W, H, mr, k, y, t);
-    for (int i = 0; i < mr; i++) { /* the dropped rows of [I; W] w */
-        double s = 0;
-        for (int j = 0; j < k; j++) s += W[(size_t)i * k + j] * y[j];
-        y[k + i] = s;
-    }
+    w_mulv(W, mr, k, y, y + k); /* the dropped rows of [I; W] w */
     for (int i = 0; i < r; i++) d->lambda[piv[i] - 1] = y[i];
     /* the condition over the kept part, kappa(L)^2, with kappa(L) <= kappa(L_11) sqrt(1 + ||W||_2^2):
      * L_11's from dtrcon's 1-norm estimate, ||W||_F in place of ||W||_2 (an estimate, as dtrcon's is) */
