@@ -17,6 +17,25 @@ void vt__hw_query(int *cores, long *l2) {
     *cores = hw_cores;
     *l2 = hw_l2;
 }
+/* the cores of the topology that the process may run on (its CPU binding: taskset, mpirun
+ * --bind-to, a batch system's cpuset), as a cpuset the caller frees; NULL when hwloc cannot say */
+static hwloc_cpuset_t allowed_cpus(hwloc_topology_t t) {
+    hwloc_cpuset_t set = hwloc_bitmap_alloc();
+    if (set && hwloc_get_cpubind(t, set, HWLOC_CPUBIND_PROCESS) != 0) {
+        hwloc_bitmap_free(set);
+        return NULL;
+    }
+    return set;
+}
+
+/* cores with at least one allowed PU */
+static int allowed_cores(hwloc_topology_t t, hwloc_const_cpuset_t set) {
+    int n = 0;
+    for (hwloc_obj_t c = NULL; (c = hwloc_get_next_obj_by_type(t, HWLOC_OBJ_CORE, c));)
+        n += hwloc_bitmap_intersects(c->cpuset, set);
+    return n;
+}
+
 static void hw_load(void) {
     int *cores = &hw_cores;
     long *l2 = &hw_l2;
@@ -25,6 +44,12 @@ static void hw_load(void) {
     if (hwloc_topology_load(t) == 0) {
         int nc = hwloc_get_nbobjs_by_type(t, HWLOC_OBJ_CORE);
         if (nc < 1) nc = hwloc_get_nbobjs_by_type(t, HWLOC_OBJ_PU);
+        /* a process bound to some of the cores (taskset -c, mpirun's --bind-to core) gets as many
+         * threads as it has cores, as nproc counts them */
+        hwloc_cpuset_t set = allowed_cpus(t);
+        const int na = set ? allowed_cores(t, set) : 0;
+        hwloc_bitmap_free(set);
+        if (na >= 1 && na < nc) nc = na;
         if (nc >= 1) *cores = nc;
         hwloc_obj_t c = hwloc_get_obj_by_type(t, HWLOC_OBJ_L2CACHE, 0);
         if (c && c->attr && c->attr->cache.size > 0) *l2 = (long)c->attr->cache.size;
@@ -39,21 +64,38 @@ int vt_default_threads(void) {
     return getenv("OMP_NUM_THREADS") ? omp_get_max_threads() : cores;
 }
 
-/* Pin the calling program's OpenMP threads to cores, compactly (thread k on core k mod cores).
- * For programs that own their process (the CLI, benchmarks); a host simulator keeps its own
- * placement by not calling it. Returns the number of threads pinned. */
+/* Pin the calling program's OpenMP threads to cores, compactly (thread k on the k-th allowed core,
+ * mod their number), within the cores the process may run on, when the threads fill those cores.
+ * With fewer threads than cores it pins nothing: every such process would take the first cores, so
+ * that two 1-thread runs side by side (make -j, ctest -j, xargs -P) shared one core at half speed
+ * while the other idled; the OS spreads them instead. For programs that own their process (the
+ * CLI, benchmarks); a host simulator keeps its own placement by not calling it. Returns 1 when
+ * threads were pinned. */
 int vt_bind_threads(int threads) {
     hwloc_topology_t t;
     if (hwloc_topology_init(&t) != 0) return 0;
     if (hwloc_topology_load(t) != 0) { hwloc_topology_destroy(t); return 0; }
-    int nc = hwloc_get_nbobjs_by_type(t, HWLOC_OBJ_CORE), pinned = 0;
-    if (nc >= 1 && threads > 0) {
-#pragma omp parallel num_threads(threads) default(none) shared(t, nc) reduction(+ : pinned)
+    hwloc_cpuset_t set = allowed_cpus(t);
+    const int na = set ? allowed_cores(t, set) : 0;
+    hwloc_obj_t *core = na >= 1 ? malloc(sizeof(hwloc_obj_t) * (size_t)na) : NULL;
+    int pinned = 0;
+    if (core && threads >= na && na > 1) {
+        int k = 0;
+        for (hwloc_obj_t c = NULL; k < na && (c = hwloc_get_next_obj_by_type(t, HWLOC_OBJ_CORE, c));)
+            if (hwloc_bitmap_intersects(c->cpuset, set)) core[k++] = c;
+        /* each thread on the allowed PUs of its core */
+#pragma omp parallel num_threads(threads) default(none) shared(t, set, core, na) reduction(+ : pinned)
         {
-            hwloc_obj_t core = hwloc_get_obj_by_type(t, HWLOC_OBJ_CORE, (unsigned)(omp_get_thread_num() % nc));
-            if (core && hwloc_set_cpubind(t, core->cpuset, HWLOC_CPUBIND_THREAD) == 0) pinned = 1;
+            hwloc_cpuset_t mine = hwloc_bitmap_alloc();
+            if (mine) {
+                hwloc_bitmap_and(mine, core[omp_get_thread_num() % na]->cpuset, set);
+                if (hwloc_set_cpubind(t, mine, HWLOC_CPUBIND_THREAD) == 0) pinned = 1;
+                hwloc_bitmap_free(mine);
+            }
         }
     }
+    free(core);
+    hwloc_bitmap_free(set);
     hwloc_topology_destroy(t);
-    return pinned;
+    return pinned > 0;
 }

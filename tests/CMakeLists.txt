@@ -44,6 +44,10 @@ add_executable(test_hostile test_hostile.c)
 target_link_libraries(test_hostile PRIVATE vt_testutil)
 target_compile_definitions(test_hostile PRIVATE VTDYN_DATA_DIR="${VTDYN_DATA_DIR}")
 add_test(NAME test_hostile COMMAND test_hostile)
+# thread placement: default threads from the process's CPU binding, pinning only threads that fill it
+add_executable(test_placement test_placement.c)
+target_link_libraries(test_placement PRIVATE vt_testutil)
+add_test(NAME test_placement COMMAND test_placement)
 
 # numerical hard cases (long chains in long double): once, not in the thread matrix, which is about
 # bitwise reproducibility and is covered by the programs above

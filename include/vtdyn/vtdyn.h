@@ -244,10 +244,12 @@ VT_API int vt_data_threads(const vt_data *d);
  * steps 3-5 (w_dot, H, K), ns[2] step 6 (solve), ns[3] step 7; vt_data_profile reads and clears. */
 VT_API void vt_data_set_profile(vt_data *d, int on);
 VT_API void vt_data_profile(vt_data *d, double ns[4]);
-/* Pins the program's OpenMP threads to cores, compactly, with hwloc (thread k on core k). For
- * programs that own their process (the CLI, benchmarks); returns 1 when threads were pinned. */
+/* Pins the program's OpenMP threads to cores, compactly, with hwloc (thread k on the k-th core the
+ * process may run on), when threads >= those cores; with fewer it pins nothing, so that processes
+ * run side by side spread over the cores. For programs that own their process (the CLI,
+ * benchmarks); returns 1 when threads were pinned. */
 VT_API int vt_bind_threads(int threads);
-/* the cores hwloc reports (1 when it cannot tell) */
+/* the cores hwloc reports that the process may run on (its CPU binding), 1 when it cannot tell */
 VT_API int vt_model_default_threads(const vt_model *m);
 /* the thread count a new model takes as its default: the cores hwloc reports, or the OpenMP
  * default (omp_get_max_threads) where OMP_NUM_THREADS is set */

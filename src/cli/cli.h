@@ -103,6 +103,10 @@ const char *cli_command_name(int cmd);
 void cli_json_string(FILE *f, const char *s);
 void cli_json_numbers(FILE *f, const double *x, int n);
 int cli_default_threads(void);
+/* Pins the threads to cores once the command knows how many it runs (cli_load_builder calls it):
+ * only when they fill the cores, not under mpirun (--bind-to / --map-by place the ranks) and not
+ * where OMP_PLACES or OMP_PROC_BIND give libgomp's own placement. */
+void cli_place_threads(int threads);
 /* started by mpirun (Open MPI, or a PMI launcher): the environment says so */
 int cli_under_mpirun(void);
 double cli_now(void);

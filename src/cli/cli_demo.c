@@ -39,6 +39,7 @@ int cmd_demo(int argc, char **argv) {
     vt_model *m = vt_compile(b, &err);
     vt_builder_free(b);
     if (!m) { fprintf(stderr, "vtdyn demo: %s\n", err.msg); return EXIT_COMPUTE; }
+    cli_place_threads(c.threads);
     vt_data *d = vt_data_create(m);
     if (c.threads) vt_data_set_threads(d, c.threads);
     vt_topology_summary T;

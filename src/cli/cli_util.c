@@ -14,9 +14,12 @@ double cli_now(void) {
     return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
 }
 
-int cli_default_threads(void) {
-    long n = sysconf(_SC_NPROCESSORS_ONLN);
-    return n > 0 ? (int)n : 1;
+int cli_default_threads(void) { return vt_default_threads(); }
+
+void cli_place_threads(int threads) {
+    static int placed;
+    if (placed++ || cli_under_mpirun() || getenv("OMP_PLACES") || getenv("OMP_PROC_BIND")) return;
+    vt_bind_threads(threads > 0 ? threads : vt_default_threads());
 }
 
 static int parse_int(const char *s, int *out) {
@@ -114,6 +117,7 @@ int cli_load_builder(cli_common *c, vt_builder **out) {
         }
     }
     vt_builder_sim_options(b, &c->sim, &c->t_end, &c->output_every);
+    cli_place_threads(c->threads);
     if (c->effect_on) vt_builder_set_effect(b, c->effect_on, 1);
     if (c->effect_off) vt_builder_set_effect(b, c->effect_off, 0);
     *out = b;

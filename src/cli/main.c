@@ -31,9 +31,6 @@ int main(int argc, char **argv) {
     if (again && may_exec_again()) execv("/proc/self/exe", argv);
     if (argc < 2) { cli_print_usage(stderr); return EXIT_USAGE; }
     openblas_set_num_threads(1);
-    /* one thread per core; under mpirun the ranks of a node would all take the first cores, so
-     * placement is left to mpirun's --bind-to / --map-by there (docs/sweep.md) */
-    if (!cli_under_mpirun()) vt_bind_threads(cli_default_threads());
     const char *c = argv[1];
     if (!strcmp(c, "--help") || !strcmp(c, "-h")) { cli_print_usage(stdout); return 0; }
     if (!strcmp(c, "help")) { /* help [COMMAND | --man] */
