@@ -19,23 +19,48 @@ void vt_kinematics(const vt_model *m, vt_data *d) {
 
 /* (q, v) => kinetic energy 1/2 sum v_i^T M_i v_i; potential of gravity and springs that are on */
 void vt_energy(const vt_model *m, vt_data *d, double *kinetic, double *potential) {
-    vt_kinematics(m, d);
     double T = 0, V = 0;
-    for (int k = 0; k < m->n; k++) {
-        if (m->pb[k].mi >= 0 && m->mb[m->pb[k].mi].nm) {
-            vt__modal_energy(m, d, k, &T, &V);
-            continue;
+    const int grav = (m->plan & VT_EFFECT_GRAVITY) != 0;
+    if (m->nmb) { /* modal bodies: their energy reads the world poses */
+        vt_kinematics(m, d);
+        for (int k = 0; k < m->n; k++) {
+            if (m->pb[k].mi >= 0 && m->mb[m->pb[k].mi].nm) {
+                vt__modal_energy(m, d, k, &T, &V);
+                continue;
+            }
+            const vt_pbody *P = &d->pb[k];
+            const double *v = d->vel + 6 * k;
+            double h[6];
+            rb_momentum(P->mass, P->mc, P->Io, v, h);
+            T += 0.5 * (v[0] * h[0] + v[1] * h[1] + v[2] * h[2] + v[3] * h[3] + v[4] * h[4] + v[5] * h[5]);
+            if (grav) {
+                double c[3];
+                m3_mulv(d->Ew + 9 * k, m->com + 3 * k, c);
+                for (int t = 0; t < 3; t++) c[t] += d->rw[3 * k + t];
+                V -= P->mass * v3_dot(m->gravity, c);
+            }
         }
-        const vt_pbody *P = &d->pb[k];
-        const double *v = d->vel + 6 * k;
-        double h[6];
-        rb_momentum(P->mass, P->mc, P->Io, v, h);
-        T += 0.5 * (v[0] * h[0] + v[1] * h[1] + v[2] * h[2] + v[3] * h[3] + v[4] * h[4] + v[5] * h[5]);
-        if (m->plan & VT_EFFECT_GRAVITY) {
-            double c[3];
-            m3_mulv(d->Ew + 9 * k, m->com + 3 * k, c);
-            for (int t = 0; t < 3; t++) c[t] += d->rw[3 * k + t];
-            V -= P->mass * v3_dot(m->gravity, c);
+    } else {
+        /* Rigid bodies need no world rotations: with gravity in body axes (g_i = E_i^T g, what the
+         * forward call's step 1 forms), the height g . r_i of a body's origin is g . r_p + g_p . r_i
+         * (r_i its origin in the parent's axes), and that of its centre of mass g . r_i + g_i . c_i.
+         * Step 1 with velocities and gravity, no world poses: about half of vt_kinematics, and the
+         * world poses left as the last vt_kinematics left them (vtdyn.h). The heights go through
+         * pcon, the backward pass's scratch. */
+        vt__kinematics_pass(m, d, 1, 0, grav);
+        double *ht = d->pcon;
+        for (int k = 0; k < m->n; k++) {
+            const vt_pbody *P = &d->pb[k];
+            const double *v = d->vel + 6 * k;
+            double h[6];
+            rb_momentum(P->mass, P->mc, P->Io, v, h);
+            T += 0.5 * (v[0] * h[0] + v[1] * h[1] + v[2] * h[2] + v[3] * h[3] + v[4] * h[4] + v[5] * h[5]);
+            if (grav) {
+                const int p = P->parent;
+                const double *r = d->rl + 3 * k;
+                ht[k] = p < 0 ? v3_dot(m->gravity, r) : ht[p] + v3_dot(d->gb + 3 * p, r);
+                V -= P->mass * (ht[k] + v3_dot(d->gb + 3 * k, m->com + 3 * k));
+            }
         }
     }
     if (m->plan & VT_EFFECT_SPRINGS)

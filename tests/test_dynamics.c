@@ -3,6 +3,7 @@
  * the Jacobian against central differences of the world poses and the world velocities. */
 #include "testutil.h"
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -352,12 +353,20 @@ static void test_solve_factors(void **st) {
 static void test_momentum_against_references(void **st) {
     (void)st;
     rng r = {2718};
-    double worst_T = 0, worst_h = 0;
+    double worst_T = 0, worst_h = 0, worst_V = 0;
     for (int t = 0; t < 10; t++) {
-        rand_opts o = {.n = 2 + rng_int(&r, 20), .free_base = t % 2, .all_types = 1, .effects = VT_EFFECT_ALL};
+        /* springs off: the potential is gravity's alone, checked against the world poses below */
+        rand_opts o = {.n = 2 + rng_int(&r, 20), .free_base = t % 2, .all_types = 1, .effects = VT_EFFECT_ALL & ~VT_EFFECT_SPRINGS};
         vt_builder *b = random_tree(&r, &o);
+        double g[3];
+        for (int a = 0; a < 3; a++) {
+            char name[16];
+            snprintf(name, sizeof name, "gravity[%d]", a);
+            assert_int_equal(vt_builder_get_param(b, name, &g[a], NULL), VT_OK);
+        }
         vt_model *m = compile_ok(b);
         vt_builder_free(b);
+        double Vg = 0;
         const int n = vt_model_nbodies(m), nv = vt_model_nv(m);
         vt_data *d = vt_data_create(m);
         vt_error err;
@@ -380,6 +389,7 @@ static void test_momentum_against_references(void **st) {
             const double *E = vt_data_xmat(d) + 9 * i, *x = vt_data_xpos(d) + 3 * i;
             double xc[3], wb[3], Iw_b[3], Iw[3];
             for (int a = 0; a < 3; a++) xc[a] = x[a] + E[3 * a] * c[0] + E[3 * a + 1] * c[1] + E[3 * a + 2] * c[2];
+            Vg -= mass * (g[0] * xc[0] + g[1] * xc[1] + g[2] * xc[2]);
             for (int a = 0; a < 3; a++) wb[a] = E[a] * w[0] + E[3 + a] * w[1] + E[6 + a] * w[2]; /* E^T w */
             Iw_b[0] = I[0] * wb[0] + I[3] * wb[1] + I[4] * wb[2];
             Iw_b[1] = I[3] * wb[0] + I[1] * wb[1] + I[5] * wb[2];
@@ -391,13 +401,14 @@ static void test_momentum_against_references(void **st) {
             hs[5] += mass * (xc[0] * vc[1] - xc[1] * vc[0]) + Iw[2];
         }
         worst_h = fmax(worst_h, err_of(h, hs, 6));
+        worst_V = fmax(worst_V, fabs(V - Vg) / fmax(1, fabs(Vg)));
         free(H); free(Hv); free(J);
         vt_data_free(d);
         vt_model_free(m);
     }
-    print_message("kinetic energy against 1/2 v^T H v (dense) %.1e; momentum against the bodies' sum %.1e\n", worst_T,
-                  worst_h);
-    assert_true(worst_T < 1e-12 && worst_h < 1e-12);
+    print_message("kinetic energy against 1/2 v^T H v (dense) %.1e; potential against -sum m g . x_com (world poses) %.1e; "
+                  "momentum against the bodies' sum %.1e\n", worst_T, worst_V, worst_h);
+    assert_true(worst_T < 1e-12 && worst_V < 1e-12 && worst_h < 1e-12);
 }
 
 /* bad calls: NULLs, a data of another model, bad bodies, inside a callback */
