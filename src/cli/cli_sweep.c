@@ -25,6 +25,10 @@ int cmd_sweep(int argc, char **argv) {
      * after every block and faulted them in again for the next (an 800-case run of the tree: 20 000
      * minor faults, 13 800 with the heap kept). The process keeps them instead. */
     mallopt(M_TRIM_THRESHOLD, 256 << 20);
+    /* Setting the trim threshold stops glibc raising its mmap threshold as it goes, so that every
+     * block's joined lines (13 cases of the tree: 650 KB) were a fresh mmap, faulted in and unmapped
+     * again: 25 ms of a rank's 1.0 s in a 400-case run of the tree on 2 ranks, 1 ms from the heap */
+    mallopt(M_MMAP_THRESHOLD, 32 << 20);
 #endif
 #ifdef VTDYN_HAVE_MPI
     if (cli_under_mpirun()) {
@@ -112,6 +116,11 @@ int cmd_sweep(int argc, char **argv) {
     stop_flag = 0;
     void (*old_int)(int) = signal(SIGINT, on_signal), (*old_term)(int) = signal(SIGTERM, on_signal);
     vt_sweep_report rep;
+#ifdef VTDYN_HAVE_MPI
+    /* the run's clock starts when every rank has loaded and checked its files: mpirun starts the
+     * ranks one after another, and rank 0 would otherwise count the others' start-up as its run */
+    if (mpi) MPI_Barrier(MPI_COMM_WORLD);
+#endif
     const double t0 = cli_now();
     vt_status st;
 #ifdef VTDYN_HAVE_MPI
