@@ -18,6 +18,13 @@ void vt_kinematics(const vt_model *m, vt_data *d) {
 }
 
 /* (q, v) => kinetic energy 1/2 sum v_i^T M_i v_i; potential of gravity and springs that are on */
+/* 1/2 v_i^T M_i v_i of a rigid body */
+static inline double rigid_kinetic(const vt_pbody *P, const double *v) {
+    double h[6];
+    rb_momentum(P->mass, P->mc, P->Io, v, h);
+    return 0.5 * (v[0] * h[0] + v[1] * h[1] + v[2] * h[2] + v[3] * h[3] + v[4] * h[4] + v[5] * h[5]);
+}
+
 void vt_energy(const vt_model *m, vt_data *d, double *kinetic, double *potential) {
     double T = 0, V = 0;
     const int grav = (m->plan & VT_EFFECT_GRAVITY) != 0;
@@ -29,10 +36,7 @@ void vt_energy(const vt_model *m, vt_data *d, double *kinetic, double *potential
                 continue;
             }
             const vt_pbody *P = &d->pb[k];
-            const double *v = d->vel + 6 * k;
-            double h[6];
-            rb_momentum(P->mass, P->mc, P->Io, v, h);
-            T += 0.5 * (v[0] * h[0] + v[1] * h[1] + v[2] * h[2] + v[3] * h[3] + v[4] * h[4] + v[5] * h[5]);
+            T += rigid_kinetic(P, d->vel + 6 * k);
             if (grav) {
                 double c[3];
                 m3_mulv(d->Ew + 9 * k, m->com + 3 * k, c);
@@ -51,10 +55,7 @@ void vt_energy(const vt_model *m, vt_data *d, double *kinetic, double *potential
         double *ht = d->pcon;
         for (int k = 0; k < m->n; k++) {
             const vt_pbody *P = &d->pb[k];
-            const double *v = d->vel + 6 * k;
-            double h[6];
-            rb_momentum(P->mass, P->mc, P->Io, v, h);
-            T += 0.5 * (v[0] * h[0] + v[1] * h[1] + v[2] * h[2] + v[3] * h[3] + v[4] * h[4] + v[5] * h[5]);
+            T += rigid_kinetic(P, d->vel + 6 * k);
             if (grav) {
                 const int p = P->parent;
                 const double *r = d->rl + 3 * k;
