@@ -249,10 +249,11 @@ VT_API void vt_data_profile(vt_data *d, double ns[4]);
  * run side by side spread over the cores. For programs that own their process (the CLI,
  * benchmarks); returns 1 when threads were pinned. */
 VT_API int vt_bind_threads(int threads);
-/* the cores hwloc reports that the process may run on (its CPU binding), 1 when it cannot tell */
+/* the model's default thread count: vt_default_threads when it was compiled */
 VT_API int vt_model_default_threads(const vt_model *m);
-/* the thread count a new model takes as its default: the cores hwloc reports, or the OpenMP
- * default (omp_get_max_threads) where OMP_NUM_THREADS is set */
+/* the thread count a new model takes as its default: the cores hwloc reports that the process may
+ * run on (its CPU binding: taskset -c, mpirun --bind-to, a cpuset; 1 when hwloc cannot tell), or
+ * the OpenMP default (omp_get_max_threads) where OMP_NUM_THREADS is set */
 VT_API int vt_default_threads(void);
 /* tasks in the compiled parallel schedule (1: the passes cannot run branch-parallel) */
 VT_API int vt_model_tasks(const vt_model *m);

@@ -39,7 +39,7 @@ const cli_command cli_commands[CLI_NCOMMANDS] = {
 
 const cli_option cli_options[] = {
     /* common */
-    {OPT_THREADS, "--threads", NULL, "N", "the cores hwloc reports (OMP_NUM_THREADS where set)",
+    {OPT_THREADS, "--threads", NULL, "N", "the cores the process may run on, from hwloc (OMP_NUM_THREADS where set)",
      "threads for the passes, 1 to 4096; results are the same bit for bit for every count", SCENE_CMDS | CMD_DEMO},
     {OPT_EFFECT, "--effect", NULL, "NAME=on|off", "the scene's `effects`",
      "switch an effect: gravity, velocity, flex, springs, loops or applied (repeatable; URDF files too)", SCENE_CMDS},
@@ -284,6 +284,6 @@ int cli_next(cli_args *a) {
 }
 
 void cli_print_version(FILE *f) {
-    fprintf(f, "vtdyn %s\nbuild: %s\nthreads: %d by default (the cores hwloc reports; OMP_NUM_THREADS overrides)\n",
+    fprintf(f, "vtdyn %s\nbuild: %s\nthreads: %d by default (the cores the process may run on, from hwloc; OMP_NUM_THREADS overrides)\n",
             vt_version(), vt_build_options(), vt_default_threads());
 }
