@@ -28,11 +28,14 @@ static hwloc_cpuset_t allowed_cpus(hwloc_topology_t t) {
     return set;
 }
 
-/* cores with at least one allowed PU */
-static int allowed_cores(hwloc_topology_t t, hwloc_const_cpuset_t set) {
+/* the cores with at least one allowed PU: their number, and into core[] (when given) the cores */
+static int allowed_cores(hwloc_topology_t t, hwloc_const_cpuset_t set, hwloc_obj_t *core) {
     int n = 0;
     for (hwloc_obj_t c = NULL; (c = hwloc_get_next_obj_by_type(t, HWLOC_OBJ_CORE, c));)
-        n += hwloc_bitmap_intersects(c->cpuset, set);
+        if (hwloc_bitmap_intersects(c->cpuset, set)) {
+            if (core) core[n] = c;
+            n++;
+        }
     return n;
 }
 
@@ -47,7 +50,7 @@ static void hw_load(void) {
         /* a process bound to some of the cores (taskset -c, mpirun's --bind-to core) gets as many
          * threads as it has cores, as nproc counts them */
         hwloc_cpuset_t set = allowed_cpus(t);
-        const int na = set ? allowed_cores(t, set) : 0;
+        const int na = set ? allowed_cores(t, set, NULL) : 0;
         hwloc_bitmap_free(set);
         if (na >= 1 && na < nc) nc = na;
         if (nc >= 1) *cores = nc;
@@ -76,13 +79,11 @@ int vt_bind_threads(int threads) {
     if (hwloc_topology_init(&t) != 0) return 0;
     if (hwloc_topology_load(t) != 0) { hwloc_topology_destroy(t); return 0; }
     hwloc_cpuset_t set = allowed_cpus(t);
-    const int na = set ? allowed_cores(t, set) : 0;
-    hwloc_obj_t *core = na >= 1 ? malloc(sizeof(hwloc_obj_t) * (size_t)na) : NULL;
+    const int na = set ? allowed_cores(t, set, NULL) : 0;
+    hwloc_obj_t *core = threads >= na && na > 1 ? malloc(sizeof(hwloc_obj_t) * (size_t)na) : NULL;
     int pinned = 0;
-    if (core && threads >= na && na > 1) {
-        int k = 0;
-        for (hwloc_obj_t c = NULL; k < na && (c = hwloc_get_next_obj_by_type(t, HWLOC_OBJ_CORE, c));)
-            if (hwloc_bitmap_intersects(c->cpuset, set)) core[k++] = c;
+    if (core) {
+        allowed_cores(t, set, core);
         /* each thread on the allowed PUs of its core */
 #pragma omp parallel num_threads(threads) default(none) shared(t, set, core, na) reduction(+ : pinned)
         {

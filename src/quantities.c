@@ -17,7 +17,6 @@ void vt_kinematics(const vt_model *m, vt_data *d) {
     d->have_world_pos = 1;
 }
 
-/* (q, v) => kinetic energy 1/2 sum v_i^T M_i v_i; potential of gravity and springs that are on */
 /* 1/2 v_i^T M_i v_i of a rigid body */
 static inline double rigid_kinetic(const vt_pbody *P, const double *v) {
     double h[6];
@@ -25,6 +24,7 @@ static inline double rigid_kinetic(const vt_pbody *P, const double *v) {
     return 0.5 * (v[0] * h[0] + v[1] * h[1] + v[2] * h[2] + v[3] * h[3] + v[4] * h[4] + v[5] * h[5]);
 }
 
+/* (q, v) => kinetic energy 1/2 sum v_i^T M_i v_i; potential of gravity and springs that are on */
 void vt_energy(const vt_model *m, vt_data *d, double *kinetic, double *potential) {
     double T = 0, V = 0;
     const int grav = (m->plan & VT_EFFECT_GRAVITY) != 0;

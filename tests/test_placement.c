@@ -10,7 +10,6 @@
 #include <sys/wait.h>
 #include <unistd.h>
 #include <cmocka.h>
-#include <omp.h>
 #include "vtdyn/vtdyn.h"
 
 /* runs fn in a child; its exit status (0: the checks held) */
@@ -49,8 +48,8 @@ static int child_fewer_threads(void) {
     return 0;
 }
 
-/* threads that fill the cores: each pinned to CPUs of the allowed set, the first thread to fewer
- * CPUs than the set (a core of it) */
+/* threads that fill the cores: each pinned to some of the allowed CPUs (a core of them), none
+ * to all of them or outside them */
 static int child_fill(void) {
     cpu_set_t before;
     const int n = cpus_allowed(&before);
@@ -63,9 +62,9 @@ static int child_fill(void) {
     {
         cpu_set_t mine;
         const int k = cpus_allowed(&mine);
-        cpu_set_t outside;
-        CPU_AND(&outside, &mine, &before);
-        bad |= k < 1 || k >= n || CPU_COUNT(&outside) != k;
+        cpu_set_t inside;
+        CPU_AND(&inside, &mine, &before);
+        bad |= k < 1 || k >= n || CPU_COUNT(&inside) != k;
     }
     return bad ? 31 : 0;
 }

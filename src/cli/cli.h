@@ -102,7 +102,6 @@ int cli_load(cli_common *c, const char *state, vt_model **out_model, vt_data **o
 const char *cli_command_name(int cmd);
 void cli_json_string(FILE *f, const char *s);
 void cli_json_numbers(FILE *f, const double *x, int n);
-int cli_default_threads(void);
 /* Pins the threads to cores once the command knows how many it runs (cli_load_builder calls it):
  * only when they fill the cores, not under mpirun (--bind-to / --map-by place the ranks) and not
  * where OMP_PLACES or OMP_PROC_BIND give libgomp's own placement. */

@@ -58,7 +58,7 @@ int cmd_info(int argc, char **argv) {
     vt_topology_summary T;
     vt_model_topology(m, &T);
     int eff = vt_model_effects(m);
-    int threads = c.threads ? c.threads : cli_default_threads();
+    int threads = c.threads ? c.threads : vt_default_threads();
     int show = T.nbranches < 20 ? T.nbranches : 20;
     if (json) {
         printf("{\n \"name\": ");

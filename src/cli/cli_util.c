@@ -14,8 +14,6 @@ double cli_now(void) {
     return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
 }
 
-int cli_default_threads(void) { return vt_default_threads(); }
-
 void cli_place_threads(int threads) {
     static int placed;
     if (placed++ || cli_under_mpirun() || getenv("OMP_PLACES") || getenv("OMP_PROC_BIND")) return;
