@@ -217,8 +217,8 @@ VT_INLINE int back_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const
 /* step 2 over [b, e), children first: (R_{i,i-1}, T_ii, b_i, M_i, f_i) => (M*_i, M'_i factor, N'_ii
  * via U, a'_i, and the parent's shares R^T M* A and R^T (p - M* a)), Eqs. 34, 36, 29, 28, 27.
  * Returns the largest pass index whose M'_i is singular (the first one a serial sweep meets), or -1. */
-/* Body p's children in other runs handed their shares through memory, maybe a whole subtree ago
- * (the ones in p's run are on the stack): ask for them a few bodies ahead. */
+/* Body p's children outside the stack's bodies [p, hi) handed their shares through memory, maybe a
+ * whole subtree ago: ask for them a few bodies ahead. */
 VT_INLINE void prefetch_shares(const vt_model *m, const vt_data *d, int p, int hi) {
     if (p + m->subtree_size[p] <= hi) return; /* its whole subtree is in the run: nothing in memory */
     const vt_pbody *P = &m->pb[p];
@@ -245,8 +245,8 @@ VT_INLINE void prefetch_far_back(const vt_data *d, const vt_pbody *pb, int f) {
     __builtin_prefetch(d->cs + 3 * f);
     __builtin_prefetch(d->gb + 3 * f);
 }
-/* A body whose parent is in the same run hands its share through a stack on the C stack, not through
- * con/pcon. In reverse preorder the shares a body waits for are on top of it, first child first:
+/* A body whose parent is in the same range (the same run where modal kernels run) hands its share
+ * through a stack on the C stack, not through con/pcon. In reverse preorder the shares a body waits for are on top of it, first child first:
  * the children of p are p + 1 < c2 < ..., and the subtree of each later child is done before the
  * earlier ones. So the stack stays a few dozen entries deep (108 at most on a 65536-body random
  * tree; past 256, memory) and its top in L1: on a tree larger than the caches no share goes to
@@ -254,16 +254,16 @@ VT_INLINE void prefetch_far_back(const vt_data *d, const vt_pbody *pb, int f) {
  * nothing (con stays zero) and keeps memory. The same numbers are added in the same order either
  * way, so a range split differently by the parallel schedule moves a share between stack and memory
  * but never changes a bit. */
-#define BACK_BODY(K, AX) ok = back_body(m, d, pb, K, AX, k, vel, grav, app, &st)
+#define BACK_BODY(K, AX) ok = back_body(m, d, pb, K, AX, k, vel, grav, app, st)
 #define BACK_RUN(K)                                                                                          \
     static __attribute__((noinline)) int back_run_##K(const vt_model *m, vt_data *d, const vt_pbody *pb, int lo, \
-                                                      int hi, int sparse, int vel, int grav, int app) {      \
-        share_stack st;                                                                                      \
-        st.top = 0;                                                                                          \
-        st.lo = lo;                                                                                          \
+                                                      int hi, int b, int e, int sparse, int vel, int grav,   \
+                                                      int app, share_stack *stp) {                           \
+        share_stack st_run, *const st = stp ? stp : &st_run;                                                 \
+        if (!stp) { st_run.top = 0; st_run.lo = lo; }                                                        \
         for (int k = hi - 1; k >= lo; k--) {                                                                 \
-            if (k - VT_AHEAD >= lo) prefetch_shares(m, d, k - VT_AHEAD, hi);                                 \
-            if (k - VT_FAR >= lo) prefetch_far_back(d, pb, k - VT_FAR);                                      \
+            if (k - VT_AHEAD >= b) prefetch_shares(m, d, k - VT_AHEAD, stp ? e : hi);                         \
+            if (k - VT_FAR >= b) prefetch_far_back(d, pb, k - VT_FAR);                                       \
             int ok;                                                                                          \
             DISPATCH_AXIS(K, sparse, pb[k].ax, BACK_BODY);                                                   \
             if (!ok) return k;                                                                               \
@@ -278,10 +278,15 @@ int vt__back_range(const vt_model *m, vt_data *d, int b, int e) {
     const int grav = (m->plan & VT_EFFECT_GRAVITY) && !d->minv;
     const int app = (m->napplied > 0 || vt__host_loads(m, d)) && !d->minv;
     const vt_pbody *const pb = PB_BASE(m, d);
+    /* Without modal kernels (which read every share from memory) one stack serves the whole range:
+     * on a tree of mixed joints, whose runs are a body or two long, a stack per run would send
+     * nearly every share through memory. */
+    share_stack range_st, *const st = (m->plan & VT_EFFECT_FLEX) ? NULL : &range_st;
+    if (st) { range_st.top = 0; range_st.lo = b; }
     for (int ru = m->run_of[e - 1]; ru >= 0 && m->runs[ru].end > b; ru--) {
         const int lo = m->runs[ru].begin > b ? m->runs[ru].begin : b, hi = m->runs[ru].end < e ? m->runs[ru].end : e;
         int bad = -1;
-#define LOOP(K) bad = back_run_##K(m, d, pb, lo, hi, m->runs[ru].sparse, vel, grav, app)
+#define LOOP(K) bad = back_run_##K(m, d, pb, lo, hi, b, e, m->runs[ru].sparse, vel, grav, app, st)
 #define MODAL_LOOP                                                                                           \
     for (int k = hi - 1; k >= lo && bad < 0; k--)                                                            \
         if (vt__modal_back(m, d, k, vel, grav, app) <= 0) bad = k
@@ -381,9 +386,9 @@ VT_INLINE void fwd_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const
 #define FWD_BODY(K, AX) fwd_body(m, d, pb, K, AX, k, vel, loops)
 #define FWD_RUN(K)                                                                                           \
     static __attribute__((noinline)) void fwd_run_##K(const vt_model *m, vt_data *d, const vt_pbody *pb, int lo, \
-                                                      int hi, int sparse, int vel, int loops) {              \
+                                                      int hi, int e, int sparse, int vel, int loops) {       \
         for (int k = lo; k < hi; k++) {                                                                      \
-            if (k + VT_AHEAD < hi) prefetch_fwd(d, &pb[k + VT_AHEAD]);                                       \
+            if (k + VT_AHEAD < e) prefetch_fwd(d, &pb[k + VT_AHEAD]);                                        \
             DISPATCH_AXIS(K, sparse, pb[k].ax, FWD_BODY);                                                    \
         }                                                                                                    \
     }
@@ -396,7 +401,7 @@ void vt__fwd_range(const vt_model *m, vt_data *d, int b, int e) {
     const vt_pbody *const pb = PB_BASE(m, d);
     for (int ru = m->run_of[b]; ru < m->nruns && m->runs[ru].begin < e; ru++) {
         const int lo = m->runs[ru].begin > b ? m->runs[ru].begin : b, hi = m->runs[ru].end < e ? m->runs[ru].end : e;
-#define LOOP(K) fwd_run_##K(m, d, pb, lo, hi, m->runs[ru].sparse, vel, loops)
+#define LOOP(K) fwd_run_##K(m, d, pb, lo, hi, e, m->runs[ru].sparse, vel, loops)
 #define MODAL_LOOP for (int k = lo; k < hi; k++) vt__modal_fwd(m, d, k, vel, loops)
         DISPATCH_KIND(m->runs[ru].kind);
 #undef LOOP

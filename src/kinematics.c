@@ -132,9 +132,10 @@ VT_INLINE void prefetch_kin(const vt_data *d, const vt_pbody *P) {
 #define KIN_BODY(K, AX) kin_body(m, d, pb, K, AX, k, want_vel, want_world, want_grav)
 #define KIN_RUN(K)                                                                                           \
     static __attribute__((noinline)) void kin_run_##K(const vt_model *m, vt_data *d, const vt_pbody *pb, int lo, \
-                                                      int hi, int sparse, int want_vel, int want_world, int want_grav) { \
+                                                      int hi, int e, int sparse, int want_vel, int want_world,  \
+                                                      int want_grav) {                                       \
         for (int k = lo; k < hi; k++) {                                                                      \
-            if (k + VT_AHEAD < hi) prefetch_kin(d, &pb[k + VT_AHEAD]);                                       \
+            if (k + VT_AHEAD < e) prefetch_kin(d, &pb[k + VT_AHEAD]);                                        \
             DISPATCH_AXIS(K, sparse, pb[k].ax, KIN_BODY);                                                    \
         }                                                                                                    \
     }
@@ -144,7 +145,7 @@ void vt__kin_range(const vt_model *m, vt_data *d, int b, int e, int want_vel, in
     const vt_pbody *const pb = PB_BASE(m, d);
     for (int ru = m->run_of[b]; ru < m->nruns && m->runs[ru].begin < e; ru++) {
         const int lo = m->runs[ru].begin > b ? m->runs[ru].begin : b, hi = m->runs[ru].end < e ? m->runs[ru].end : e;
-#define LOOP(K) kin_run_##K(m, d, pb, lo, hi, m->runs[ru].sparse, want_vel, want_world, want_grav)
+#define LOOP(K) kin_run_##K(m, d, pb, lo, hi, e, m->runs[ru].sparse, want_vel, want_world, want_grav)
 #define MODAL_LOOP for (int k = lo; k < hi; k++) vt__modal_kin(m, d, k, want_vel, want_world, want_grav)
         DISPATCH_KIND(m->runs[ru].kind);
 #undef LOOP
