@@ -482,7 +482,8 @@ VT_HIDDEN void vt__spring_forces(const vt_model *m, vt_data *d);
 VT_HIDDEN void vt__applied_loads(const vt_model *m, vt_data *d);
 VT_HIDDEN void vt__persistent_loads(const vt_model *m, vt_data *d);
 VT_HIDDEN void vt__body_loads(const vt_model *m, vt_data *d);
-/* kinematics.c: step 1 */
+/* kinematics.c: step 1; want_world: VT_WORLD_* (world poses, and E and b_i of the sparse joints) */
+enum { VT_WORLD_NONE = 0, VT_WORLD_ALL = 1, VT_WORLD_PATHS = 2 /* on the loops' paths only */ };
 VT_HIDDEN void vt__kin_range(const vt_model *m, vt_data *d, int b, int e, int want_vel, int want_world, int want_grav);
 VT_HIDDEN void vt__kinematics_pass(const vt_model *m, vt_data *d, int want_vel, int want_world, int want_grav);
 /* articulated.c: step 2 (the largest singular body of the range, or -1) and step 8 */

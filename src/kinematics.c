@@ -129,13 +129,14 @@ VT_INLINE void prefetch_kin(const vt_data *d, const vt_pbody *P) {
  * kernels per body (pb.ax) only where most of its bodies have them (run.sparse, topology.c); the
  * others run the general kernel with no per-body choice. Steps 1, 2 and 8 read the same flag, so a
  * body's b_i is written and read by the same kind of kernel. */
-#define KIN_BODY(K, AX) kin_body(m, d, pb, K, AX, k, want_vel, want_world, want_grav)
+#define KIN_BODY(K, AX) kin_body(m, d, pb, K, AX, k, want_vel, world, want_grav)
 #define KIN_RUN(K)                                                                                           \
     static __attribute__((noinline)) void kin_run_##K(const vt_model *m, vt_data *d, const vt_pbody *pb, int lo, \
                                                       int hi, int e, int sparse, int want_vel, int want_world,  \
-                                                      int want_grav) {                                       \
+                                                      const int *world_at, int want_grav) {                  \
         for (int k = lo; k < hi; k++) {                                                                      \
             if (k + VT_AHEAD < e) prefetch_kin(d, &pb[k + VT_AHEAD]);                                        \
+            const int world = want_world || (world_at && world_at[k]);                                      \
             DISPATCH_AXIS(K, sparse, pb[k].ax, KIN_BODY);                                                    \
         }                                                                                                    \
     }
@@ -143,10 +144,15 @@ KIN_RUN(VT_K_FIXED) KIN_RUN(VT_K_REV) KIN_RUN(VT_K_PRI) KIN_RUN(VT_K_MULTI) KIN_
 
 void vt__kin_range(const vt_model *m, vt_data *d, int b, int e, int want_vel, int want_world, int want_grav) {
     const vt_pbody *const pb = PB_BASE(m, d);
+    /* VT_WORLD_PATHS: the loop stage reads world poses, E and b_i at the loop ends and up their paths
+     * alone (act_n[k] > 0: k is an ancestor-or-self of an end), so the rest of the tree skips them */
+    const int *const world_at = want_world == VT_WORLD_PATHS ? m->act_n : NULL;
+    want_world = want_world == VT_WORLD_ALL;
     for (int ru = m->run_of[b]; ru < m->nruns && m->runs[ru].begin < e; ru++) {
         const int lo = m->runs[ru].begin > b ? m->runs[ru].begin : b, hi = m->runs[ru].end < e ? m->runs[ru].end : e;
-#define LOOP(K) kin_run_##K(m, d, pb, lo, hi, e, m->runs[ru].sparse, want_vel, want_world, want_grav)
-#define MODAL_LOOP for (int k = lo; k < hi; k++) vt__modal_kin(m, d, k, want_vel, want_world, want_grav)
+#define LOOP(K) kin_run_##K(m, d, pb, lo, hi, e, m->runs[ru].sparse, want_vel, want_world, world_at, want_grav)
+#define MODAL_LOOP                                                                                           \
+    for (int k = lo; k < hi; k++) vt__modal_kin(m, d, k, want_vel, want_world || (world_at && world_at[k]), want_grav)
         DISPATCH_KIND(m->runs[ru].kind);
 #undef LOOP
 #undef MODAL_LOOP
