@@ -109,11 +109,13 @@ static vt_status project_with(const vt_model *m, vt_data *d, int dense, double *
     double *phi = d->pwork, *phidot = d->pwork + r, *x = d->pwork + 2 * r + 1;
     double dq = 0, dv = 0, e_prev = INFINITY;
     vt_status (*const correction)(const vt_model *, vt_data *, const double *, double *, vt_error *) =
-        dense ? manifold_step_dense : vt__constraint_correction_posed; /* each right after vt_loop_rates */
+        dense ? manifold_step_dense : vt__constraint_correction_posed; /* each right after rates */
+    /* the passes' corrections read world poses up the loops' paths alone; the dense reference, every body's */
+    void (*const rates)(const vt_model *, vt_data *, double *, double *) = dense ? vt_loop_rates : vt__loop_rates_paths;
     vt_status st = VT_OK;
     double last = INFINITY; /* the largest coordinate change of the last correction */
     for (int it = 0; it < 20 && st == VT_OK; it++) {
-        vt_loop_rates(m, d, phi, phidot); /* phi_dot too: where the loop ends, it is that of the final q */
+        rates(m, d, phi, phidot); /* phi_dot too: where the loop ends, it is that of the final q */
         double e = 0;
         for (int i = 0; i < r; i++) e = fmax(e, fabs(phi[i]));
         /* converged, or at the floor of rounding: an iteration that did not decrease |phi| */
@@ -127,7 +129,7 @@ static vt_status project_with(const vt_model *m, vt_data *d, int dense, double *
         for (int i = 0; i < nv; i++) last = fmax(last, fabs(x[i]));
         dq = fmax(dq, last);
         vt_integrate_q(m, d->q, x, 1.0);
-        if (it == 19) vt_loop_rates(m, d, NULL, phidot);
+        if (it == 19) rates(m, d, NULL, phidot);
     }
     if (st == VT_OK) {
         st = correction(m, d, phidot, x, err);

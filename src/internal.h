@@ -502,7 +502,10 @@ VT_HIDDEN void vt__loop_f_body(const vt_model *m, vt_data *d, int k);
 VT_HIDDEN void vt__loop_rates_at(const vt_model *m, vt_data *d, double *phi, double *phidot);
 VT_HIDDEN void vt__loop_body_forces(const vt_model *m, const vt_data *d, const double *lambda, double *f);
 
-/* ---- layer 5: the pipeline (forward.c), the dense method (reference.c) ---- */
+/* ---- layer 5: the pipeline (forward.c), the dense method (reference.c), the hosts' queries
+ * (quantities.c) ---- */
+/* vt_loop_rates with world poses up the loops' paths only (the projection's iterations) */
+VT_HIDDEN void vt__loop_rates_paths(const vt_model *m, vt_data *d, double *phi, double *phidot);
 /* after a step 2 that ran at d->q: its factors are at hand for H^-1 y (dynamics.c) */
 static inline void vt__factors_at_q(const vt_model *m, vt_data *d, int ok) {
     if (!d->want_fact) return;

@@ -82,6 +82,17 @@ void vt_loop_rates(const vt_model *m, vt_data *d, double *phi, double *phidot) {
     vt__loop_rates_at(m, d, phi, phidot);
 }
 
+/* vt_loop_rates for the projection: step 1 makes world poses only up the loops' paths (what phi and
+ * phi_dot read at the ends, and what its corrections' loop stage reads), not every body's, and the
+ * data's world poses are then not whole (vt_data_body_pose reads what vt_kinematics left) */
+void vt__loop_rates_paths(const vt_model *m, vt_data *d, double *phi, double *phidot) {
+    if (!m->nloops) return;
+    if (m->flex_locked) vt__flex_lock(m, d);
+    vt__kin_range(m, d, 0, m->n, 1, VT_WORLD_PATHS, 0);
+    d->have_world_pos = 0;
+    vt__loop_rates_at(m, d, phi, phidot);
+}
+
 double vt_data_body_pivot(const vt_data *d, int body) {
     if (!vt__has_body(d, body)) return NAN;
     const vt_model *m = d->m;
