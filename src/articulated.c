@@ -246,14 +246,14 @@ VT_INLINE void prefetch_far_back(const vt_data *d, const vt_pbody *pb, int f) {
     __builtin_prefetch(d->gb + 3 * f);
 }
 /* A body whose parent is in the same range (the same run where modal kernels run) hands its share
- * through a stack on the C stack, not through con/pcon. In reverse preorder the shares a body waits for are on top of it, first child first:
- * the children of p are p + 1 < c2 < ..., and the subtree of each later child is done before the
- * earlier ones. So the stack stays a few dozen entries deep (108 at most on a 65536-body random
- * tree; past 256, memory) and its top in L1: on a tree larger than the caches no share goes to
- * memory and back, where a non-first child's share waited a whole subtree. A free joint hands
- * nothing (con stays zero) and keeps memory. The same numbers are added in the same order either
- * way, so a range split differently by the parallel schedule moves a share between stack and memory
- * but never changes a bit. */
+ * through a stack on the C stack, not through con/pcon. In reverse preorder the shares a body waits
+ * for are on top of it, first child first: the children of p are p + 1 < c2 < ..., and the subtree
+ * of each later child is done before the earlier ones. So the stack stays a few dozen entries deep
+ * (108 at most on a 65536-body random tree; past 256, memory) and its top in L1: on a tree larger
+ * than the caches no share goes to memory and back, where a non-first child's share waited a whole
+ * subtree. A free joint hands nothing (con stays zero) and keeps memory. The same numbers are added
+ * in the same order either way, so a range split differently by the parallel schedule moves a share
+ * between stack and memory but never changes a bit. */
 #define BACK_BODY(K, AX) ok = back_body(m, d, pb, K, AX, k, vel, grav, app, st)
 #define BACK_RUN(K)                                                                                          \
     static __attribute__((noinline)) int back_run_##K(const vt_model *m, vt_data *d, const vt_pbody *pb, int lo, \

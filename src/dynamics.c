@@ -137,8 +137,7 @@ static vt_status inverse(const vt_model *m, vt_data *d, const double *qdd, doubl
     if (m->flex_locked) vt__flex_lock(m, d);
     const int vel = (m->plan & VT_EFFECT_VELOCITY) != 0, grav = (m->plan & VT_EFFECT_GRAVITY) != 0;
     const int loops = (m->plan & VT_EFFECT_LOOPS) != 0, host = vt__host_loads(m, d);
-    vt__kin_range(m, d, 0, m->n, vel || host, m->napplied > 0 || host ? VT_WORLD_ALL : loops ? VT_WORLD_PATHS : VT_WORLD_NONE,
-                  grav);
+    vt__kin_range(m, d, 0, m->n, vel || host, vt__world_wanted(m, loops, host), grav);
     /* the joint forces other than tau, into tau_eff (a forward call rebuilds it) */
     memset(d->tau_eff, 0, (size_t)m->nv * sizeof(double));
     vt__spring_forces(m, d);

@@ -71,17 +71,11 @@ static vt_status loop_stage(const vt_model *m, vt_data *d, int tasks, vt_error *
     return VT_OK;
 }
 
-/* the world poses step 1 makes: every body's for the applied loads (which turn world forces into body
- * axes), the loop paths' alone for the loop stage */
-static int world_wanted(const vt_model *m, int loops, int host) {
-    return m->napplied > 0 || host ? VT_WORLD_ALL : loops ? VT_WORLD_PATHS : VT_WORLD_NONE;
-}
-
 /* steps 1, 2, (3-7), 8 over [0, n) on this thread; the largest singular body, or -1 */
 static int serial_passes(const vt_model *m, vt_data *d, vt_status *st, vt_error *err) {
     const int vel = (m->plan & VT_EFFECT_VELOCITY) != 0, grav = (m->plan & VT_EFFECT_GRAVITY) != 0;
     const int loops = (m->plan & VT_EFFECT_LOOPS) != 0, host = vt__host_loads(m, d);
-    vt__kin_range(m, d, 0, m->n, vel || host, world_wanted(m, loops, host), grav);
+    vt__kin_range(m, d, 0, m->n, vel || host, vt__world_wanted(m, loops, host), grav);
     vt__body_loads(m, d); /* the scene's, the persistent and the host's callback forces */
     const int bad = vt__back_range(m, d, 0, m->n);
     if (bad >= 0) return bad;
@@ -102,7 +96,7 @@ typedef struct {
 static void task_passes(const vt_model *m, vt_data *d, void *arg) {
     tasks_out *o = arg;
     const int loops = (m->plan & VT_EFFECT_LOOPS) != 0;
-    const kin_want w = {(m->plan & VT_EFFECT_VELOCITY) != 0, world_wanted(m, loops, 0), (m->plan & VT_EFFECT_GRAVITY) != 0};
+    const kin_want w = {(m->plan & VT_EFFECT_VELOCITY) != 0, vt__world_wanted(m, loops, 0), (m->plan & VT_EFFECT_GRAVITY) != 0};
     if (m->napplied) {
         vt__exec_down(m, d, kin_stage, &w);
         vt__applied_loads(m, d);

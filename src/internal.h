@@ -484,6 +484,11 @@ VT_HIDDEN void vt__persistent_loads(const vt_model *m, vt_data *d);
 VT_HIDDEN void vt__body_loads(const vt_model *m, vt_data *d);
 /* kinematics.c: step 1; want_world: VT_WORLD_* (world poses, and E and b_i of the sparse joints) */
 enum { VT_WORLD_NONE = 0, VT_WORLD_ALL = 1, VT_WORLD_PATHS = 2 /* on the loops' paths only */ };
+/* the world poses the dynamics' step 1 makes: every body's for the applied loads and the host's forces
+ * (which turn world forces into body axes), the loop paths' alone for the loop stage */
+static inline int vt__world_wanted(const vt_model *m, int loops, int host) {
+    return m->napplied > 0 || host ? VT_WORLD_ALL : loops ? VT_WORLD_PATHS : VT_WORLD_NONE;
+}
 VT_HIDDEN void vt__kin_range(const vt_model *m, vt_data *d, int b, int e, int want_vel, int want_world, int want_grav);
 VT_HIDDEN void vt__kinematics_pass(const vt_model *m, vt_data *d, int want_vel, int want_world, int want_grav);
 /* articulated.c: step 2 (the largest singular body of the range, or -1) and step 8 */
