@@ -30,7 +30,8 @@ typedef struct {
     share s[VT_SHARE_STACK];
     int who[VT_SHARE_STACK]; /* the body whose share it is */
     int top;
-    int lo;                  /* the run's first body: a parent below it is in another run */
+    int lo, hi;              /* the bodies it serves: a child hands its share here when its parent is
+                              * at or above lo, and a parent finds its children below hi here */
 } share_stack;
 /* GCC cannot see that who[top - 1] was written by the push that raised top: no entry is read
  * before it is pushed (share_stack starts empty), so its "may be used uninitialized" is silenced
@@ -257,12 +258,10 @@ VT_INLINE void prefetch_far_back(const vt_data *d, const vt_pbody *pb, int f) {
 #define BACK_BODY(K, AX) ok = back_body(m, d, pb, K, AX, k, vel, grav, app, st)
 #define BACK_RUN(K)                                                                                          \
     static __attribute__((noinline)) int back_run_##K(const vt_model *m, vt_data *d, const vt_pbody *pb, int lo, \
-                                                      int hi, int b, int e, int sparse, int vel, int grav,   \
-                                                      int app, share_stack *stp) {                           \
-        share_stack st_run, *const st = stp ? stp : &st_run;                                                 \
-        if (!stp) { st_run.top = 0; st_run.lo = lo; }                                                        \
+                                                      int hi, int b, int sparse, int vel, int grav, int app, \
+                                                      share_stack *st) {                                     \
         for (int k = hi - 1; k >= lo; k--) {                                                                 \
-            if (k - VT_AHEAD >= b) prefetch_shares(m, d, k - VT_AHEAD, stp ? e : hi);                         \
+            if (k - VT_AHEAD >= b) prefetch_shares(m, d, k - VT_AHEAD, st->hi);                              \
             if (k - VT_FAR >= b) prefetch_far_back(d, pb, k - VT_FAR);                                       \
             int ok;                                                                                          \
             DISPATCH_AXIS(K, sparse, pb[k].ax, BACK_BODY);                                                   \
@@ -278,15 +277,19 @@ int vt__back_range(const vt_model *m, vt_data *d, int b, int e) {
     const int grav = (m->plan & VT_EFFECT_GRAVITY) && !d->minv;
     const int app = (m->napplied > 0 || vt__host_loads(m, d)) && !d->minv;
     const vt_pbody *const pb = PB_BASE(m, d);
-    /* Without modal kernels (which read every share from memory) one stack serves the whole range:
-     * on a tree of mixed joints, whose runs are a body or two long, a stack per run would send
-     * nearly every share through memory. */
-    share_stack range_st, *const st = (m->plan & VT_EFFECT_FLEX) ? NULL : &range_st;
-    if (st) { range_st.top = 0; range_st.lo = b; }
+    /* Without modal kernels one stack serves the whole range: on a tree of mixed joints, whose runs
+     * are a body or two long, a stack per run would send nearly every share through memory. The
+     * modal kernels read every share from memory, so where they run each run keeps its own. */
+    const int per_run = (m->plan & VT_EFFECT_FLEX) != 0;
+    share_stack st;
+    st.top = 0;
+    st.lo = b;
+    st.hi = e;
     for (int ru = m->run_of[e - 1]; ru >= 0 && m->runs[ru].end > b; ru--) {
         const int lo = m->runs[ru].begin > b ? m->runs[ru].begin : b, hi = m->runs[ru].end < e ? m->runs[ru].end : e;
         int bad = -1;
-#define LOOP(K) bad = back_run_##K(m, d, pb, lo, hi, b, e, m->runs[ru].sparse, vel, grav, app, st)
+        if (per_run) { st.top = 0; st.lo = lo; st.hi = hi; }
+#define LOOP(K) bad = back_run_##K(m, d, pb, lo, hi, b, m->runs[ru].sparse, vel, grav, app, &st)
 #define MODAL_LOOP                                                                                           \
     for (int k = hi - 1; k >= lo && bad < 0; k--)                                                            \
         if (vt__modal_back(m, d, k, vel, grav, app) <= 0) bad = k
