@@ -7,6 +7,7 @@
 #include "body_ops.h"
 #include <arkode/arkode_erkstep.h>
 #include <cvode/cvode.h>
+#include <float.h>
 #include <math.h>
 #include <nvector/nvector_serial.h>
 #include <stdio.h>
@@ -99,15 +100,29 @@ out:
     return st;
 }
 
-/* positions by Gauss-Newton onto phi(q) = 0 (until |phi| <= 1e-12, or an iteration that does not
- * decrease it: the floor of rounding), then velocities onto phi_dot = J v = 0, each step
+/* what |phi| can be driven to: 1e-12, or 64 ulp of the largest world coordinate on the loops' paths
+ * where that is more (world positions carry rounding that grows with the distance from the origin:
+ * a straight 10^5-body chain, 6.6 km long, bottoms out at 1e-11 to 4e-11 and Gauss-Newton steps below
+ * that only stir the noise, two or three wasted iterations a step) */
+static double phi_floor(const vt_model *m, const vt_data *d) {
+    double R = 0;
+    for (int k = 0; k < m->n; k++)
+        if (m->act_n[k] > 0) {
+            const double *r = d->rw + 3 * k;
+            R = fmax(R, fmax(fabs(r[0]), fmax(fabs(r[1]), fabs(r[2]))));
+        }
+    return fmax(1e-12, 64 * DBL_EPSILON * R);
+}
+
+/* positions by Gauss-Newton onto phi(q) = 0 (until |phi| is at phi_floor, or an iteration that does
+ * not decrease it), then velocities onto phi_dot = J v = 0, each step
  * x = -H^-1 J^T K^+ e: through the loop stage (O(n) per iteration, no allocation: the data's pwork;
  * once a correction is small, the next ones with its operator) or, dense, by the reference; returns
  * the largest corrections */
 static vt_status project_with(const vt_model *m, vt_data *d, int dense, double *dq_out, double *dv_out, vt_error *err) {
     const int nv = m->nv, r = m->nrows;
     double *phi = d->pwork, *phidot = d->pwork + r, *x = d->pwork + 2 * r + 1;
-    double dq = 0, dv = 0, e_prev = INFINITY;
+    double dq = 0, dv = 0, e_prev = INFINITY, floor = 1e-12;
     vt_status (*const correction)(const vt_model *, vt_data *, const double *, double *, vt_error *) =
         dense ? manifold_step_dense : vt__constraint_correction_posed; /* each right after rates */
     /* the passes' corrections read world poses up the loops' paths alone; the dense reference, every body's */
@@ -118,8 +133,9 @@ static vt_status project_with(const vt_model *m, vt_data *d, int dense, double *
         rates(m, d, phi, phidot); /* phi_dot too: where the loop ends, it is that of the final q */
         double e = 0;
         for (int i = 0; i < r; i++) e = fmax(e, fabs(phi[i]));
+        if (it == 0) floor = phi_floor(m, d);
         /* converged, or at the floor of rounding: an iteration that did not decrease |phi| */
-        if (e <= 1e-12 || e >= e_prev) break;
+        if (e <= floor || e >= e_prev) break;
         e_prev = e;
         /* after a correction below 1e-4 (rad or m) the operator barely moved: reuse it (a chord
          * step: no step 1 or 2, K not re-assembled), which contracts |phi| by about that factor */

@@ -373,7 +373,8 @@ VT_API void vt_sim_newton_stats(const vt_sim *s, long *newton_iters, long *newto
 VT_API double vt_sim_work(const vt_sim *s);
 VT_API void vt_sim_free(vt_sim *s);
 /* Projects the data's state onto the cut joints' constraint manifold: q by Gauss-Newton on phi(q) = 0
- * (at most 20 iterations, to |phi| <= 1e-12 or until an iteration no longer decreases it), then v onto
+ * (at most 20 iterations, to |phi| <= max(1e-12, 64 eps R), R the largest world coordinate on the loops'
+ * paths: rounding's floor, or until an iteration no longer decreases it), then v onto
  * phi_dot = C v = 0, each correction the
  * mass-weighted least-squares one, -H^-1 C^T K^+ e with K = C H^-1 C^T (its rank and minimum-norm
  * solve as in vt_forward). dense 0: through the loop stage, O(n) per iteration, no allocation (what
