@@ -415,8 +415,11 @@ vt_status vt_body_jacobian(const vt_model *m, vt_data *d, int body, const double
  * factors, H rows and K, at the q it ran at; K's solve redone, rows^3 / 3) on new errors, with the
  * poses of the current q in step 8: x = -M0^-1 C0^T K0^+ e, steps 6-8 only. For the iterations after
  * a small correction, where the operator's change, O(|dq|), only slows the convergence by that
- * factor; the data's passes must not have run since that correction (positions may). */
-enum { CORR_POSED, CORR_AGAIN };
+ * factor; the data's passes must not have run since that correction (positions may).
+ * FORWARD, the same chord with the last forward call's operator (rigid bodies only: the modal
+ * kernels keep their bias terms elsewhere): that call's a'_i carry gravity, velocity terms and loads,
+ * the correction's are zero. */
+enum { CORR_POSED, CORR_AGAIN, CORR_FORWARD };
 static vt_status correction(const vt_model *m, vt_data *d, const double *e, double *x, int how, vt_error *err) {
     memset(d->tau_eff, 0, sizeof(double) * (size_t)m->nv);
     locked_modal(m, NULL, x);
@@ -427,7 +430,8 @@ static vt_status correction(const vt_model *m, vt_data *d, const double *e, doub
     d->proj_e = e;
     vt__factors_at_q(m, d, 0);
     vt_status st = VT_OK;
-    if (how == CORR_AGAIN) {
+    if (how != CORR_POSED) {
+        if (how == CORR_FORWARD) memset(d->apr, 0, sizeof(double) * (size_t)m->nv);
         for (int i = 0; i < m->nrows; i++) d->dvec[i] = -e[i];
     } else {
         const int bad = vt__back_range(m, d, 0, m->n);
@@ -449,7 +453,7 @@ static vt_status correction(const vt_model *m, vt_data *d, const double *e, doub
     if (st == VT_OK) {
         for (int q = 0; q < m->nfpath; q++) vt__loop_f_body(m, d, m->fpath_bodies[q]);
         vt__fwd_range(m, d, 0, m->n);
-        if (how != CORR_AGAIN) vt__factors_at_q(m, d, 1); /* the chord's factors are not at d->q */
+        if (how == CORR_POSED) vt__factors_at_q(m, d, 1); /* a chord's factors are not at d->q */
     }
     d->minv = 0;
     d->proj_e = NULL;
@@ -464,4 +468,7 @@ vt_status vt__constraint_correction_posed(const vt_model *m, vt_data *d, const d
 }
 vt_status vt__constraint_correction_again(const vt_model *m, vt_data *d, const double *e, double *x, vt_error *err) {
     return correction(m, d, e, x, CORR_AGAIN, err);
+}
+vt_status vt__constraint_correction_after_forward(const vt_model *m, vt_data *d, const double *e, double *x, vt_error *err) {
+    return correction(m, d, e, x, CORR_FORWARD, err);
 }

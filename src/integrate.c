@@ -51,6 +51,7 @@ struct vt_sim {
     vt_status fp_st;
     vt_error *fp_err;
     int stiff;            /* the model has springs or modal stiffness for the preconditioner to shift by */
+    long proj[2];         /* projection's corrections after steps: full ones, chord steps */
 };
 
 /* One mass-weighted least-squares correction onto the constraint manifold: with J = C^Gamma T
@@ -118,8 +119,10 @@ static double phi_floor(const vt_model *m, const vt_data *d) {
  * not decrease it), then velocities onto phi_dot = J v = 0, each step
  * x = -H^-1 J^T K^+ e: through the loop stage (O(n) per iteration, no allocation: the data's pwork;
  * once a correction is small, the next ones with its operator) or, dense, by the reference; returns
- * the largest corrections */
-static vt_status project_with(const vt_model *m, vt_data *d, int dense, double *dq_out, double *dv_out, vt_error *err) {
+ * the largest corrections. after_forward: the data's factors are a vt_forward's at a q near d->q (an
+ * integrator's last stage, rigid bodies only), so the first step can be a chord step with them. */
+static vt_status project_with(const vt_model *m, vt_data *d, int dense, int after_forward, long counts[2], double *dq_out,
+                              double *dv_out, vt_error *err) {
     const int nv = m->nv, r = m->nrows;
     double *phi = d->pwork, *phidot = d->pwork + r, *x = d->pwork + 2 * r + 1;
     double dq = 0, dv = 0, e_prev = INFINITY, floor = 1e-12;
@@ -129,17 +132,26 @@ static vt_status project_with(const vt_model *m, vt_data *d, int dense, double *
     void (*const rates)(const vt_model *, vt_data *, double *, double *) = dense ? vt_loop_rates : vt__loop_rates_paths;
     vt_status st = VT_OK;
     double last = INFINITY; /* the largest coordinate change of the last correction */
+    int chord = 0;          /* and whether it was a chord step */
     for (int it = 0; it < 20 && st == VT_OK; it++) {
         rates(m, d, phi, phidot); /* phi_dot too: where the loop ends, it is that of the final q */
         double e = 0;
         for (int i = 0; i < r; i++) e = fmax(e, fabs(phi[i]));
         if (it == 0) floor = phi_floor(m, d);
-        /* converged, or at the floor of rounding: an iteration that did not decrease |phi| */
-        if (e <= floor || e >= e_prev) break;
+        /* converged, or at the floor of rounding: an iteration that did not decrease |phi| (after a
+         * chord step, its stale operator may be to blame: a full step from here) */
+        if (e <= floor || (e >= e_prev && !chord)) break;
+        /* a chord step (no step 1 or 2, K not re-assembled: the operator of an earlier q) contracts
+         * |phi| by about how far that q is: first, with the integrator's last forward call's
+         * operator where it is near; after a full correction below 1e-4 (rad or m), with its
+         * operator; after a chord step that contracted |phi| tenfold or more, with the same again */
+        const int again = chord ? e <= 0.1 * e_prev : last <= 1e-4;
         e_prev = e;
-        /* after a correction below 1e-4 (rad or m) the operator barely moved: reuse it (a chord
-         * step: no step 1 or 2, K not re-assembled), which contracts |phi| by about that factor */
-        st = !dense && last <= 1e-4 ? vt__constraint_correction_again(m, d, phi, x, err) : correction(m, d, phi, x, err);
+        chord = !dense && (it == 0 ? after_forward : again);
+        st = !chord ? correction(m, d, phi, x, err)
+             : it == 0 ? vt__constraint_correction_after_forward(m, d, phi, x, err)
+                       : vt__constraint_correction_again(m, d, phi, x, err);
+        if (counts) counts[chord]++;
         if (st != VT_OK) break;
         last = 0;
         for (int i = 0; i < nv; i++) last = fmax(last, fabs(x[i]));
@@ -149,6 +161,7 @@ static vt_status project_with(const vt_model *m, vt_data *d, int dense, double *
     }
     if (st == VT_OK) {
         st = correction(m, d, phidot, x, err);
+        if (counts) counts[0]++;
         for (int i = 0; st == VT_OK && i < nv; i++) { d->v[i] += x[i]; dv = fmax(dv, fabs(x[i])); }
     }
     if (dq_out) *dq_out = dq;
@@ -156,7 +169,7 @@ static vt_status project_with(const vt_model *m, vt_data *d, int dense, double *
     return st;
 }
 static vt_status project(const vt_model *m, vt_data *d, double *dq_out, double *dv_out, vt_error *err) {
-    return project_with(m, d, 0, dq_out, dv_out, err);
+    return project_with(m, d, 0, 0, NULL, dq_out, dv_out, err);
 }
 
 vt_status vt_project_state(const vt_model *m, vt_data *d, int dense, double *dq, double *dv, vt_error *err) {
@@ -165,7 +178,7 @@ vt_status vt_project_state(const vt_model *m, vt_data *d, int dense, double *dq,
     if (dq) *dq = 0;
     if (dv) *dv = 0;
     if (!m->nloops || !(m->plan & VT_EFFECT_LOOPS)) return VT_OK;
-    return project_with(m, d, dense != 0, dq, dv, err);
+    return project_with(m, d, dense != 0, 0, NULL, dq, dv, err);
 }
 
 /* the power of the non-conservative forces: applied joint forces and body loads minus dampers */
@@ -675,9 +688,17 @@ vt_status vt_sim_advance(vt_sim *s, double t_out, vt_error *err) {
             if (whole_step) s->kstep++;
             s->t = whole_step ? s->t0 + (double)s->kstep * s->o.dt : t_out;
             if (s->o.stabilization == 2 && m->nloops) { /* onto the manifold after every step */
+                /* d->q is still the last stage's: how far the step went from its operator */
+                double far = 0;
+                for (int j = 0; j < nq; j++) far = fmax(far, fabs(s->y[j] - s->d->q[j]));
                 memcpy(s->d->q, s->y, sizeof(double) * (size_t)nq);
                 memcpy(s->d->v, s->y + nq, sizeof(double) * (size_t)nv);
-                if ((st = project(m, s->d, NULL, NULL, err)) != VT_OK) break;
+                /* the projection's first step with the last stage's operator: where the step went
+                 * far, that step contracts little and the next is a full one (a coiled 10^5-body
+                 * chain at dt 1e-4 moves 0.11-0.13 rad a step, and the chord still paid) */
+                const int after_forward =
+                    far <= 0.25 && !m->nmb && (m->plan & VT_EFFECT_LOOPS) && s->o.method != VT_INT_SYMPLECTIC;
+                if ((st = project_with(m, s->d, 0, after_forward, s->proj, NULL, NULL, err)) != VT_OK) break;
                 memcpy(s->y, s->d->q, sizeof(double) * (size_t)nq);
                 memcpy(s->y + nq, s->d->v, sizeof(double) * (size_t)nv);
             }
@@ -879,6 +900,11 @@ void vt_sim_options_init(vt_sim_options *o) {
     o->atol = 1e-10;
     o->stabilization = 0;
     o->alpha = o->beta = 10;
+}
+
+void vt_sim_projection_stats(const vt_sim *s, long *full, long *chord) {
+    if (full) *full = s ? s->proj[0] : 0;
+    if (chord) *chord = s ? s->proj[1] : 0;
 }
 
 void vt_sim_newton_stats(const vt_sim *s, long *newton_iters, long *newton_fails, long *linear_iters, int *solver) {

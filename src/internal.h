@@ -526,6 +526,10 @@ VT_HIDDEN vt_status vt__constraint_correction_posed(const vt_model *m, vt_data *
 /* dynamics.c: the same with the last correction's operator (a chord step; see there), where the
  * data's passes have not run since it */
 VT_HIDDEN vt_status vt__constraint_correction_again(const vt_model *m, vt_data *d, const double *e, double *x, vt_error *err);
+/* dynamics.c: the same with the last vt_forward's operator, where the data's passes have not run
+ * since that call and the model has no modal bodies (an integrator's projection after its step) */
+VT_HIDDEN vt_status vt__constraint_correction_after_forward(const vt_model *m, vt_data *d, const double *e, double *x,
+                                                            vt_error *err);
 /* dynamics.c: (H + A) x = y, A = diag(arm) on the joint coordinates (pass order) and g1 Dee + g2 Kee
  * on the modal ones (springs on): the articulated passes with A as armature, O(n), no allocation.
  * arm may not be NULL; free joints take no armature (no springs act on them). */

@@ -550,10 +550,36 @@ static void test_long_looped_chain(void **st) {
     }
     vt_energy(m, d, &T1, &V1);
     const double balance = (T1 + V1) - (T0 + V0) - vt_sim_work(s);
+    long full = 0, chord = 0;
+    vt_sim_projection_stats(s, &full, &chord);
+    const double steps = (double)vt_sim_steps(s);
     print_message("1000-body chain closed by a ball, 10 s, RK4 1e-3 with projection: max |phi|, |C v| %.1e; energy %.4f J, "
-                  "balance %.1e J\n", worst, T0 + V0, balance);
+                  "balance %.1e J; per step %.2f full corrections, %.2f chord steps\n", worst, T0 + V0, balance,
+                  full / steps, chord / steps);
     assert_true(worst <= 1e-10);
+    assert_true(full >= steps); /* RK4 drifts little: the velocity's correction, a full one, most steps */
     assert_true(fabs(balance) <= 1e-3 * (T0 + V0));
+    vt_sim_free(s);
+    vt_data_free(d);
+    /* Euler drifts every step: the positions' first correction is a chord step with the last
+     * stage's operator, enough on its own in most steps (without it: 2 full corrections a step) */
+    d = vt_data_create(m);
+    vt_data_set_threads(d, 1);
+    o.method = VT_INT_EULER;
+    s = vt_sim_create(m, d, &o, &err);
+    if (!s) fail_msg("%s", err.msg);
+    worst = 0;
+    for (int i = 1; i <= 10; i++) {
+        if (vt_sim_advance(s, 0.05 * i, &err) != VT_OK) fail_msg("%s", err.msg);
+        vt_loop_rates(m, d, phi, pd);
+        for (int k = 0; k < 3; k++) worst = fmax(worst, fmax(fabs(phi[k]), fabs(pd[k])));
+    }
+    vt_sim_projection_stats(s, &full, &chord);
+    const double esteps = (double)vt_sim_steps(s);
+    print_message("the same, Euler 1e-3, 0.5 s: max |phi|, |C v| %.1e; per step %.2f full corrections, %.2f chord steps\n",
+                  worst, full / esteps, chord / esteps);
+    assert_true(worst <= 1e-10);
+    assert_true(chord >= esteps && full <= 1.2 * esteps);
     vt_sim_free(s);
     vt_data_free(d);
     vt_model_free(m);

@@ -367,6 +367,11 @@ VT_API long vt_sim_evaluations(const vt_sim *s);
 /* BDF's solver counts so far (0 for other methods): Newton iterations, Newton convergence failures,
  * linear (GMRES) iterations, and the linear solver in use (VT_LS_DENSE or VT_LS_GMRES) */
 VT_API void vt_sim_newton_stats(const vt_sim *s, long *newton_iters, long *newton_fails, long *linear_iters, int *solver);
+/* Projection's corrections after the steps of fixed-step methods so far (0 without it): full ones
+ * (steps 1-8 at the current q, about a forward call each) and chord steps (steps 6-8 with an earlier
+ * q's operator: the last stage's or a small correction's). Counted from vt_sim_create; a loaded
+ * checkpoint does not carry them. */
+VT_API void vt_sim_projection_stats(const vt_sim *s, long *full, long *chord);
 /* work done so far by applied forces (the scene's tau and body loads, and the forces a callback adds)
  * minus the energy the dampers took: total energy - initial energy - work stays 0 for an exact
  * integration (the energy balance) */
