@@ -335,6 +335,10 @@ vt_sim *vt_sim_create(const vt_model *m, vt_data *d, const vt_sim_options *o, vt
                  o->rtol, o->atol, o->dt);
         return NULL;
     }
+    if (!(o->max_step >= 0 && isfinite(o->max_step))) {
+        vt__fail(err, VT_E_INPUT, "simulate: max_step must be a finite number >= 0, 0 for no bound (got %g)", o->max_step);
+        return NULL;
+    }
     if (o->linear_solver < VT_LS_AUTO || o->linear_solver > VT_LS_GMRES) {
         vt__fail(err, VT_E_INPUT, "simulate: linear solver %d (VT_LS_AUTO, VT_LS_DENSE or VT_LS_GMRES)", o->linear_solver);
         return NULL;
@@ -389,6 +393,7 @@ vt_sim *vt_sim_create(const vt_model *m, vt_data *d, const vt_sim_options *o, vt
             if (!flag) flag = ERKStepSetErrHandlerFn(s->mem, sun_quiet, NULL);
             if (!flag) flag = ERKStepSetMaxNumSteps(s->mem, 100000000L);
             if (!flag && o->dt > 0) flag = ERKStepSetInitStep(s->mem, o->dt);
+            if (!flag && o->max_step > 0) flag = ERKStepSetMaxStep(s->mem, o->max_step);
         } else {
             s->mem = CVodeCreate(CV_BDF, s->ctx);
             flag = s->mem ? CVodeInit(s->mem, sun_rhs, 0.0, s->nv) : -1;
@@ -397,6 +402,7 @@ vt_sim *vt_sim_create(const vt_model *m, vt_data *d, const vt_sim_options *o, vt
             if (!flag) flag = CVodeSetErrHandlerFn(s->mem, sun_quiet, NULL);
             if (!flag) flag = CVodeSetMaxNumSteps(s->mem, 100000000L);
             if (!flag && o->dt > 0) flag = CVodeSetInitStep(s->mem, o->dt);
+            if (!flag && o->max_step > 0) flag = CVodeSetMaxStep(s->mem, o->max_step);
             s->lsolver = o->linear_solver == VT_LS_DENSE || o->linear_solver == VT_LS_GMRES ? o->linear_solver
                          : m->nq + m->nv <= VT_LS_DENSE_MAX                                ? VT_LS_DENSE
                                                                                            : VT_LS_GMRES;

@@ -428,6 +428,7 @@ static const struct { const char *args, *expect; int status; } cli_cases[] = {
     {"generate --n 3", "vtdyn generate: KIND missing (chain, binary, random, comb)", 2},
     {"generate chain binary --n 3", "vtdyn generate: one KIND expected, got a second: 'binary'", 2},
     {"simulate {S} --dt 0", "vtdyn simulate: --dt: expected a number > 0, got '0'", 2},
+    {"simulate {S} --integrator dopri5 --max-step -1", "vtdyn simulate: --max-step: expected a number > 0, got '-1'", 2},
     {"simulate {S} --integrator leapfrog", "vtdyn simulate: --integrator: unknown 'leapfrog'", 2},
     {"simulate {S} --stabilization magic", "vtdyn simulate: --stabilization: unknown 'magic'", 2},
     {"simulate {S} --linear-solver lu", "vtdyn simulate: --linear-solver: unknown 'lu' (auto, dense, gmres)", 2},

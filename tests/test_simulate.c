@@ -249,6 +249,43 @@ static void test_dopri_meets_tolerance(void **s) {
     vt_model_free(m);
 }
 
+/* max_step bounds the adaptive methods' steps: a 10-body chain swinging for 1 s at rtol 1e-6 takes
+ * at least 1 / max_step steps with it and fewer without; a negative or non-finite bound is refused */
+static void test_max_step(void **st) {
+    (void)st;
+    vt_model *m = chain(10, "revolute", 0);
+    const vt_integrator methods[2] = {VT_INT_DOPRI5, VT_INT_BDF};
+    for (int k = 0; k < 2; k++) {
+        long steps[2];
+        for (int b = 0; b < 2; b++) {
+            vt_data *d = vt_data_create(m);
+            vt_data_set_threads(d, 1);
+            vt_data_q(d)[0] += M_PI / 2;
+            vt_sim_options o = {.method = methods[k], .dt = 1e-3, .rtol = 1e-6, .atol = 1e-9, .max_step = b ? 2e-3 : 0};
+            vt_error err;
+            vt_sim *s = vt_sim_create(m, d, &o, &err);
+            if (!s) fail_msg("%s", err.msg);
+            if (vt_sim_advance(s, 1.0, &err) != VT_OK) fail_msg("%s", err.msg);
+            steps[b] = vt_sim_steps(s);
+            vt_sim_free(s);
+            vt_data_free(d);
+        }
+        print_message("%s over 1 s: %ld steps, %ld with max_step 2e-3\n", vt_integrator_name(methods[k]), steps[0], steps[1]);
+        assert_true(steps[1] >= 500 && steps[0] < steps[1]);
+    }
+    const double bad[3] = {-1, INFINITY, NAN};
+    for (int k = 0; k < 3; k++) {
+        vt_data *d = vt_data_create(m);
+        vt_sim_options o = {.method = VT_INT_BDF, .dt = 1e-3, .rtol = 1e-6, .atol = 1e-9, .max_step = bad[k]};
+        vt_error err;
+        assert_null(vt_sim_create(m, d, &o, &err));
+        assert_int_equal(err.code, VT_E_INPUT);
+        assert_non_null(strstr(err.msg, "max_step"));
+        vt_data_free(d);
+    }
+    vt_model_free(m);
+}
+
 static double energy_of(vt_model *m, vt_data *d) {
     double ke, pe;
     vt_energy(m, d, &ke, &pe);
@@ -591,6 +628,7 @@ int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_orders),
         cmocka_unit_test(test_dopri_meets_tolerance),
+        cmocka_unit_test(test_max_step),
         cmocka_unit_test(test_stiff_modal_arm),
         cmocka_unit_test(test_shifted_solve),
         cmocka_unit_test(test_bdf_gmres_matches_dense),

@@ -328,6 +328,10 @@ typedef struct {
      * right-hand side, preconditioned by (M + gamma D + gamma^2 K)^-1 (springs and modal stiffness
      * and damping as armature in the articulated passes, O(n)) */
     int linear_solver;
+    /* adaptive methods: the largest step they may take (0, the default: no bound). A bound makes
+     * their costs per step comparable across models and keeps the output of a slow system from
+     * being interpolated over steps of seconds. */
+    double max_step;
 } vt_sim_options;
 enum { VT_LS_AUTO = 0, VT_LS_DENSE = 1, VT_LS_GMRES = 2, VT_LS_DENSE_MAX = 40 };
 /* "auto", "dense", "gmres" => VT_LS_*; -1 if unknown */

@@ -33,7 +33,7 @@ enum {
     OPT_END = 0,
     OPT_OPERAND, /* a word that is not an option (a.value) */
     OPT_THREADS, OPT_EFFECT, OPT_FLOATING_BASE, OPT_JSON, OPT_DIAGNOSTICS, OPT_STATE, OPT_REFERENCE,
-    OPT_CALLS, OPT_MIN_TIME, OPT_OUTPUT, OPT_T_END, OPT_DT, OPT_INTEGRATOR, OPT_RTOL, OPT_ATOL, OPT_LINEAR_SOLVER,
+    OPT_CALLS, OPT_MIN_TIME, OPT_OUTPUT, OPT_T_END, OPT_DT, OPT_INTEGRATOR, OPT_RTOL, OPT_ATOL, OPT_MAX_STEP, OPT_LINEAR_SOLVER,
     OPT_STABILIZATION, OPT_PROGRESS, OPT_QUIET, OPT_EVERY, OPT_OUTPUT_DT, OPT_NAMES, OPT_BODIES, OPT_CHECKPOINT, OPT_CHECKPOINT_EVERY, OPT_RESUME, OPT_N, OPT_JOINT, OPT_FREE_BASE, OPT_SEED, OPT_LOOPS,
     OPT_FLEX, OPT_FLEX_STIFFNESS, OPT_FLEX_DAMPING, OPT_CASES, OPT_SIMULATE, OPT_BLOCK, OPT_HELP, OPT_VERSION
 };
@@ -83,7 +83,7 @@ int cli_load_builder(cli_common *c, vt_builder **out);
 int cli_compile_error(const cli_common *c, const vt_error *err);
 /* The integrator options of simulate and sweep --simulate, -1 / NULL where not given */
 typedef struct {
-    double t_end, dt, rtol, atol, output_dt, every;
+    double t_end, dt, rtol, atol, output_dt, every, max_step;
     const char *integ, *stab, *lsolver;
 } cli_sim_args;
 void cli_sim_args_init(cli_sim_args *s);

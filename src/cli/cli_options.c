@@ -67,6 +67,7 @@ const cli_option cli_options[] = {
      "euler (semi-implicit), symplectic-euler, rk4, dopri5 (adaptive) or implicit (BDF; also 'bdf')", SIM_CMDS},
     {OPT_RTOL, "--rtol", NULL, "R", "the scene's, else 1e-8", "relative tolerance of the adaptive methods", SIM_CMDS},
     {OPT_ATOL, "--atol", NULL, "A", "the scene's, else 1e-10", "absolute tolerance of the adaptive methods", SIM_CMDS},
+    {OPT_MAX_STEP, "--max-step", NULL, "H", "no bound", "the largest step the adaptive methods may take (seconds)", SIM_CMDS},
     {OPT_LINEAR_SOLVER, "--linear-solver", NULL, "NAME", "auto",
      "implicit's Newton solves: dense (Jacobian by differences, LU), gmres (matrix-free, articulated-body preconditioner) "
      "or auto (dense up to 40 unknowns)", SIM_CMDS},

@@ -144,7 +144,7 @@ int cli_load_model(cli_common *c, vt_model **out) {
 /* ---- the integrator options (simulate, sweep --simulate) ---- */
 void cli_sim_args_init(cli_sim_args *s) {
     memset(s, 0, sizeof *s);
-    s->t_end = s->dt = s->rtol = s->atol = s->output_dt = s->every = -1;
+    s->t_end = s->dt = s->rtol = s->atol = s->output_dt = s->every = s->max_step = -1;
 }
 
 int cli_positive_arg(int cmd, const char *opt, const char *s, double *out) {
@@ -164,6 +164,7 @@ int cli_sim_arg(int cmd, cli_sim_args *s, int id, const char *opt, const char *v
     case OPT_DT: return cli_positive_arg(cmd, opt, v, &s->dt) ? -1 : 1;
     case OPT_RTOL: return cli_positive_arg(cmd, opt, v, &s->rtol) ? -1 : 1;
     case OPT_ATOL: return cli_positive_arg(cmd, opt, v, &s->atol) ? -1 : 1;
+    case OPT_MAX_STEP: return cli_positive_arg(cmd, opt, v, &s->max_step) ? -1 : 1;
     case OPT_OUTPUT_DT: return cli_positive_arg(cmd, opt, v, &s->output_dt) ? -1 : 1;
     case OPT_INTEGRATOR: s->integ = v; return 1;
     case OPT_LINEAR_SOLVER: s->lsolver = v; return 1;
@@ -185,6 +186,7 @@ int cli_sim_apply(int cmd, const cli_sim_args *s, cli_common *c, vt_sim_options 
     if (s->dt > 0) o->dt = s->dt;
     if (s->rtol > 0) o->rtol = s->rtol;
     if (s->atol > 0) o->atol = s->atol;
+    if (s->max_step > 0) o->max_step = s->max_step;
     if (s->integ) {
         int k = vt_integrator_from_name(s->integ);
         if (k < 0) {
