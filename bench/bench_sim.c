@@ -2,9 +2,9 @@
  * stabilisation, with Baumgarte and with projection (through the loop stage), of dopri5 and bdf (its
  * Newton solves matrix-free GMRES past 40 unknowns) with Baumgarte, beside forward dynamics, and the
  * projection's own cost in forward calls. One thread. Adaptive methods: one step of their own
- * choosing per vt_sim_step (rtol 1e-8, first step 1e-4); their cost per step grows with the step
- * (more Newton and GMRES iterations), and a small slow tree takes steps of seconds, so they run
- * again with max_step 1e-3 (+h1e-3): steps of one size at every n.
+ * choosing per vt_sim_step (rtol 1e-8, first step 1e-4): their cost per step follows the steps they
+ * choose (a small slow tree takes steps of seconds under BDF, each with more Newton and GMRES
+ * iterations; docs/performance.md).
  *   bench_sim [NMAX] [SECONDS] [NMIN] [CASE]   CSV on stdout: case,n,loops,method,ns_per_body_step,fd_per_step
  * n = NMIN (100), 10 NMIN, .. NMAX; CASE: chain, random1 or random10 alone (default all three) */
 #include "bench_util.h"
@@ -74,18 +74,12 @@ typedef struct {
     const char *name;
     vt_integrator method;
     int stab;
-    double max_step; /* adaptive methods: 0, their own steps; 1e-3 (+h1e-3): steps of the same size at every n */
 } variant;
 /* the adaptive methods with Baumgarte: projection would restart their history after every step */
-static const variant variants[] = {{"euler", VT_INT_EULER, 0, 0},
-                                   {"rk4", VT_INT_RK4, 0, 0},
-                                   {"rk4+baumgarte", VT_INT_RK4, 1, 0},
-                                   {"rk4+projection", VT_INT_RK4, 2, 0},
-                                   {"euler+projection", VT_INT_EULER, 2, 0},
-                                   {"dopri5+baumgarte", VT_INT_DOPRI5, 1, 0},
-                                   {"bdf+baumgarte", VT_INT_BDF, 1, 0},
-                                   {"dopri5+baumgarte+h1e-3", VT_INT_DOPRI5, 1, 1e-3},
-                                   {"bdf+baumgarte+h1e-3", VT_INT_BDF, 1, 1e-3}};
+static const variant variants[] = {{"euler", VT_INT_EULER, 0},          {"rk4", VT_INT_RK4, 0},
+                                   {"rk4+baumgarte", VT_INT_RK4, 1},     {"rk4+projection", VT_INT_RK4, 2},
+                                   {"euler+projection", VT_INT_EULER, 2}, {"dopri5+baumgarte", VT_INT_DOPRI5, 1},
+                                   {"bdf+baumgarte", VT_INT_BDF, 1}};
 enum { NVAR = sizeof variants / sizeof variants[0] };
 
 /* ns per step of one variant, fastest of 3 runs of `steps` steps, each after steps / 4 untimed ones
@@ -106,7 +100,6 @@ static double step_ns(const vt_model *m, const variant *V, int steps, double dt)
         o.method = V->method;
         o.dt = dt;
         o.stabilization = V->stab;
-        o.max_step = V->max_step;
         vt_error err;
         vt_sim *s = vt_sim_create(m, d, &o, &err);
         if (!s) die(V->name, &err);

@@ -10,7 +10,7 @@ png=${2:-$root/docs/img/sim-scaling.png}
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 cpu=$(sed -n 's/^# bench_sim on \(.*\), one thread.*/\1/p' "$csv")
-methods="forward euler rk4 rk4+baumgarte rk4+projection euler+projection dopri5+baumgarte bdf+baumgarte dopri5+baumgarte+h1e-3 bdf+baumgarte+h1e-3"
+methods="forward euler rk4 rk4+baumgarte rk4+projection euler+projection dopri5+baumgarte bdf+baumgarte"
 for c in "chain 1" "random 1" "random 10"; do
   set -- $c
   for m in $methods; do
