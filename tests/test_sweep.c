@@ -379,6 +379,50 @@ static void test_stop_and_resume(void **st) {
     vt_builder_free(b);
 }
 
+/* a stopped --simulate sweep resumes only with the options it ran with: another max_step is another
+ * sweep (its journal refused), the same one resumes */
+static void test_resume_needs_same_max_step(void **st) {
+    (void)st;
+    vt_builder *b = scene("loop-chain6-ball");
+    vt_model *m = compile_ok(b);
+    rng r = {7};
+    char *text = random_cases(m, &r, 12, 0, 0);
+    vt_model_free(m);
+    char out[256], jr[300];
+    snprintf(out, sizeof out, "/tmp/vt_sweep_ms_%d.csv", (int)getpid());
+    snprintf(jr, sizeof jr, "%s.partial", out);
+    volatile int stop = 0;
+    vt_sweep *s[3];
+    vt_error err;
+    for (int k = 0; k < 3; k++) {
+        vt_sweep_options o;
+        vt_sweep_options_init(&o, b);
+        o.simulate = 1;
+        o.t_end = 0.02;
+        o.sim.method = VT_INT_DOPRI5;
+        o.sim.max_step = k == 1 ? 1e-3 : 0;
+        o.block = 4;
+        o.stop = &stop;
+        s[k] = vt_sweep_create(b, &o, &err);
+        if (!s[k]) fail_msg("%s", err.msg);
+        assert_int_equal(vt_sweep_parse_cases(s[k], text, strlen(text), "cases", &err), VT_OK);
+    }
+    vt_sweep_report rep;
+    stop = 15;
+    vt_sweep_run_local(s[0], out, 0, &rep, &err); /* leaves a journal */
+    stop = 0;
+    assert_int_equal(access(jr, F_OK), 0);
+    assert_int_equal(vt_sweep_run_local(s[1], out, 1, &rep, &err), VT_E_INPUT);
+    assert_non_null(strstr(err.msg, "is not the journal of this sweep"));
+    if (vt_sweep_run_local(s[2], out, 1, &rep, &err) != VT_OK) fail_msg("%s", err.msg);
+    assert_int_equal((int)(rep.run + rep.reused), 12);
+    remove(jr);
+    remove(out);
+    for (int k = 0; k < 3; k++) vt_sweep_free(s[k]);
+    free(text);
+    vt_builder_free(b);
+}
+
 /* --simulate cases: the final row of a lone simulation with the same options and stops */
 static void test_simulation_cases(void **st) {
     (void)st;
@@ -465,6 +509,7 @@ int main(void) {
         cmocka_unit_test(test_failure_in_place),
         cmocka_unit_test(test_bad_case_files),
         cmocka_unit_test(test_stop_and_resume),
+        cmocka_unit_test(test_resume_needs_same_max_step),
         cmocka_unit_test(test_simulation_cases),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
