@@ -107,11 +107,10 @@ out:
  * that only stir the noise, two or three wasted iterations a step) */
 static double phi_floor(const vt_model *m, const vt_data *d) {
     double R = 0;
-    for (int k = 0; k < m->n; k++)
-        if (m->act_n[k] > 0) {
-            const double *r = d->rw + 3 * k;
-            R = fmax(R, fmax(fabs(r[0]), fmax(fabs(r[1]), fabs(r[2]))));
-        }
+    for (int p = 0; p < m->npath; p++) {
+        const double *r = d->rw + 3 * m->path_bodies[p];
+        R = fmax(R, fmax(fabs(r[0]), fmax(fabs(r[1]), fabs(r[2]))));
+    }
     return fmax(1e-12, 64 * DBL_EPSILON * R);
 }
 
@@ -694,16 +693,14 @@ vt_status vt_sim_advance(vt_sim *s, double t_out, vt_error *err) {
             if (whole_step) s->kstep++;
             s->t = whole_step ? s->t0 + (double)s->kstep * s->o.dt : t_out;
             if (s->o.stabilization == 2 && m->nloops) { /* onto the manifold after every step */
-                /* d->q is still the last stage's: how far the step went from its operator */
-                double far = 0;
-                for (int j = 0; j < nq; j++) far = fmax(far, fabs(s->y[j] - s->d->q[j]));
+                /* the projection's first step with the last stage's operator (rigid models, loops
+                 * on, a step that ended on a forward call): d->q is still that stage's. Where the
+                 * step went far, that step contracts little and the next is a full one (a coiled
+                 * 10^5-body chain at dt 1e-4 moves 0.11-0.13 rad a step, and the chord still paid) */
+                int after_forward = !m->nmb && (m->plan & VT_EFFECT_LOOPS) && s->o.method != VT_INT_SYMPLECTIC;
+                for (int j = 0; after_forward && j < nq; j++) after_forward = fabs(s->y[j] - s->d->q[j]) <= 0.25;
                 memcpy(s->d->q, s->y, sizeof(double) * (size_t)nq);
                 memcpy(s->d->v, s->y + nq, sizeof(double) * (size_t)nv);
-                /* the projection's first step with the last stage's operator: where the step went
-                 * far, that step contracts little and the next is a full one (a coiled 10^5-body
-                 * chain at dt 1e-4 moves 0.11-0.13 rad a step, and the chord still paid) */
-                const int after_forward =
-                    far <= 0.25 && !m->nmb && (m->plan & VT_EFFECT_LOOPS) && s->o.method != VT_INT_SYMPLECTIC;
                 if ((st = project_with(m, s->d, 0, after_forward, s->proj, NULL, NULL, err)) != VT_OK) break;
                 memcpy(s->y, s->d->q, sizeof(double) * (size_t)nq);
                 memcpy(s->y + nq, s->d->v, sizeof(double) * (size_t)nv);

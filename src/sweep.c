@@ -86,10 +86,11 @@ vt_sweep *vt_sweep_create(vt_builder *b, const vt_sweep_options *o, vt_error *er
                              (int)s->o.sim.method, s->o.sim.dt, s->o.sim.rtol, s->o.sim.atol, s->o.sim.stabilization,
                              s->o.sim.alpha, s->o.sim.beta, s->o.t_end, s->o.output_dt, s->o.output_every,
                              s->o.sim.linear_solver);
-    int nob2 = nob;
-    if (s->o.sim.max_step > 0 && nob < (int)sizeof ob) /* only where set: journals written before it stay valid */
-        nob2 += snprintf(ob + nob, sizeof ob - (size_t)nob, " max_step %.17g", s->o.sim.max_step);
-    s->fp_options = vt__hash_bytes(VT_FNV_OFFSET, ob, (size_t)(nob2 < (int)sizeof ob ? nob2 : (int)sizeof ob - 1));
+    /* max_step only where set: journals written before it keep their fingerprint (twelve numbers
+     * above and this one fill at most 350 of the 512 bytes) */
+    const int nms =
+        s->o.sim.max_step > 0 ? snprintf(ob + nob, sizeof ob - (size_t)nob, " max_step %.17g", s->o.sim.max_step) : 0;
+    s->fp_options = vt__hash_bytes(VT_FNV_OFFSET, ob, (size_t)(nob + nms));
     /* the header */
     const int nq = s->m->nq, nv = s->m->nv;
     vt_strbuf sb = {0};
