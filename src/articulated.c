@@ -42,6 +42,12 @@ typedef struct {
 VT_INLINE int back_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const int kind, const int ax, const int k, const int vel, const int grav,
                         const int app, share_stack *st) {
             const vt_pbody *P = &pb[k];
+            if (kind == VT_K_FIXED && P->parent < 0) { /* welded to the world (or merged, pb_back): its M*_i
+                                                        * would go nowhere; drop what its children handed it */
+                for (int c = 0; c < P->nchild; c++) /* first child on top */
+                    if (st->top > 0 && st->who[st->top - 1] == m->children[P->child_begin + c]) st->top--;
+                return 1;
+            }
             sym6 Ms;          /* M*_i, Eq. (34) */
             sym6_rigid(P->mass, P->mc, P->Io, &Ms);
             double p[6] = {0, 0, 0, 0, 0, 0}; /* p_i: f_i plus the children's articulated bias */
@@ -276,7 +282,8 @@ int vt__back_range(const vt_model *m, vt_data *d, int b, int e) {
     const int vel = (m->plan & VT_EFFECT_VELOCITY) && !d->minv;
     const int grav = (m->plan & VT_EFFECT_GRAVITY) && !d->minv;
     const int app = (m->napplied > 0 || vt__host_loads(m, d)) && !d->minv;
-    const vt_pbody *const pb = PB_BASE(m, d);
+    /* with no body loads, the copy in which fixed joints cost nothing (topology.c) */
+    const vt_pbody *const pb = m->pb_back && !app ? m->pb_back : PB_BASE(m, d);
     /* Without modal kernels one stack serves the whole range: on a tree of mixed joints, whose runs
      * are a body or two long, a stack per run would send nearly every share through memory. The
      * modal kernels read every share from memory, so where they run each run keeps its own. */

@@ -261,8 +261,15 @@ struct vt_model {
     double *inertia_c;        /* 6 per body, pass order: the inertia about the com as the scene gave it */
     /* pass order */
     vt_pbody *pb;
+    /* step 2's copy of pb where fixed joints let it do less (topology.c, rigid models only; NULL
+     * where none do): a body welded to the world, a fixed leaf (or fixed subtree) and each child of
+     * a welded body have parent -1 there (they hand nothing up), and a leaf's parent carries the
+     * leaf's mass in its own (mass, mc, Io) with the leaf out of its child list. Valid only where no
+     * body load enters step 2 (a leaf's load would have to reach its parent). */
+    vt_pbody *pb_back;
+    int nstatic, nmerged;     /* bodies welded to the world, fixed leaves merged into their parent */
     vt_jgeom *jg;
-    int *children;
+    int *children;            /* then pb_back's child lists, where they differ */
     vt_run *runs;
     int nruns;
     int *run_of;              /* pass index -> its run */

@@ -29,6 +29,8 @@ void vt__pbody_frame(vt_pbody *P, const double p0[3], const double R0[9]) {
  * data exists) */
 void vt__model_generic_kernels(vt_model *m) {
     for (int k = 0; k < m->n; k++) m->pb[k].ax = -1;
+    if (m->pb_back)
+        for (int k = 0; k < m->n; k++) m->pb_back[k].ax = -1;
 }
 int vt__model_sparse_bodies(const vt_model *m) {
     int c = 0;
@@ -84,6 +86,10 @@ void vt_model_branch(const vt_model *m, int k, int *first, int *len, int *subtre
     if (subtree) *subtree = m->subtree_size[f];
 }
 int vt_model_seed_number(const vt_model *m, int body) { return m && body >= 0 && body < m->n ? m->seed_number[body] : -1; }
+void vt_model_fixed_bodies(const vt_model *m, int *welded, int *merged) {
+    if (welded) *welded = m ? m->nstatic : 0;
+    if (merged) *merged = m ? m->nmerged : 0;
+}
 
 int vt_model_nloops(const vt_model *m) { return m->nloops; }
 int vt_model_loop_rows(const vt_model *m) { return m->nrows; }

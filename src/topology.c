@@ -13,7 +13,7 @@ void vt_model_free(vt_model *m) {
     free(m->body_name); free(m->joint_name); free(m->layout); free(m->names.slot); free(m->jnames.slot); free(m->inertia_c);
     free(m->pass_of_scene); free(m->scene_of_pass);
     free(m->q0); free(m->v0); free(m->tau0); free(m->com);
-    free(m->pb); free(m->jg); free(m->children); free(m->runs); free(m->run_of);
+    free(m->pb); free(m->pb_back); free(m->jg); free(m->children); free(m->runs); free(m->run_of);
     free(m->tasks); free(m->sched_bodies); free(m->sched_ranges); free(m->sched_spawn);
     free(m->subtree_size); free(m->seed_number); free(m->tau_src); free(m->tau_dst);
     free(m->springs); free(m->applied);
@@ -87,6 +87,82 @@ static vt_status resolve_parents(const vt_builder *b, int *parent, vt_error *err
     }
     free(state);
     return st;
+}
+
+/* Fixed joints in step 2 (m->pb_back). A body welded to the world never moves: its articulated
+ * inertia and bias would go to the world, so step 2 skips it, and its moving children hand it
+ * nothing. A fixed leaf moves with its parent, so it is the parent's mass: merged at compile time
+ * (mass, first moment and inertia about the parent's origin, in the parent's axes), its step 2 is
+ * skipped, and its inertial force and weight come out of the parent's own (X^T (-(X v) x* M X v) =
+ * -v x* (X^T M X) v for the constant transform X). A fixed body whose children are all merged is a
+ * leaf too, so fixed subtrees merge bottom-up. Steps 1 and 8 still run on every body (poses,
+ * velocities, accelerations are outputs). Rigid models only: modal kernels read their children's
+ * shares themselves. */
+static vt_status fixed_bodies_compile(vt_model *m) {
+    const int n = m->n;
+    m->nstatic = m->nmerged = 0;
+    if (m->nmb > 0) return VT_OK;
+    char *tag = calloc((size_t)n, 1); /* 1 welded to the world, 2 merged into its parent */
+    if (!tag) return VT_E_NOMEM;
+    for (int k = 0; k < n; k++) {
+        const vt_pbody *P = &m->pb[k];
+        if (P->kind == VT_K_FIXED && (P->parent < 0 || tag[P->parent] == 1)) { tag[k] = 1; m->nstatic++; }
+    }
+    for (int k = n - 1; k >= 0; k--) { /* children first */
+        const vt_pbody *P = &m->pb[k];
+        if (P->kind != VT_K_FIXED || tag[k] || P->parent < 0) continue;
+        int leaf = 1;
+        for (int c = 0; c < P->nchild; c++) leaf &= tag[m->children[P->child_begin + c]] == 2;
+        if (leaf) { tag[k] = 2; m->nmerged++; }
+    }
+    if (!m->nstatic && !m->nmerged) { free(tag); return VT_OK; }
+    int extra = 0; /* child-list entries of the parents of merged bodies */
+    for (int k = 0; k < n; k++)
+        if (tag[k] == 2 && m->pb[m->pb[k].parent].nchild > 0) extra += m->pb[m->pb[k].parent].nchild;
+    m->pb_back = aligned_alloc(64, (size_t)n * sizeof *m->pb_back);
+    int *ch = realloc(m->children, (size_t)(n + extra + 1) * sizeof(int));
+    if (!m->pb_back || !ch) { free(tag); return VT_E_NOMEM; }
+    m->children = ch;
+    memcpy(m->pb_back, m->pb, (size_t)n * sizeof *m->pb);
+    int top = n; /* pb's child lists take at most n entries (one per body) */
+    for (int k = n - 1; k >= 0; k--) {
+        vt_pbody *B = &m->pb_back[k];
+        const vt_pbody *P = &m->pb[k];
+        if (tag[k] == 2) { /* k's (merged) mass into its parent's, about the parent's origin */
+            vt_pbody *Q = &m->pb_back[P->parent];
+            const double *E = P->R0, *r = P->p0, mk = B->mass;
+            double h[3], J[9], I[9];
+            m3_mulv(E, B->mc, h); /* first moment about k's origin, parent axes */
+            for (int a = 0; a < 3; a++)
+                for (int b = 0; b < 3; b++) I[3 * a + b] = B->Io[s3_index(a, b)];
+            for (int a = 0; a < 3; a++) /* J = E I E^T */
+                for (int b = 0; b < 3; b++) {
+                    double x = 0;
+                    for (int c = 0; c < 3; c++)
+                        for (int e = 0; e < 3; e++) x += E[3 * a + c] * I[3 * c + e] * E[3 * b + e];
+                    J[3 * a + b] = x;
+                }
+            const double rr = v3_dot(r, r), rh = v3_dot(r, h);
+            for (int a = 0; a < 3; a++)
+                for (int b = a; b < 3; b++) /* the shift from k's origin to the parent's */
+                    Q->Io[s3_index(a, b)] += J[3 * a + b] + (a == b ? mk * rr + 2 * rh : 0) -
+                                             (mk * r[a] * r[b] + r[a] * h[b] + h[a] * r[b]);
+            for (int a = 0; a < 3; a++) Q->mc[a] += mk * r[a] + h[a];
+            Q->mass += mk;
+        }
+        if (tag[k] || (P->parent >= 0 && tag[P->parent] == 1)) B->parent = -1; /* hands nothing up */
+        int merged_children = 0;
+        for (int c = 0; c < P->nchild; c++) merged_children += tag[m->children[P->child_begin + c]] == 2;
+        if (!merged_children || tag[k]) continue;
+        B->child_begin = top;
+        B->nchild = 0;
+        for (int c = 0; c < P->nchild; c++) {
+            const int j = m->children[P->child_begin + c];
+            if (tag[j] != 2) { m->children[top++] = j; B->nchild++; }
+        }
+    }
+    free(tag);
+    return VT_OK;
 }
 
 vt_model *vt_compile(const vt_builder *b, vt_error *err) {
@@ -337,6 +413,7 @@ vt_model *vt_compile(const vt_builder *b, vt_error *err) {
     for (int ru = 0; ru < m->nruns; ru++)
         m->runs[ru].sparse = 4 * m->runs[ru].sparse >= 3 * (m->runs[ru].end - m->runs[ru].begin);
 
+    if (fixed_bodies_compile(m) != VT_OK) goto nomem;
     m->grain = b->grain;
     vt__schedule_build(m);
     if (!m->tasks) goto nomem;

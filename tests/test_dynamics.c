@@ -462,11 +462,78 @@ static void test_bad_calls(void **st) {
     vt_model_free(m); vt_model_free(m2);
 }
 
+/* Fixed joints that step 2 skips (vt_model_fixed_bodies): bodies welded to the world, and fixed
+ * leaves and subtrees whose mass the model carries in their parent's. The passes' accelerations
+ * against the dense reference, and against the same data with a zero body load, which runs step 2 on
+ * every body (the uncompressed path), joint and body accelerations alike; with a loop through a
+ * merged leaf too. */
+static void test_fixed_bodies(void **st) {
+    (void)st;
+    /* name, joint, parent; a free root and a tree under two welded bodies */
+    static const struct { const char *name; vt_joint_type t; const char *parent; } spec[] = {
+        {"w0", VT_JOINT_FIXED, "world"}, {"w1", VT_JOINT_FIXED, "w0"},   {"a", VT_JOINT_REVOLUTE, "w1"},
+        {"f1", VT_JOINT_FIXED, "a"},     {"b", VT_JOINT_SPHERICAL, "a"}, {"f2", VT_JOINT_FIXED, "b"},
+        {"f3", VT_JOINT_FIXED, "f2"},    {"c", VT_JOINT_REVOLUTE, "b"},  {"f4", VT_JOINT_FIXED, "c"},
+        {"e", VT_JOINT_PRISMATIC, "f4"}, {"g", VT_JOINT_REVOLUTE, "a"},  {"gl", VT_JOINT_FIXED, "g"},
+        {"base", VT_JOINT_FREE, "world"}, {"fb", VT_JOINT_FIXED, "base"}, {"h", VT_JOINT_REVOLUTE, "base"},
+    };
+    const int nb = (int)(sizeof spec / sizeof spec[0]);
+    for (int looped = 0; looped < 2; looped++) {
+        vt_builder *b = vt_builder_create();
+        vt_error err;
+        for (int j = 0; j < nb; j++) {
+            vt_body_desc d;
+            mixed_body(&d, j, spec[j].t, spec[j].name, spec[j].parent);
+            d.origin_rpy[0] = 0.3 + 0.1 * j; /* frames turned about two axes, off-diagonal inertias */
+            d.origin_xyz[1] = 0.02 * j;
+            d.com[2] = -0.03;
+            d.inertia[3] = 1e-4; d.inertia[4] = -2e-4; d.inertia[5] = 3e-4;
+            if (!strcmp(spec[j].name, "g")) { /* massless: its leaf carries the mass */
+                d.mass = 0;
+                for (int c = 0; c < 6; c++) d.inertia[c] = 0;
+            }
+            assert_true(vt_builder_add_body(b, &d, &err) >= 0);
+        }
+        const double x0[3] = {0.01, 0.02, 0.03}, x1[3] = {0.2, -0.1, 0.3};
+        if (looped) assert_true(vt_builder_add_loop(b, "tie", "ball", "f3", x0, NULL, "fb", x1, NULL, 0, &err) >= 0);
+        vt_model *m = compile_ok(b);
+        vt_builder_free(b);
+        int welded = -1, merged = -1;
+        vt_model_fixed_bodies(m, &welded, &merged);
+        assert_int_equal(welded, 2);            /* w0, w1 */
+        assert_int_equal(merged, 5);            /* f1, f2 with f3, gl, fb; not f4 (e moves on it) */
+        vt_data *d = vt_data_create(m);
+        const int nv = vt_model_nv(m);
+        assert_int_equal(vt_forward(m, d, &err), VT_OK);
+        double *qdd = vec(nv), *ref = vec(nv), acc[6 * 15];
+        memcpy(qdd, vt_data_qdd(d), sizeof(double) * (size_t)nv);
+        for (int k = 0; k < nb; k++) memcpy(acc + 6 * k, vt_data_body_acc(d, k), 6 * sizeof(double));
+        if (looped) assert_int_equal(vt_reference_forward_loops(m, d, 1, ref, NULL, NULL, NULL, &err), VT_OK);
+        else assert_int_equal(vt_reference_forward(m, d, 1, ref, NULL, &err), VT_OK);
+        const double e_ref = rel_err(qdd, ref, nv);
+        const double zero[3] = {0, 0, 0};
+        vt_data_set_body_wrench(d, 3, zero, zero); /* a (zero) load on f1: every body through step 2 */
+        assert_int_equal(vt_forward(m, d, &err), VT_OK);
+        const double e_full = rel_err(qdd, vt_data_qdd(d), nv);
+        double e_acc = 0;
+        for (int k = 0; k < nb; k++) e_acc = fmax(e_acc, rel_err(acc + 6 * k, vt_data_body_acc(d, k), 6));
+        print_message("fixed bodies%s: qdd vs dense %.1e, vs every body in step 2 %.1e, body accelerations %.1e\n",
+                      looped ? " (loop through a merged leaf)" : "", e_ref, e_full, e_acc);
+        assert_true(e_ref < 1e-11);
+        assert_true(e_full < 1e-13);
+        assert_true(e_acc < 1e-13);
+        free(qdd); free(ref);
+        vt_data_free(d);
+        vt_model_free(m);
+    }
+}
+
 int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_round_trips_trees), cmocka_unit_test(test_round_trips_loops), cmocka_unit_test(test_modal),
         cmocka_unit_test(test_host_loads),        cmocka_unit_test(test_jacobian),          cmocka_unit_test(test_bad_calls),
         cmocka_unit_test(test_solve_factors),     cmocka_unit_test(test_momentum_against_references),
+        cmocka_unit_test(test_fixed_bodies),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

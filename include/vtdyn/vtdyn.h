@@ -215,6 +215,11 @@ VT_API void vt_model_topology(const vt_model *m, vt_topology_summary *out);
 VT_API void vt_model_branch(const vt_model *m, int k, int *first_body, int *length, int *subtree_size);
 /* the seed's number (1-based path numbering) of a body given by scene index */
 VT_API int vt_model_seed_number(const vt_model *m, int body);
+/* bodies on fixed joints that step 2 (the backward pass) skips in a rigid model: welded, to the world
+ * or to a welded body (they never move); merged, fixed leaves and fixed subtrees whose mass the
+ * compiled model carries in their parent's. Both still get poses, velocities and accelerations.
+ * Calls with body loads (applied forces, a host's callback or forces) run every body instead. */
+VT_API void vt_model_fixed_bodies(const vt_model *m, int *welded, int *merged);
 
 /* ---- one instance ------------------------------------------------------------------------ */
 /* NULL for a NULL model or when out of memory. The accessors below that take a body or loop index

@@ -68,6 +68,9 @@ int cmd_info(int argc, char **argv) {
         int first = 1;
         for (int t = 0; t < VT_JOINT_NTYPES; t++)
             if (count[t]) { printf("%s\"%s\": %d", first ? "" : ", ", vt_joint_type_name(t), count[t]); first = 0; }
+        int welded, merged;
+        vt_model_fixed_bodies(m, &welded, &merged);
+        printf("},\n \"fixed_bodies\": {\"welded\": %d, \"merged\": %d", welded, merged);
         printf("},\n \"topology\": {\"roots\": %d, \"branches\": %d, \"depth\": %d, \"leaves\": %d, \"max_children\": %d,\n  \"branch_list\": [",
                T.nroots, T.nbranches, T.depth, T.nleaves, T.max_children);
         for (int k = 0; k < T.nbranches; k++) {
@@ -130,6 +133,11 @@ int cmd_info(int argc, char **argv) {
                 printf("  %-16s %-8s %d rows  %s -> %s\n", ln[0] ? ln : "(unnamed)", lt, rows, ba, bb);
             }
         }
+        int welded, merged;
+        vt_model_fixed_bodies(m, &welded, &merged);
+        if (welded + merged)
+            printf("fixed joints: %d bodies welded to the world, %d merged into their parents (the backward pass "
+                   "skips them where no body load acts)\n", welded, merged);
         printf("effects on:  ");
         for (int k = 0; k < 6; k++)
             if ((eff >> k) & 1) printf(" %s", vt_effect_name(1 << k));
