@@ -39,9 +39,10 @@ typedef struct {
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 /* one body of step 2; 0 when M'_i is singular */
-VT_INLINE int back_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const int kind, const int ax, const int k, const int vel, const int grav,
+VT_INLINE int back_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const int kind, const int axc, const int k, const int vel, const int grav,
                         const int app, share_stack *st) {
             const vt_pbody *P = &pb[k];
+            const int ax = sparse_ax(axc); /* the body's own axes: a permuted origin only moves the hand-off */
             if (kind == VT_K_FIXED && P->parent < 0) { /* welded to the world (or merged, pb_back): its M*_i
                                                         * would go nowhere; drop what its children handed it */
                 for (int c = 0; c < P->nchild; c++) /* first child on top */
@@ -208,16 +209,13 @@ VT_INLINE int back_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const
                 break;
             }
             if (P->parent < 0) return 1;
-            double Eb[9];
-            const double *E, *r;
-            compact_pose(d, P, kind, ax, k, Eb, &E, &r);
             share *out = NULL;
             if (kind != VT_K_FREE && P->parent >= st->lo && st->top < VT_SHARE_STACK) {
                 st->who[st->top] = k;
                 out = &st->s[st->top++];
             }
-            sym6_to_parent_ax(E, r, Ia, out ? &out->con : &d->con[k], ax);
-            sv_xform_force_T_ax(E, r, pa, out ? out->pcon : d->pcon + 6 * k, ax);
+            inertia_to_parent(d, P, kind, axc, k, Ia, out ? &out->con : &d->con[k]);
+            force_to_parent(d, P, kind, axc, k, pa, out ? out->pcon : d->pcon + 6 * k);
             return 1;
 }
 
@@ -281,9 +279,11 @@ BACK_RUN(VT_K_FIXED) BACK_RUN(VT_K_REV) BACK_RUN(VT_K_PRI) BACK_RUN(VT_K_MULTI) 
 int vt__back_range(const vt_model *m, vt_data *d, int b, int e) {
     const int vel = (m->plan & VT_EFFECT_VELOCITY) && !d->minv;
     const int grav = (m->plan & VT_EFFECT_GRAVITY) && !d->minv;
-    const int app = (m->napplied > 0 || vt__host_loads(m, d)) && !d->minv;
-    /* with no body loads, the copy in which fixed joints cost nothing (topology.c) */
-    const vt_pbody *const pb = m->pb_back && !app ? m->pb_back : PB_BASE(m, d);
+    const int loads = m->napplied > 0 || vt__host_loads(m, d), app = loads && !d->minv;
+    /* with no body loads, the copy in which fixed joints cost nothing (topology.c); chosen by the
+     * loads the data has, not by whether this sweep adds them, so that M^-1's own factors and a
+     * forward call's are the same bits */
+    const vt_pbody *const pb = m->pb_back && !loads ? m->pb_back : PB_BASE(m, d);
     /* Without modal kernels one stack serves the whole range: on a tree of mixed joints, whose runs
      * are a body or two long, a stack per run would send nearly every share through memory. The
      * modal kernels read every share from memory, so where they run each run keeps its own. */
@@ -309,19 +309,17 @@ int vt__back_range(const vt_model *m, vt_data *d, int b, int e) {
 }
 
 /* one body of step 8 */
-VT_INLINE void fwd_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const int kind, const int ax, const int k,
+VT_INLINE void fwd_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const int kind, const int axc, const int k,
                         const int vel, const int loops) {
             const vt_pbody *P = &pb[k];
+            const int ax = sparse_ax(axc);
             const double *b = vel ? d->bias + 6 * k : zero6;
             double bs[6];
             if (kind == VT_K_REV && ax >= 0 && vel) { sparse_bias(d->vel + 6 * k, d->cs[3 * k + 2], ax, bs); b = bs; }
             const double *ap = P->parent >= 0 ? d->acc + 6 * P->parent : zero6;
             double *acc = d->acc + 6 * k, *qdd = d->qdd + P->voff;
             double x[6]; /* R_{i,i-1} v_dot_{i-1} */
-            double Eb[9];
-            const double *E, *r;
-            compact_pose(d, P, kind, ax, k, Eb, &E, &r);
-            sv_xform_motion_ax(E, r, ap, x, ax);
+            motion_from_parent(d, P, kind, axc, k, ap, x);
             switch (kind) {
             case VT_K_REV: case VT_K_PRI: {
                 const double *u = d->U + 6 * P->dof, *a = P->axis;

@@ -22,17 +22,30 @@ static const double eye3[9] __attribute__((unused)) = {1, 0, 0, 0, 1, 0, 0, 0, 1
     case VT_K_SPH: LOOP(VT_K_SPH); break;                                                                    \
     DISPATCH_MODAL                                                                                           \
     }
-/* one body k of a run of kind K: BODY(K, AX) with AX the sparse revolute kernels' axis as a
- * compile-time constant where the run has them (run.sparse, pb[k].ax in 0..2), else -1 */
+/* one body k of a run of kind K: BODY(K, AX) with AX the sparse revolute kernels' choice as a
+ * compile-time constant where the run has them (run.sparse: 1, or 2 with turned origins, pb[k].ax
+ * in 0..5: sparse_ax), else -1 */
 #define DISPATCH_AXIS(K, sparse, ax, BODY)                                                                    \
     do {                                                                                                     \
         if ((K) != VT_K_REV || !(sparse)) BODY(K, -1);                                                       \
+        else if ((sparse) == 1) /* no turned origins in the run: the shorter switch (a longer one cost a */ \
+            switch (ax) {        /* random tree's revolute run 10%) */                                       \
+            case 0: BODY(K, 0); break;                                                                       \
+            case 1: BODY(K, 1); break;                                                                       \
+            case 2: BODY(K, 2); break;                                                                       \
+            default: BODY(K, -1); break;                                                                     \
+            }                                                                                                \
         else                                                                                                 \
             switch (ax) {                                                                                    \
             case 0: BODY(K, 0); break;                                                                       \
             case 1: BODY(K, 1); break;                                                                       \
             case 2: BODY(K, 2); break;                                                                       \
-            default: BODY(K, -1); break;                                                                     \
+            default:                                                                                         \
+                if ((ax) < 3) BODY(K, -1);                                                                   \
+                else if ((ax) == 3) BODY(K, 3);                                                              \
+                else if ((ax) == 4) BODY(K, 4);                                                              \
+                else BODY(K, 5);                                                                             \
+                break;                                                                                       \
             }                                                                                                \
     } while (0)
 #ifdef VT_NO_MODAL /* built without modal bodies: the rigid kernels alone, reading the model's geometry */
@@ -69,12 +82,94 @@ VT_INLINE void sparse_rotation(const int ax, const double e, const double s, dou
  * passes would stream: 24 bytes for a sparse joint (with qd for b_i) against 144 for (E, r, b_i). */
 VT_INLINE void compact_pose(const vt_data *d, const vt_pbody *P, const int kind, const int ax, const int k, double Eb[9],
                             const double **E, const double **r) {
-    if (kind == VT_K_REV && ax >= 0) {
+    if (kind == VT_K_REV && ax >= 0 && ax < 3) {
         sparse_rotation(ax, d->cs[3 * k], d->cs[3 * k + 1], Eb);
         *E = Eb;
-    } else
+    } else /* a permuted origin's full P R too (step 1 stores it), for the general products */
         *E = d->El + 9 * k;
     *r = (kind == VT_K_REV || kind == VT_K_FIXED) ? P->p0 : d->rl + 3 * k;
+}
+
+/* The sparse axis of a kernel choice ax (DISPATCH_AXIS): 0..2, also for an origin rotated by a
+ * signed permutation P (ax 3..5), or -1. Through such an origin E = P Rot(e_t, q): the kernels run
+ * the sparse products in the joint's input frame, with the origin there (pJ = P^T p0), and what
+ * comes from the parent or goes back to it is permuted exactly (sign flips and moves, no rounding):
+ * x_J = P^T x for motion vectors, P f and P M P^T for forces and inertias. */
+VT_INLINE int sparse_ax(const int ax) { return ax >= 3 ? ax - 3 : ax; }
+static const double vt_sign[2] __attribute__((unused)) = {1.0, -1.0};
+/* y = P^T x (3-vectors; y may not be x) */
+VT_INLINE void perm_T3(const vt_pbody *P, const double x[3], double y[3]) {
+    _Pragma("GCC unroll 3")
+    for (int j = 0; j < 3; j++) y[j] = vt_sign[(P->qsign >> j) & 1] * x[P->qi[j]];
+}
+/* y = P x */
+VT_INLINE void perm_3(const vt_pbody *P, const double x[3], double y[3]) {
+    _Pragma("GCC unroll 3")
+    for (int i = 0; i < 3; i++) y[i] = vt_sign[(P->psign >> i) & 1] * x[P->pi[i]];
+}
+/* out = P M P^T blockwise (A, B, C each P X P^T) */
+VT_INLINE void perm_sym6(const vt_pbody *P, const sym6 *M, sym6 *out) {
+    double s[3];
+    _Pragma("GCC unroll 3")
+    for (int i = 0; i < 3; i++) s[i] = vt_sign[(P->psign >> i) & 1];
+    _Pragma("GCC unroll 3")
+    for (int a = 0; a < 3; a++)
+        _Pragma("GCC unroll 3")
+        for (int b = 0; b < 3; b++) {
+            const double sab = s[a] * s[b];
+            const int pa = P->pi[a], pb = P->pi[b];
+            out->B[3 * a + b] = sab * M->B[3 * pa + pb];
+            if (b < a) continue;
+            out->A[s3_index(a, b)] = sab * M->A[s3_index(pa, pb)];
+            out->C[s3_index(a, b)] = sab * M->C[s3_index(pa, pb)];
+        }
+}
+/* y = X x: a parent's motion vector in body k's axes, for the kernel choice ax (steps 1 and 8) */
+VT_INLINE void motion_from_parent(const vt_data *d, const vt_pbody *P, const int kind, const int ax, const int k,
+                                  const double xp[6], double y[6]) {
+    double Eb[9];
+    if (kind == VT_K_REV && ax >= 3) {
+        double xj[6];
+        perm_T3(P, xp, xj);
+        perm_T3(P, xp + 3, xj + 3);
+        sparse_rotation(ax - 3, d->cs[3 * k], d->cs[3 * k + 1], Eb);
+        sv_xform_motion_ax(Eb, P->pJ, xj, y, ax - 3);
+        return;
+    }
+    const double *E, *r;
+    compact_pose(d, P, kind, ax, k, Eb, &E, &r);
+    sv_xform_motion_ax(E, r, xp, y, ax);
+}
+/* y = X^T f: body k's force in its parent's axes (steps 2, and M^-1's bias pass) */
+VT_INLINE void force_to_parent(const vt_data *d, const vt_pbody *P, const int kind, const int ax, const int k,
+                               const double f[6], double y[6]) {
+    double Eb[9];
+    if (kind == VT_K_REV && ax >= 3) {
+        double t[6];
+        sparse_rotation(ax - 3, d->cs[3 * k], d->cs[3 * k + 1], Eb);
+        sv_xform_force_T_ax(Eb, P->pJ, f, t, ax - 3);
+        perm_3(P, t, y);
+        perm_3(P, t + 3, y + 3);
+        return;
+    }
+    const double *E, *r;
+    compact_pose(d, P, kind, ax, k, Eb, &E, &r);
+    sv_xform_force_T_ax(E, r, f, y, ax);
+}
+/* out = X^T M X: body k's articulated inertia in its parent's axes (step 2) */
+VT_INLINE void inertia_to_parent(const vt_data *d, const vt_pbody *P, const int kind, const int ax, const int k,
+                                 const sym6 *M, sym6 *out) {
+    double Eb[9];
+    if (kind == VT_K_REV && ax >= 3) {
+        sym6 t;
+        sparse_rotation(ax - 3, d->cs[3 * k], d->cs[3 * k + 1], Eb);
+        sym6_to_parent_ax(Eb, P->pJ, M, &t, ax - 3);
+        perm_sym6(P, &t, out);
+        return;
+    }
+    const double *E, *r;
+    compact_pose(d, P, kind, ax, k, Eb, &E, &r);
+    sym6_to_parent_ax(E, r, M, out, ax);
 }
 
 /* On trees whose scene order is not the pass order (random and binary trees, say) q, v and qdd are

@@ -18,7 +18,8 @@
 #include "body_ops.h"
 #include <stdio.h>
 
-/* the pass's choice of kernel for body k: a sparse revolute axis (0..2) or -1, as DISPATCH_AXIS */
+/* the pass's choice of kernel for body k: a sparse revolute axis (0..2, 3..5 through a permuted
+ * origin: sparse_ax) or -1, as DISPATCH_AXIS */
 static inline int kernel_ax(const vt_model *m, const vt_pbody *P, int k) {
     return P->kind == VT_K_REV && m->runs[m->run_of[k]].sparse ? P->ax : -1;
 }
@@ -94,7 +95,7 @@ static void newton_euler(const vt_model *m, vt_data *d, const double *qdd, const
         if (qdd) s_add(d, P, qdd + P->voff, a);
         if (t->vel) { /* b_i, and the gyroscopic v x* M v */
             const double *b = d->bias + 6 * k, *v = d->vel + 6 * k;
-            if (ax >= 0) { sparse_bias(v, d->cs[3 * k + 2], ax, bs); b = bs; }
+            if (ax >= 0) { sparse_bias(v, d->cs[3 * k + 2], sparse_ax(ax), bs); b = bs; }
             for (int c = 0; c < 6; c++) a[c] += b[c];
             rb_momentum(P->mass, P->mc, P->Io, v, h);
             sv_crf(v, h, x);
@@ -280,7 +281,7 @@ static void minv_bias_up(const vt_model *m, vt_data *d) {
         switch (P->kind) {
         case VT_K_REV: case VT_K_PRI: {
             const double *u = d->U + 6 * P->dof;
-            const double sp = P->kind == VT_K_REV ? ax_dot(a, p + 3, ax) : a[0] * p[0] + a[1] * p[1] + a[2] * p[2];
+            const double sp = P->kind == VT_K_REV ? ax_dot(a, p + 3, sparse_ax(ax)) : a[0] * p[0] + a[1] * p[1] + a[2] * p[2];
             ap[0] = (tq[0] + sp) * d->L[P->d2];
             for (int c = 0; c < 6; c++) pa[c] = p[c] - u[c] * ap[0];
             break;
@@ -311,10 +312,7 @@ static void minv_bias_up(const vt_model *m, vt_data *d) {
         default: memcpy(pa, p, sizeof pa); break;
         }
         if (P->parent < 0) continue;
-        double Eb[9];
-        const double *E, *r;
-        compact_pose(d, P, P->kind, ax, k, Eb, &E, &r);
-        sv_xform_force_T_ax(E, r, pa, d->dyn_f + 6 * k, ax);
+        force_to_parent(d, P, P->kind, ax, k, pa, d->dyn_f + 6 * k); /* step 2's hand-off: its bits */
     }
 }
 

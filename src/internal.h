@@ -166,7 +166,8 @@ typedef struct __attribute__((aligned(64))) {
     int dof;             /* pass-order dof offset: S, U, a' */
     int d2;              /* offset of the nv x nv factor of M'_i */
     int child_begin, nchild; /* into model->children (pass indices, scene order) */
-    int ax;              /* REV with R0 = E3 and a = e_ax: ax in 0..2 (the sparse kernels); else -1 */
+    int ax;              /* REV with a = e_t: t (0..2) where R0 = E3, 3 + t where R0 is a signed
+                          * permutation P (the sparse kernels, through P); else -1 */
     /* line 1 */
     int nq;
     int mi;              /* index in model->mb (a modal body or a joint on a node), -1 */
@@ -176,6 +177,11 @@ typedef struct __attribute__((aligned(64))) {
     double R0[9];        /* joint input frame in the parent: rotation */
     double RK[9], RK2[9];/* REV: R0 [a]x and R0 [a]x^2 (Rodrigues about a, premultiplied by R0) */
     double R0a[3];       /* PRI: R0 a */
+    /* ax >= 3: the origin in the joint's input frame (R0^T p0), and P as (P x)_i = s_i x_{pi_i},
+     * (P^T x)_j = s'_j x_{qi_j}, the signs' bits (1: -1) in psign and qsign */
+    double pJ[3];
+    signed char pi[3], qi[3];
+    unsigned char psign, qsign;
 } vt_pbody;
 
 /* joint geometry for the generic kinematics (joints_t.h), pass order */
@@ -188,7 +194,8 @@ typedef struct {
 
 typedef struct {
     int kind, begin, end; /* a run of consecutive pass-order bodies sharing a kernel */
-    int sparse;           /* most bodies in it have the sparse axis kernels (pb.ax >= 0): choose per body */
+    int sparse;           /* most bodies in it have the sparse axis kernels (pb.ax >= 0): choose per body;
+                           * 2 where some of them have turned origins (pb.ax >= 3) */
 } vt_run;
 
 /* A task of the branch-parallel schedule (schedule.c): a chain of bodies run in this task, the light
@@ -434,6 +441,7 @@ VT_HIDDEN void vt__normalise_quaternions(const vt_model *m, double *q);
 VT_HIDDEN int vt__check_quaternions(const vt_model *m, double *q, int *at, const char **joint, double *norm);
 VT_HIDDEN void vt__pbody_frame(vt_pbody *P, const double p0[3], const double R0[9]);
 VT_HIDDEN void vt__model_generic_kernels(vt_model *m);
+VT_HIDDEN int vt__model_permuted_bodies(const vt_model *m); /* tests: bodies with ax >= 3 */
 VT_HIDDEN int vt__model_sparse_bodies(const vt_model *m);
 VT_HIDDEN int vt__ws_declare(vt_model *m, size_t field, size_t count, size_t size);
 

@@ -5,8 +5,28 @@
 #include <stdlib.h>
 #include <string.h>
 
+/* R within 1e-11 of a signed permutation (one entry of each row and column near +-1, the others
+ * near 0): R set to it exactly, 1; else R untouched, 0. URDF files write quarter and half turns as
+ * 1.57079632679 or 3.14159265359, 5e-12 and 2e-13 away from them. */
+static int snap_permutation(double R[9]) {
+    double S[9];
+    int rows[3] = {0, 0, 0}, cols[3] = {0, 0, 0};
+    for (int t = 0; t < 9; t++) {
+        if (fabs(R[t]) <= 1e-11) S[t] = 0;
+        else if (fabs(fabs(R[t]) - 1) <= 1e-11) { S[t] = R[t] > 0 ? 1 : -1; rows[t / 3]++; cols[t % 3]++; }
+        else return 0;
+    }
+    for (int i = 0; i < 3; i++)
+        if (rows[i] != 1 || cols[i] != 1) return 0;
+    memcpy(R, S, sizeof S);
+    return 1;
+}
+
 /* the joint's input frame (p0, R0) and what the 1-DOF kernels precompute from it */
-void vt__pbody_frame(vt_pbody *P, const double p0[3], const double R0[9]) {
+void vt__pbody_frame(vt_pbody *P, const double p0[3], const double R0_in[9]) {
+    double R0[9];
+    memcpy(R0, R0_in, sizeof R0);
+    const int perm = P->kind == VT_K_REV && snap_permutation(R0);
     memcpy(P->p0, p0, sizeof P->p0);
     memcpy(P->R0, R0, sizeof P->R0);
     if (P->kind == VT_K_REV) { /* R0 [a]x and R0 [a]x^2 */
@@ -20,9 +40,24 @@ void vt__pbody_frame(vt_pbody *P, const double p0[3], const double R0[9]) {
     P->ax = -1;
     int unit_R0 = 1; /* exactly E3 (by value: rpy_to_mat writes -0 for some zeros) */
     for (int t = 0; t < 9; t++) unit_R0 &= R0[t] == (t % 4 == 0 ? 1.0 : 0.0);
-    if (P->kind == VT_K_REV && unit_R0)
-        for (int t = 0; t < 3; t++)
-            if (P->axis[t] == 1 && P->axis[(t + 1) % 3] == 0 && P->axis[(t + 2) % 3] == 0) P->ax = t;
+    int t_axis = -1;
+    for (int t = 0; t < 3; t++)
+        if (P->axis[t] == 1 && P->axis[(t + 1) % 3] == 0 && P->axis[(t + 2) % 3] == 0) t_axis = t;
+    if (P->kind != VT_K_REV || t_axis < 0) return;
+    if (unit_R0) { P->ax = t_axis; return; }
+    if (!perm) return;
+    /* E = P Rot(e_t, q): the sparse kernels run in the joint's input frame, between exact
+     * permutations of what comes from the parent and goes back to it */
+    P->ax = 3 + t_axis;
+    P->psign = P->qsign = 0;
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++)
+            if (R0[3 * i + j] != 0) {
+                P->pi[i] = (signed char)j;
+                P->qi[j] = (signed char)i;
+                if (R0[3 * i + j] < 0) { P->psign |= (unsigned char)(1u << i); P->qsign |= (unsigned char)(1u << j); }
+            }
+    m3t_mulv(R0, p0, P->pJ); /* exact: one nonzero term per entry */
 }
 
 /* tests only: every body on the general kernels, to check the sparse ones against them (before any
@@ -31,6 +66,11 @@ void vt__model_generic_kernels(vt_model *m) {
     for (int k = 0; k < m->n; k++) m->pb[k].ax = -1;
     if (m->pb_back)
         for (int k = 0; k < m->n; k++) m->pb_back[k].ax = -1;
+}
+int vt__model_permuted_bodies(const vt_model *m) {
+    int c = 0;
+    for (int k = 0; k < m->n; k++) c += m->pb[k].ax >= 3;
+    return c;
 }
 int vt__model_sparse_bodies(const vt_model *m) {
     int c = 0;
@@ -86,6 +126,17 @@ void vt_model_branch(const vt_model *m, int k, int *first, int *len, int *subtre
     if (subtree) *subtree = m->subtree_size[f];
 }
 int vt_model_seed_number(const vt_model *m, int body) { return m && body >= 0 && body < m->n ? m->seed_number[body] : -1; }
+void vt_model_sparse_joints(const vt_model *m, int *plain, int *turned) {
+    int a = 0, b = 0;
+    for (int k = 0; m && k < m->n; k++) {
+        const int ax = m->pb[k].ax;
+        if (m->pb[k].kind != VT_K_REV || ax < 0 || !m->runs[m->run_of[k]].sparse) continue;
+        if (ax < 3) a++;
+        else b++;
+    }
+    if (plain) *plain = a;
+    if (turned) *turned = b;
+}
 void vt_model_fixed_bodies(const vt_model *m, int *welded, int *merged) {
     if (welded) *welded = m ? m->nstatic : 0;
     if (merged) *merged = m ? m->nmerged : 0;

@@ -410,8 +410,11 @@ vt_model *vt_compile(const vt_builder *b, vt_error *err) {
      * per-body choice costs more than the sparse products save when they are a minority (measured on
      * the URDF robots: UR5, 4 of 6 sparse, 5-20% slower with it; Atlas, 24 of 30, 7-12% faster). Either
      * kernel gives the same numbers. */
-    for (int ru = 0; ru < m->nruns; ru++)
+    for (int ru = 0; ru < m->nruns; ru++) {
         m->runs[ru].sparse = 4 * m->runs[ru].sparse >= 3 * (m->runs[ru].end - m->runs[ru].begin);
+        for (int k = m->runs[ru].begin; m->runs[ru].sparse && k < m->runs[ru].end; k++)
+            if (m->pb[k].ax >= 3) m->runs[ru].sparse = 2; /* with turned origins (DISPATCH_AXIS) */
+    }
 
     if (fixed_bodies_compile(m) != VT_OK) goto nomem;
     m->grain = b->grain;

@@ -511,6 +511,19 @@ static void test_fixed_bodies(void **st) {
         if (looped) assert_int_equal(vt_reference_forward_loops(m, d, 1, ref, NULL, NULL, NULL, &err), VT_OK);
         else assert_int_equal(vt_reference_forward(m, d, 1, ref, NULL, &err), VT_OK);
         const double e_ref = rel_err(qdd, ref, nv);
+        { /* M^-1 y: its own sweep's factors (cold) and the forward call's (warm) give the same bits */
+            double *y = vec(nv), *x1 = vec(nv), *x2 = vec(nv), *H = vec(nv * nv);
+            for (int k = 0; k < nv; k++) y[k] = cos(k + 0.5);
+            vt_data *c = vt_data_create(m);
+            assert_int_equal(vt_mass_matrix_solve(m, c, y, x1), VT_OK);
+            assert_int_equal(vt_forward(m, c, &err), VT_OK);
+            assert_int_equal(vt_mass_matrix_solve(m, c, y, x2), VT_OK);
+            assert_memory_equal(x1, x2, sizeof(double) * (size_t)nv);
+            assert_int_equal(vt_reference_mass_matrix(m, c, H, &err), VT_OK);
+            assert_true(backward_err(H, nv, x1, y) < 1e-14);
+            vt_data_free(c);
+            free(y); free(x1); free(x2); free(H);
+        }
         const double zero[3] = {0, 0, 0};
         vt_data_set_body_wrench(d, 3, zero, zero); /* a (zero) load on f1: every body through step 2 */
         assert_int_equal(vt_forward(m, d, &err), VT_OK);

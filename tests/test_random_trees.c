@@ -191,6 +191,7 @@ static void test_effects_off(void **state) {
 /* the library's test hooks (topology.c) */
 void vt__model_generic_kernels(vt_model *m);
 int vt__model_sparse_bodies(const vt_model *m);
+int vt__model_permuted_bodies(const vt_model *m);
 
 /* Revolute joints with no origin rotation about a coordinate axis run sparse kernels (kinematics.c, articulated.c)
  * that leave out the structurally zero terms of the general products in the same order. They must
@@ -258,6 +259,66 @@ static void test_axis_aligned_kernels(void **state) {
                   sparse_bodies, exact ? "bit for bit" : "within roundoff", worst_gen, worst_ref);
 }
 
+/* Revolute joints about a coordinate axis whose origin is turned by quarter turns (a signed
+ * permutation P, as most URDF robots' joints are) run the sparse kernels in the joint's input frame,
+ * with exact permutations to and from the parent (model.c, body_ops.h). Against the general kernels
+ * on the same model (the permutation snapped there too: within roundoff, not bit for bit, since the
+ * origin's shift is taken in the other frame) and the long-double reference, with loops; and M^-1's
+ * bias pass hands on step 2's bits (H^-1 y cold and warm). */
+static void test_quarter_turn_kernels(void **state) {
+    (void)state;
+    rng r = {9191};
+    double worst_ref = 0, worst_gen = 0;
+    int permuted = 0;
+    for (int t = 0; t < 30; t++) {
+        rand_opts o = {.n = 1 + rng_int(&r, 120), .free_base = t % 4 == 1, .all_types = t % 2,
+                       .effects = VT_EFFECT_ALL, .mass_decades = 2, .axis_aligned = 1, .quarter_turns = 1};
+        rng r2 = r;
+        vt_builder *b = random_tree(&r, &o), *b2 = random_tree(&r2, &o);
+        if (t % 3 == 0 && o.n >= 4) {
+            rng rl = {(unsigned long long)t + 11}, rl2 = rl;
+            add_random_loops(&rl, b, o.n, 1 + t % 3, 0, -1, "L");
+            add_random_loops(&rl2, b2, o.n, 1 + t % 3, 0, -1, "L");
+        }
+        vt_model *m = compile_ok(b), *g = compile_ok(b2);
+        vt__model_generic_kernels(g);
+        permuted += vt__model_permuted_bodies(m);
+        vt_data *d = vt_data_create(m), *dg = vt_data_create(g);
+        vt_error err;
+        vt_status s1 = vt_forward(m, d, &err), s2 = vt_forward(g, dg, &err);
+        assert_int_equal(s1, s2);
+        if (s1 != VT_OK) goto next;
+        const int nv = vt_model_nv(m), n = vt_model_nbodies(m), nl = vt_model_loop_rows(m);
+        worst_gen = fmax(worst_gen, rel_err(vt_data_qdd(d), vt_data_qdd(dg), nv));
+        for (int i = 0; i < n; i++) worst_gen = fmax(worst_gen, rel_err(vt_data_body_acc(d, i), vt_data_body_acc(dg, i), 6));
+        if (nl) worst_gen = fmax(worst_gen, rel_err(vt_data_loop_lambda(d), vt_data_loop_lambda(dg), nl));
+        double *ref = malloc(sizeof(double) * (size_t)(nv + 1)), *y = malloc(sizeof(double) * (size_t)(nv + 1)),
+               *x1 = malloc(sizeof(double) * (size_t)(nv + 1)), *x2 = malloc(sizeof(double) * (size_t)(nv + 1));
+        if (vt_reference_forward_loops(m, d, 1, ref, NULL, NULL, NULL, &err) != VT_OK) fail_msg("reference: %s", err.msg);
+        const double e = rel_err(vt_data_qdd(d), ref, nv);
+        worst_ref = fmax(worst_ref, e);
+        if (!(e <= 1e-9)) fail_msg("tree %d: permuted-origin kernels vs long-double reference: %.3g", t, e);
+        {
+            for (int k = 0; k < nv; k++) y[k] = sin(k + 1.0);
+            vt_data *c = vt_data_create(m);
+            assert_int_equal(vt_mass_matrix_solve(m, c, y, x1), VT_OK); /* cold: its own step 2 */
+            assert_int_equal(vt_forward(m, c, &err), VT_OK);
+            assert_int_equal(vt_mass_matrix_solve(m, c, y, x2), VT_OK); /* warm: the forward call's */
+            if (memcmp(x1, x2, sizeof(double) * (size_t)nv)) fail_msg("tree %d (all types %d): H^-1 y differs cold and warm", t, o.all_types);
+            vt_data_free(c);
+        }
+        free(ref); free(y); free(x1); free(x2);
+    next:
+        vt_data_free(d); vt_data_free(dg);
+        vt_model_free(m); vt_model_free(g);
+        vt_builder_free(b); vt_builder_free(b2);
+    }
+    if (permuted < 300) fail_msg("only %d bodies ran the sparse kernels through a permuted origin", permuted);
+    print_message("%d bodies through permuted origins; vs the general kernels %.3g, vs long double %.3g\n", permuted,
+                  worst_gen, worst_ref);
+    assert_true(worst_gen <= 1e-12);
+}
+
 /* Step 2 hands a share to a parent in the same run through a stack (articulated.c, BACK_RUN): in
  * reverse preorder a body's children's shares are on top, first child first, and past 256 pending
  * shares the rest go through memory. Long runs of sparse revolute joints (random recursive trees,
@@ -319,6 +380,7 @@ int main(void) {
         cmocka_unit_test(test_body_acc_finite_differences),
         cmocka_unit_test(test_effects_off),
         cmocka_unit_test(test_axis_aligned_kernels),
+        cmocka_unit_test(test_quarter_turn_kernels),
         cmocka_unit_test(test_share_stack),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);

@@ -71,6 +71,10 @@ vt_builder *random_tree(rng *r, const rand_opts *o) {
         if (o->axis_aligned && t == VT_JOINT_REVOLUTE) { /* the sparse kernels' case (kinematics.c, articulated.c) */
             const int k = i % 3;
             for (int c = 0; c < 3; c++) { d.origin_rpy[c] = 0; d.axis[c] = c == k ? 1 : 0; }
+            if (o->quarter_turns) { /* a signed permutation: the sparse kernels through it (model.c) */
+                static const double turn[5] = {0, M_PI / 2, M_PI, -M_PI / 2, 1.57079632679};
+                for (int c = 0; c < 3; c++) d.origin_rpy[c] = turn[(7 * i + 3 * c) % 5];
+            }
         }
         if (t == VT_JOINT_COMPOUND) {
             /* axes from two random orthonormal frames (rotations, translations) and angles within

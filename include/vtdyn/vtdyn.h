@@ -220,6 +220,12 @@ VT_API int vt_model_seed_number(const vt_model *m, int body);
  * compiled model carries in their parent's. Both still get poses, velocities and accelerations.
  * Calls with body loads (applied forces, a host's callback or forces) run every body instead. */
 VT_API void vt_model_fixed_bodies(const vt_model *m, int *welded, int *merged);
+/* revolute joints about a coordinate axis of their body that run the sparse kernels (the structural
+ * zeros of the rotation left out): plain, with no origin rotation; turned, whose origin rotation is
+ * a signed permutation (quarter turns), taken as exact where it is within 1e-11 of one (URDF files
+ * write pi / 2 as 1.57079632679). A run of revolute joints takes them only where at least 3/4 of its
+ * bodies qualify. */
+VT_API void vt_model_sparse_joints(const vt_model *m, int *plain, int *turned);
 
 /* ---- one instance ------------------------------------------------------------------------ */
 /* NULL for a NULL model or when out of memory. The accessors below that take a body or loop index

@@ -70,7 +70,10 @@ int cmd_info(int argc, char **argv) {
             if (count[t]) { printf("%s\"%s\": %d", first ? "" : ", ", vt_joint_type_name(t), count[t]); first = 0; }
         int welded, merged;
         vt_model_fixed_bodies(m, &welded, &merged);
+        int plain, turned;
+        vt_model_sparse_joints(m, &plain, &turned);
         printf("},\n \"fixed_bodies\": {\"welded\": %d, \"merged\": %d", welded, merged);
+        printf("},\n \"sparse_joints\": {\"plain\": %d, \"turned\": %d", plain, turned);
         printf("},\n \"topology\": {\"roots\": %d, \"branches\": %d, \"depth\": %d, \"leaves\": %d, \"max_children\": %d,\n  \"branch_list\": [",
                T.nroots, T.nbranches, T.depth, T.nleaves, T.max_children);
         for (int k = 0; k < T.nbranches; k++) {
@@ -138,6 +141,11 @@ int cmd_info(int argc, char **argv) {
         if (welded + merged)
             printf("fixed joints: %d bodies welded to the world, %d merged into their parents (the backward pass "
                    "skips them where no body load acts)\n", welded, merged);
+        int plain, turned;
+        vt_model_sparse_joints(m, &plain, &turned);
+        if (plain + turned)
+            printf("sparse axes:  %d revolute joints about a coordinate axis run the sparse kernels, %d of them "
+                   "through an origin turned by quarter turns\n", plain + turned, turned);
         printf("effects on:  ");
         for (int k = 0; k < 6; k++)
             if ((eff >> k) & 1) printf(" %s", vt_effect_name(1 << k));
