@@ -42,7 +42,7 @@ typedef struct {
 VT_INLINE int back_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const int kind, const int axc, const int k, const int vel, const int grav,
                         const int app, share_stack *st) {
             const vt_pbody *P = &pb[k];
-            const int ax = sparse_ax(axc); /* the body's own axes: a permuted origin only moves the hand-off */
+            const int ax = own_ax(kind, axc); /* the body's own axes: a permuted origin only moves the hand-off */
             if (kind == VT_K_FIXED && P->parent < 0) { /* welded to the world (or merged, pb_back): its M*_i
                                                         * would go nowhere; drop what its children handed it */
                 for (int c = 0; c < P->nchild; c++) /* first child on top */
@@ -312,7 +312,7 @@ int vt__back_range(const vt_model *m, vt_data *d, int b, int e) {
 VT_INLINE void fwd_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const int kind, const int axc, const int k,
                         const int vel, const int loops) {
             const vt_pbody *P = &pb[k];
-            const int ax = sparse_ax(axc);
+            const int ax = own_ax(kind, axc);
             const double *b = vel ? d->bias + 6 * k : zero6;
             double bs[6];
             if (kind == VT_K_REV && ax >= 0 && vel) { sparse_bias(d->vel + 6 * k, d->cs[3 * k + 2], ax, bs); b = bs; }

@@ -22,12 +22,15 @@ static const double eye3[9] __attribute__((unused)) = {1, 0, 0, 0, 1, 0, 0, 0, 1
     case VT_K_SPH: LOOP(VT_K_SPH); break;                                                                    \
     DISPATCH_MODAL                                                                                           \
     }
-/* one body k of a run of kind K: BODY(K, AX) with AX the sparse revolute kernels' choice as a
- * compile-time constant where the run has them (run.sparse: 1, or 2 with turned origins, pb[k].ax
- * in 0..5: sparse_ax), else -1 */
+/* one body k of a run of kind K: BODY(K, AX) with AX the sparse kernels' choice as a compile-time
+ * constant where the run has them (run.sparse: 1, or 2 with turned origins; pb[k].ax in 0..5 on a
+ * revolute joint, sparse_ax, or VT_AX_EYE on a prismatic or fixed one), else -1 */
 #define DISPATCH_AXIS(K, sparse, ax, BODY)                                                                    \
     do {                                                                                                     \
-        if ((K) != VT_K_REV || !(sparse)) BODY(K, -1);                                                       \
+        if ((K) == VT_K_PRI || (K) == VT_K_FIXED) {                                                          \
+            if ((sparse) && (ax) == VT_AX_EYE) BODY(K, VT_AX_EYE);                                           \
+            else BODY(K, -1);                                                                                \
+        } else if ((K) != VT_K_REV || !(sparse)) BODY(K, -1);                                                \
         else if ((sparse) == 1) /* no turned origins in the run: the shorter switch (a longer one cost a */ \
             switch (ax) {        /* random tree's revolute run 10%) */                                       \
             case 0: BODY(K, 0); break;                                                                       \
@@ -96,6 +99,9 @@ VT_INLINE void compact_pose(const vt_data *d, const vt_pbody *P, const int kind,
  * comes from the parent or goes back to it is permuted exactly (sign flips and moves, no rounding):
  * x_J = P^T x for motion vectors, P f and P M P^T for forces and inertias. */
 VT_INLINE int sparse_ax(const int ax) { return ax >= 3 ? ax - 3 : ax; }
+/* the axis a kernel's own-frame products of body kind `kind` use: a revolute joint's sparse axis,
+ * else -1 (a prismatic or fixed joint's VT_AX_EYE shapes only its transforms) */
+VT_INLINE int own_ax(const int kind, const int ax) { return kind == VT_K_REV ? sparse_ax(ax) : -1; }
 static const double vt_sign[2] __attribute__((unused)) = {1.0, -1.0};
 /* y = P^T x (3-vectors; y may not be x) */
 VT_INLINE void perm_T3(const vt_pbody *P, const double x[3], double y[3]) {

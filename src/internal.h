@@ -167,7 +167,8 @@ typedef struct __attribute__((aligned(64))) {
     int d2;              /* offset of the nv x nv factor of M'_i */
     int child_begin, nchild; /* into model->children (pass indices, scene order) */
     int ax;              /* REV with a = e_t: t (0..2) where R0 = E3, 3 + t where R0 is a signed
-                          * permutation P (the sparse kernels, through P); else -1 */
+                          * permutation P (the sparse kernels, through P); PRI and FIXED with
+                          * R0 = E3: VT_AX_EYE; else -1 */
     /* line 1 */
     int nq;
     int mi;              /* index in model->mb (a modal body or a joint on a node), -1 */

@@ -51,7 +51,8 @@ VT_INLINE void local_pose(const vt_model *m, vt_data *d, const vt_pbody *pb, int
 VT_INLINE void kin_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const int kind, const int axc, const int k, const int want_vel,
                         const int want_world, const int want_grav) {
             const vt_pbody *P = &pb[k];
-            const int ax = sparse_ax(axc), perm = axc >= 3; /* perm: E = P R, R (E below) about e_ax */
+            /* perm: E = P R, R (E below) about e_ax; a prismatic or fixed joint's ax is VT_AX_EYE or -1 */
+            const int perm = kind == VT_K_REV && axc >= 3, ax = kind == VT_K_REV ? sparse_ax(axc) : axc;
             double cd[6] = {0, 0, 0, 0, 0, 0};
             double E[9], r[3];
             local_pose(m, d, pb, kind, ax, k, (want_vel && kind == VT_K_MULTI) ? cd : NULL, E, r);
@@ -107,7 +108,7 @@ VT_INLINE void kin_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const
                 sv_xform_motion_ax(E, P->pJ, vj, v, ax);
             } else
                 sv_xform_motion_ax(E, r, vp, v, ax);
-            if (ax >= 0) { /* T_ii v'_i = qd e_ax (angular); b_i = v_i x (T_ii v'_i) (sparse_bias), kept only where
+            if (kind == VT_K_REV && ax >= 0) { /* T_ii v'_i = qd e_ax (angular); b_i = v_i x (T_ii v'_i) (sparse_bias), kept only where
                             * the loop stage reads it: steps 2 and 8 form it from v_i again */
                 v[3 + ax] += qd[0];
                 if (want_world) sparse_bias(v, qd[0], ax, b);

@@ -26,7 +26,7 @@ static int snap_permutation(double R[9]) {
 void vt__pbody_frame(vt_pbody *P, const double p0[3], const double R0_in[9]) {
     double R0[9];
     memcpy(R0, R0_in, sizeof R0);
-    const int perm = P->kind == VT_K_REV && snap_permutation(R0);
+    const int perm = (P->kind == VT_K_REV || P->kind == VT_K_PRI || P->kind == VT_K_FIXED) && snap_permutation(R0);
     memcpy(P->p0, p0, sizeof P->p0);
     memcpy(P->R0, R0, sizeof P->R0);
     if (P->kind == VT_K_REV) { /* R0 [a]x and R0 [a]x^2 */
@@ -40,6 +40,7 @@ void vt__pbody_frame(vt_pbody *P, const double p0[3], const double R0_in[9]) {
     P->ax = -1;
     int unit_R0 = 1; /* exactly E3 (by value: rpy_to_mat writes -0 for some zeros) */
     for (int t = 0; t < 9; t++) unit_R0 &= R0[t] == (t % 4 == 0 ? 1.0 : 0.0);
+    if ((P->kind == VT_K_PRI || P->kind == VT_K_FIXED) && unit_R0) { P->ax = VT_AX_EYE; return; } /* E = E3 */
     int t_axis = -1;
     for (int t = 0; t < 3; t++)
         if (P->axis[t] == 1 && P->axis[(t + 1) % 3] == 0 && P->axis[(t + 2) % 3] == 0) t_axis = t;

@@ -101,8 +101,10 @@ VT_INLINE void sym6_sub_outer(sym6 *M, const double u[6], double s) {
  * nothing and 1 x = x, so they give the generic products' numbers with a third to a half of the
  * flops. ax is a compile-time constant at every call (always_inline), -1 for a general E, so every
  * test on it folds away. */
-VT_INLINE int ax_zero(int a, int b, int ax) { return ax >= 0 && ((a == ax) != (b == ax)); }
-VT_INLINE int ax_unit(int a, int b, int ax) { return ax >= 0 && a == ax && b == ax; }
+/* VT_AX_EYE: E = E3 (a prismatic or fixed joint with no origin rotation): only the shift is left */
+#define VT_AX_EYE 8
+VT_INLINE int ax_zero(int a, int b, int ax) { return ax == VT_AX_EYE ? a != b : ax >= 0 && ((a == ax) != (b == ax)); }
+VT_INLINE int ax_unit(int a, int b, int ax) { return ax == VT_AX_EYE ? a == b : ax >= 0 && a == ax && b == ax; }
 /* E[a][b] x */
 VT_INLINE double ax_term(const double E[9], int a, int b, int ax, double x) {
     return ax_unit(a, b, ax) ? x : E[3 * a + b] * x;

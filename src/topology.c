@@ -413,7 +413,7 @@ vt_model *vt_compile(const vt_builder *b, vt_error *err) {
     for (int ru = 0; ru < m->nruns; ru++) {
         m->runs[ru].sparse = 4 * m->runs[ru].sparse >= 3 * (m->runs[ru].end - m->runs[ru].begin);
         for (int k = m->runs[ru].begin; m->runs[ru].sparse && k < m->runs[ru].end; k++)
-            if (m->pb[k].ax >= 3) m->runs[ru].sparse = 2; /* with turned origins (DISPATCH_AXIS) */
+            if (m->pb[k].kind == VT_K_REV && m->pb[k].ax >= 3) m->runs[ru].sparse = 2; /* turned origins */
     }
 
     if (fixed_bodies_compile(m) != VT_OK) goto nomem;

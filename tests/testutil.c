@@ -68,6 +68,8 @@ vt_builder *random_tree(rng *r, const rand_opts *o) {
         for (int c = 0; c < 3; c++) { d.origin_xyz[c] = rng_range(r, -0.3, 0.3); d.origin_rpy[c] = rng_range(r, -3, 3); }
         rand_unit(r, d.axis, 3);
         rand_unit(r, d.axis2, 3);
+        if (o->axis_aligned && (t == VT_JOINT_PRISMATIC || t == VT_JOINT_FIXED)) /* E = E3: the shift alone */
+            for (int c = 0; c < 3; c++) d.origin_rpy[c] = 0;
         if (o->axis_aligned && t == VT_JOINT_REVOLUTE) { /* the sparse kernels' case (kinematics.c, articulated.c) */
             const int k = i % 3;
             for (int c = 0; c < 3; c++) { d.origin_rpy[c] = 0; d.axis[c] = c == k ? 1 : 0; }

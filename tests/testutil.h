@@ -19,7 +19,8 @@ typedef struct {
     int effects;        /* VT_EFFECT_* bits switched on */
     double mass_decades;/* masses 10^U(-d/2, d/2) */
     int no_damping;     /* joint springs without dampers (same random draws) */
-    int axis_aligned;   /* revolute joints: no origin rotation and a coordinate axis (same random draws) */
+    int axis_aligned;   /* revolute joints: no origin rotation and a coordinate axis; prismatic and
+                           fixed ones: no origin rotation (same random draws) */
     int quarter_turns;  /* with axis_aligned: revolute origins turned by quarter turns instead (pi / 2
                            to double precision, or as URDF files write it, 1.57079632679) */
 } rand_opts;
