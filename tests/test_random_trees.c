@@ -193,6 +193,23 @@ void vt__model_generic_kernels(vt_model *m);
 int vt__model_sparse_bodies(const vt_model *m);
 int vt__model_permuted_bodies(const vt_model *m);
 
+/* the same random tree twice (with loops on every third t), compiled: m with the sparse kernels, g
+ * on the general ones; the builders go back to the caller to free */
+static void twin_models(rng *r, const rand_opts *o, int t, unsigned long long loop_seed, vt_builder **b, vt_builder **b2,
+                        vt_model **m, vt_model **g) {
+    rng r2 = *r;
+    *b = random_tree(r, o);
+    *b2 = random_tree(&r2, o);
+    if (t % 3 == 0 && o->n >= 4) {
+        rng rl = {loop_seed + (unsigned long long)t}, rl2 = rl;
+        add_random_loops(&rl, *b, o->n, 1 + t % 3, 0, -1, "L");
+        add_random_loops(&rl2, *b2, o->n, 1 + t % 3, 0, -1, "L");
+    }
+    *m = compile_ok(*b);
+    *g = compile_ok(*b2);
+    vt__model_generic_kernels(*g);
+}
+
 /* Revolute joints with no origin rotation about a coordinate axis run sparse kernels (kinematics.c, articulated.c)
  * that leave out the structurally zero terms of the general products in the same order. They must
  * give the general kernels' numbers: bit for bit in the portable build (a zero term adds exactly
@@ -210,15 +227,9 @@ static void test_axis_aligned_kernels(void **state) {
     for (int t = 0; t < 40; t++) {
         rand_opts o = {.n = 1 + rng_int(&r, 200), .free_base = t % 4 == 1, .all_types = t % 2,
                        .effects = VT_EFFECT_ALL, .mass_decades = 2, .axis_aligned = 1};
-        rng r2 = r; /* the same tree twice */
-        vt_builder *b = random_tree(&r, &o), *b2 = random_tree(&r2, &o);
-        if (t % 3 == 0 && o.n >= 4) {
-            rng rl = {(unsigned long long)t + 7}, rl2 = rl;
-            add_random_loops(&rl, b, o.n, 1 + t % 3, 0, -1, "L");
-            add_random_loops(&rl2, b2, o.n, 1 + t % 3, 0, -1, "L");
-        }
-        vt_model *m = compile_ok(b), *g = compile_ok(b2);
-        vt__model_generic_kernels(g);
+        vt_builder *b, *b2;
+        vt_model *m, *g;
+        twin_models(&r, &o, t, 7, &b, &b2, &m, &g);
         vt_data *d = vt_data_create(m), *dg = vt_data_create(g);
         vt_error err;
         vt_status s1 = vt_forward(m, d, &err), s2 = vt_forward(g, dg, &err);
@@ -273,15 +284,9 @@ static void test_quarter_turn_kernels(void **state) {
     for (int t = 0; t < 30; t++) {
         rand_opts o = {.n = 1 + rng_int(&r, 120), .free_base = t % 4 == 1, .all_types = t % 2,
                        .effects = VT_EFFECT_ALL, .mass_decades = 2, .axis_aligned = 1, .quarter_turns = 1};
-        rng r2 = r;
-        vt_builder *b = random_tree(&r, &o), *b2 = random_tree(&r2, &o);
-        if (t % 3 == 0 && o.n >= 4) {
-            rng rl = {(unsigned long long)t + 11}, rl2 = rl;
-            add_random_loops(&rl, b, o.n, 1 + t % 3, 0, -1, "L");
-            add_random_loops(&rl2, b2, o.n, 1 + t % 3, 0, -1, "L");
-        }
-        vt_model *m = compile_ok(b), *g = compile_ok(b2);
-        vt__model_generic_kernels(g);
+        vt_builder *b, *b2;
+        vt_model *m, *g;
+        twin_models(&r, &o, t, 11, &b, &b2, &m, &g);
         permuted += vt__model_permuted_bodies(m);
         vt_data *d = vt_data_create(m), *dg = vt_data_create(g);
         vt_error err;
