@@ -133,24 +133,39 @@ VT_INLINE int back_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const
                 break;
             }
             case VT_K_MULTI: case VT_K_SPH: {
-                const int K = P->nv;
+                /* a ball's T_ii = [0; E3]: U its columns of M*, M'_i the block C, T^T p the angular
+                 * part (the general products' numbers: their other terms are exact zeros) */
+                const int sph = kind == VT_K_SPH, K = sph ? 3 : P->nv;
                 const double *S = d->S + 6 * P->dof;
                 double *U = d->U + 6 * P->dof, *L = d->L + P->d2;
                 double Dm[36], rhs[6];
-                for (int j = 0; j < K; j++) sym6_mulv(&Ms, S + 6 * j, U + 6 * j);
-                for (int i = 0; i < K; i++)
-                    for (int j = i; j < K; j++) {
-                        const double *s = S + 6 * i, *u = U + 6 * j;
-                        Dm[i * K + j] = s[0] * u[0] + s[1] * u[1] + s[2] * u[2] + s[3] * u[3] + s[4] * u[4] + s[5] * u[5];
-                    }
+                if (sph)
+                    _Pragma("GCC unroll 3")
+                    for (int j = 0; j < 3; j++)
+                        _Pragma("GCC unroll 3")
+                        for (int i = 0; i < 3; i++) {
+                            U[6 * j + i] = Ms.B[3 * i + j];
+                            U[6 * j + 3 + i] = Ms.C[s3_index(i, j)];
+                            if (i <= j) Dm[i * 3 + j] = Ms.C[s3_index(i, j)];
+                        }
+                else {
+                    for (int j = 0; j < K; j++) sym6_mulv(&Ms, S + 6 * j, U + 6 * j);
+                    for (int i = 0; i < K; i++)
+                        for (int j = i; j < K; j++) {
+                            const double *s = S + 6 * i, *u = U + 6 * j;
+                            Dm[i * K + j] = s[0] * u[0] + s[1] * u[1] + s[2] * u[2] + s[3] * u[3] + s[4] * u[4] + s[5] * u[5];
+                        }
+                }
                 if (d->arm)
                     for (int i = 0; i < K; i++) Dm[i * K + i] += d->arm[P->dof + i];
                 if (!chol(K, Dm, L)) return 0;
                 for (int i = 0; i < K; i++) {
                     const double *s = S + 6 * i, *u = U + 6 * i;
                     double x = tq[i];
-                    _Pragma("GCC unroll 36")
-                    for (int c = 0; c < 6; c++) x += s[c] * p[c];
+                    if (sph) x += p[3 + i];
+                    else
+                        _Pragma("GCC unroll 36")
+                        for (int c = 0; c < 6; c++) x += s[c] * p[c];
                     if (vel)
                         _Pragma("GCC unroll 36")
                         for (int c = 0; c < 6; c++) x -= u[c] * b[c];
@@ -341,7 +356,7 @@ VT_INLINE void fwd_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const
                 break;
             }
             case VT_K_MULTI: case VT_K_SPH: {
-                const int K = P->nv;
+                const int sph = kind == VT_K_SPH, K = sph ? 3 : P->nv; /* a ball: T_ii = [0; E3] (step 2) */
                 const double *U = d->U + 6 * P->dof, *S = d->S + 6 * P->dof, *L = d->L + P->d2;
                 double z[6];
                 for (int i = 0; i < K; i++) {
@@ -354,7 +369,8 @@ VT_INLINE void fwd_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const
                     const double *f = d->fG + 6 * k;
                     for (int i = 0; i < K; i++) {
                         const double *sc = S + 6 * i;
-                        zf[i] = sc[0] * f[0] + sc[1] * f[1] + sc[2] * f[2] + sc[3] * f[3] + sc[4] * f[4] + sc[5] * f[5];
+                        zf[i] = sph ? f[3 + i]
+                                    : sc[0] * f[0] + sc[1] * f[1] + sc[2] * f[2] + sc[3] * f[3] + sc[4] * f[4] + sc[5] * f[5];
                     }
                     chol_solve_lower(K, L, zf);
                 }
@@ -363,8 +379,10 @@ VT_INLINE void fwd_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const
                 for (int i = 0; i < K; i++) {
                     double qa = d->apr[P->dof + i] - z[i] + zf[i];
                     qdd[i] = qa;
-                    _Pragma("GCC unroll 36")
-                    for (int c = 0; c < 6; c++) acc[c] += S[6 * i + c] * qa;
+                    if (sph) acc[3 + i] += qa;
+                    else
+                        _Pragma("GCC unroll 36")
+                        for (int c = 0; c < 6; c++) acc[c] += S[6 * i + c] * qa;
                 }
                 break;
             }
