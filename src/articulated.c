@@ -196,11 +196,11 @@ VT_INLINE int back_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const
                 /* T_ii = E6: M'_i = M*_i, and nothing is handed to the parent (A' = -R exactly) */
                 double *L = d->L + P->d2, Dm[36], rhs[6];
                 _Pragma("GCC unroll 36")
-                for (int c = 0; c < 6; c++) {
-                    double col[6];
-                    sym6_col(&Ms, c, col);
-                    for (int r2 = 0; r2 <= c; r2++) Dm[r2 * 6 + c] = col[r2];
-                }
+                for (int c = 0; c < 6; c++) /* M*_i's upper triangle, read off its blocks */
+                    _Pragma("GCC unroll 36")
+                    for (int r2 = 0; r2 <= c; r2++)
+                        Dm[r2 * 6 + c] = c < 3 ? Ms.A[s3_index(r2, c)]
+                                         : r2 < 3 ? Ms.B[3 * r2 + c - 3] : Ms.C[s3_index(r2 - 3, c - 3)];
                 if (!chol(6, Dm, L)) return 0;
                 _Pragma("GCC unroll 36")
                 for (int c = 0; c < 6; c++) rhs[c] = tq[c] + p[c] - Mb[c];
