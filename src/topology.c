@@ -116,36 +116,27 @@ static vt_status fixed_bodies_compile(vt_model *m) {
         if (leaf) { tag[k] = 2; m->nmerged++; }
     }
     if (!m->nstatic && !m->nmerged) { free(tag); return VT_OK; }
-    int extra = 0; /* child-list entries of the parents of merged bodies */
-    for (int k = 0; k < n; k++)
-        if (tag[k] == 2 && m->pb[m->pb[k].parent].nchild > 0) extra += m->pb[m->pb[k].parent].nchild;
     m->pb_back = aligned_alloc(64, (size_t)n * sizeof *m->pb_back);
-    int *ch = realloc(m->children, (size_t)(n + extra + 1) * sizeof(int));
+    /* pb's child lists take at most n entries, and so do pb_back's new ones (a body is in its
+     * parent's list alone) */
+    int *ch = realloc(m->children, (size_t)(2 * n + 1) * sizeof(int));
     if (!m->pb_back || !ch) { free(tag); return VT_E_NOMEM; }
     m->children = ch;
     memcpy(m->pb_back, m->pb, (size_t)n * sizeof *m->pb);
-    int top = n; /* pb's child lists take at most n entries (one per body) */
+    int top = n;
     for (int k = n - 1; k >= 0; k--) {
         vt_pbody *B = &m->pb_back[k];
         const vt_pbody *P = &m->pb[k];
         if (tag[k] == 2) { /* k's (merged) mass into its parent's, about the parent's origin */
             vt_pbody *Q = &m->pb_back[P->parent];
             const double *E = P->R0, *r = P->p0, mk = B->mass;
-            double h[3], J[9], I[9];
-            m3_mulv(E, B->mc, h); /* first moment about k's origin, parent axes */
-            for (int a = 0; a < 3; a++)
-                for (int b = 0; b < 3; b++) I[3 * a + b] = B->Io[s3_index(a, b)];
-            for (int a = 0; a < 3; a++) /* J = E I E^T */
-                for (int b = 0; b < 3; b++) {
-                    double x = 0;
-                    for (int c = 0; c < 3; c++)
-                        for (int e = 0; e < 3; e++) x += E[3 * a + c] * I[3 * c + e] * E[3 * b + e];
-                    J[3 * a + b] = x;
-                }
+            double h[3], J[6], J2[6];
+            m3_mulv(E, B->mc, h);                     /* first moment about k's origin, parent axes */
+            s3_rotate2_ax(E, B->Io, B->Io, J, J2, -1); /* E I_o E^T (one lane of the pair used) */
             const double rr = v3_dot(r, r), rh = v3_dot(r, h);
             for (int a = 0; a < 3; a++)
                 for (int b = a; b < 3; b++) /* the shift from k's origin to the parent's */
-                    Q->Io[s3_index(a, b)] += J[3 * a + b] + (a == b ? mk * rr + 2 * rh : 0) -
+                    Q->Io[s3_index(a, b)] += J[s3_index(a, b)] + (a == b ? mk * rr + 2 * rh : 0) -
                                              (mk * r[a] * r[b] + r[a] * h[b] + h[a] * r[b]);
             for (int a = 0; a < 3; a++) Q->mc[a] += mk * r[a] + h[a];
             Q->mass += mk;

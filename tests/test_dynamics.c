@@ -539,6 +539,34 @@ static void test_fixed_bodies(void **st) {
         vt_data_free(d);
         vt_model_free(m);
     }
+    { /* a star: 50000 fixed leaves on one revolute body (their parent's child lists rebuilt once) */
+        vt_builder *b = vt_builder_create();
+        vt_error err;
+        vt_body_desc d;
+        mixed_body(&d, 1, VT_JOINT_REVOLUTE, "hub", "world");
+        assert_true(vt_builder_add_body(b, &d, &err) >= 0);
+        char name[32];
+        for (int j = 0; j < 50000; j++) {
+            snprintf(name, sizeof name, "leaf%d", j);
+            mixed_body(&d, 2 + j % 7, VT_JOINT_FIXED, name, "hub");
+            assert_true(vt_builder_add_body(b, &d, &err) >= 0);
+        }
+        vt_model *m = compile_ok(b);
+        vt_builder_free(b);
+        int welded = -1, merged = -1;
+        vt_model_fixed_bodies(m, &welded, &merged);
+        assert_int_equal(welded, 0);
+        assert_int_equal(merged, 50000);
+        vt_data *dd = vt_data_create(m);
+        double ref[2];
+        assert_int_equal(vt_forward(m, dd, &err), VT_OK);
+        assert_int_equal(vt_reference_forward(m, dd, 1, ref, NULL, &err), VT_OK);
+        const double e = rel_err(vt_data_qdd(dd), ref, 1);
+        print_message("a hub with 50000 merged leaves: qdd vs dense %.1e\n", e);
+        assert_true(e < 1e-11);
+        vt_data_free(dd);
+        vt_model_free(m);
+    }
 }
 
 int main(void) {
