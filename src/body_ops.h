@@ -113,6 +113,31 @@ VT_INLINE void perm_3(const vt_pbody *P, const double x[3], double y[3]) {
     _Pragma("GCC unroll 3")
     for (int i = 0; i < 3; i++) y[i] = vt_sign[(P->psign >> i) & 1] * x[P->pi[i]];
 }
+/* out = P R (R's rows moved and signed) and out = A P (A's columns moved and signed), 3 x 3 */
+VT_INLINE void perm_rows(const vt_pbody *P, const double R[9], double out[9]) {
+    _Pragma("GCC unroll 3")
+    for (int i = 0; i < 3; i++) {
+        const double si = vt_sign[(P->psign >> i) & 1];
+        const double *Ri = R + 3 * P->pi[i];
+        out[3 * i] = si * Ri[0]; out[3 * i + 1] = si * Ri[1]; out[3 * i + 2] = si * Ri[2];
+    }
+}
+VT_INLINE void perm_cols(const vt_pbody *P, const double A[9], double out[9]) {
+    _Pragma("GCC unroll 3")
+    for (int j = 0; j < 3; j++) {
+        const double sj = vt_sign[(P->qsign >> j) & 1];
+        const int c = P->qi[j];
+        out[j] = sj * A[c]; out[3 + j] = sj * A[3 + c]; out[6 + j] = sj * A[6 + c];
+    }
+}
+/* y = X x through a turned origin, R the sparse rotation about e_sa: x_J = P^T x, then the sparse
+ * product in the joint's input frame (origin pJ) */
+VT_INLINE void perm_motion(const vt_pbody *P, const double R[9], const int sa, const double xp[6], double y[6]) {
+    double xj[6];
+    perm_T3(P, xp, xj);
+    perm_T3(P, xp + 3, xj + 3);
+    sv_xform_motion_ax(R, P->pJ, xj, y, sa);
+}
 /* out = P M P^T blockwise (A, B, C each P X P^T) */
 VT_INLINE void perm_sym6(const vt_pbody *P, const sym6 *M, sym6 *out) {
     double s[3];
@@ -135,11 +160,8 @@ VT_INLINE void motion_from_parent(const vt_data *d, const vt_pbody *P, const int
                                   const double xp[6], double y[6]) {
     double Eb[9];
     if (kind == VT_K_REV && ax >= 3) {
-        double xj[6];
-        perm_T3(P, xp, xj);
-        perm_T3(P, xp + 3, xj + 3);
         sparse_rotation(ax - 3, d->cs[3 * k], d->cs[3 * k + 1], Eb);
-        sv_xform_motion_ax(Eb, P->pJ, xj, y, ax - 3);
+        perm_motion(P, Eb, ax - 3, xp, y);
         return;
     }
     const double *E, *r;

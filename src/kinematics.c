@@ -62,26 +62,15 @@ VT_INLINE void kin_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const
              * the world-pose readers want them (want_world: loops, applied loads, vt_kinematics). */
             if (kind == VT_K_REV && ax >= 0) /* with E's two numbers (local_pose): qd for b_i, in pass order */
                 d->cs[3 * k + 2] = d->v[P->voff];
-            if (perm) { /* the full P R, for the loop stage and the joint-space functions' general products */
-                double *El = d->El + 9 * k;
-                _Pragma("GCC unroll 3")
-                for (int i = 0; i < 3; i++) {
-                    const double si = vt_sign[(P->psign >> i) & 1];
-                    const double *Er = E + 3 * P->pi[i];
-                    El[3 * i] = si * Er[0]; El[3 * i + 1] = si * Er[1]; El[3 * i + 2] = si * Er[2];
-                }
-            } else if (!(kind == VT_K_REV && ax >= 0) || want_world) memcpy(d->El + 9 * k, E, sizeof E);
+            if (perm) perm_rows(P, E, d->El + 9 * k); /* the full P R, for the loop stage and the
+                                                        * joint-space functions' general products */
+            else if (!(kind == VT_K_REV && ax >= 0) || want_world) memcpy(d->El + 9 * k, E, sizeof E);
             if (kind != VT_K_REV && kind != VT_K_FIXED) memcpy(d->rl + 3 * k, r, sizeof r);
             if (want_world) { /* world pose: rotation and origin */
                 const double *Ep = P->parent >= 0 ? d->Ew + 9 * P->parent : eye3;
-                if (perm) { /* Ew = (Ep P) R: Ep's columns moved and signed */
+                if (perm) { /* Ew = (Ep P) R */
                     double EpP[9];
-                    _Pragma("GCC unroll 3")
-                    for (int j = 0; j < 3; j++) {
-                        const double sj = vt_sign[(P->qsign >> j) & 1];
-                        const int c = P->qi[j];
-                        EpP[j] = sj * Ep[c]; EpP[3 + j] = sj * Ep[3 + c]; EpP[6 + j] = sj * Ep[6 + c];
-                    }
+                    perm_cols(P, Ep, EpP);
                     m3_mul_ax(EpP, E, d->Ew + 9 * k, ax);
                 } else
                     m3_mul_ax(Ep, E, d->Ew + 9 * k, ax);
@@ -101,13 +90,8 @@ VT_INLINE void kin_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const
             const double *qd = d->v + P->voff;
             double *v = d->vel + 6 * k, *b = d->bias + 6 * k;
             double sq[6] = {0, 0, 0, 0, 0, 0}; /* T_ii v'_i */
-            if (perm) {
-                double vj[6];
-                perm_T3(P, vp, vj);
-                perm_T3(P, vp + 3, vj + 3);
-                sv_xform_motion_ax(E, P->pJ, vj, v, ax);
-            } else
-                sv_xform_motion_ax(E, r, vp, v, ax);
+            if (perm) perm_motion(P, E, ax, vp, v);
+            else sv_xform_motion_ax(E, r, vp, v, ax);
             if (kind == VT_K_REV && ax >= 0) { /* T_ii v'_i = qd e_ax (angular); b_i = v_i x (T_ii v'_i) (sparse_bias), kept only where
                             * the loop stage reads it: steps 2 and 8 form it from v_i again */
                 v[3 + ax] += qd[0];
