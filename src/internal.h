@@ -442,7 +442,6 @@ VT_HIDDEN void vt__normalise_quaternions(const vt_model *m, double *q);
 VT_HIDDEN int vt__check_quaternions(const vt_model *m, double *q, int *at, const char **joint, double *norm);
 VT_HIDDEN void vt__pbody_frame(vt_pbody *P, const double p0[3], const double R0[9]);
 VT_HIDDEN void vt__model_generic_kernels(vt_model *m);
-VT_HIDDEN int vt__model_permuted_bodies(const vt_model *m); /* tests: bodies with ax >= 3 */
 VT_HIDDEN int vt__model_sparse_bodies(const vt_model *m);
 VT_HIDDEN int vt__ws_declare(vt_model *m, size_t field, size_t count, size_t size);
 

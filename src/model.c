@@ -68,11 +68,6 @@ void vt__model_generic_kernels(vt_model *m) {
     if (m->pb_back)
         for (int k = 0; k < m->n; k++) m->pb_back[k].ax = -1;
 }
-int vt__model_permuted_bodies(const vt_model *m) {
-    int c = 0;
-    for (int k = 0; k < m->n; k++) c += m->pb[k].ax >= 3;
-    return c;
-}
 int vt__model_sparse_bodies(const vt_model *m) {
     int c = 0;
     for (int k = 0; k < m->n; k++) c += m->pb[k].ax >= 0;

@@ -191,7 +191,6 @@ static void test_effects_off(void **state) {
 /* the library's test hooks (topology.c) */
 void vt__model_generic_kernels(vt_model *m);
 int vt__model_sparse_bodies(const vt_model *m);
-int vt__model_permuted_bodies(const vt_model *m);
 
 /* the same random tree twice (with loops on every third t), compiled: m with the sparse kernels, g
  * on the general ones; the builders go back to the caller to free */
@@ -287,7 +286,9 @@ static void test_quarter_turn_kernels(void **state) {
         vt_builder *b, *b2;
         vt_model *m, *g;
         twin_models(&r, &o, t, 11, &b, &b2, &m, &g);
-        permuted += vt__model_permuted_bodies(m);
+        int turned;
+        vt_model_sparse_joints(m, NULL, &turned); /* those that run the turned kernels */
+        permuted += turned;
         vt_data *d = vt_data_create(m), *dg = vt_data_create(g);
         vt_error err;
         vt_status s1 = vt_forward(m, d, &err), s2 = vt_forward(g, dg, &err);
