@@ -18,12 +18,16 @@
  * B 6 x m, C m x m), C = Lc Lc^T, W = Lc^-1 B^T and A~ = A - W^T W, the joint sees the rigid
  * A~ (its As = A~ S, D = S^T A~ S = Ld Ld^T), and M'_i = L L^T with L = [[Lc, 0], [(W S)^T, Ld]].
  * What step 8 and the loop stage need of a'_i: rho' (joint part) and z (the modes' part before Lc^-T). */
+/* rd holds the factors' reciprocal pivots, 1 / Lc_ii then 1 / Ld_aa: the solves multiply by them, so
+ * that no division sits on the passes' chain of dependent operations (step 8's eta'' of a body feeds
+ * its children's accelerations at once). */
 typedef struct {
-    double *Gp, *S, *Lc, *W, *WS, *As, *Ld, *rho, *z, *hx, *hm, *hp;
+    double *Gp, *S, *Lc, *W, *WS, *As, *Ld, *rho, *z, *hx, *hm, *hp, *rd;
 } mws_t;
 
 static int ws_size(int mp, int nvj, int nm) {
-    return 6 * mp + 6 * nvj + nm * nm + 6 * nm + nm * nvj + 6 * nvj + nvj * nvj + nvj + nm + 6 * mp + mp * mp + mp;
+    return 6 * mp + 6 * nvj + nm * nm + 6 * nm + nm * nvj + 6 * nvj + nvj * nvj + nvj + nm + 6 * mp + mp * mp + mp +
+           nm + nvj;
 }
 
 /* the workspace of a body with mp node modes, nvj joint and nm own coordinates (constants where
@@ -43,7 +47,8 @@ static inline __attribute__((always_inline)) mws_t ws_at(const vt_data *d, const
     w.z = p; p += nm;
     w.hx = p; p += 6 * mp;
     w.hm = p; p += mp * mp;
-    w.hp = p;
+    w.hp = p; p += mp;
+    w.rd = p;
     return w;
 }
 
@@ -65,21 +70,45 @@ static inline double dot6(const double *a, const double *b) {
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3] + a[4] * b[4] + a[5] * b[5];
 }
 
-/* in-place Cholesky of a symmetric n x n (row-major, both triangles set): lower factor; 0 if not PD */
-static inline __attribute__((always_inline)) int chol_inplace(int n, double *A) {
+/* Cholesky of a symmetric n x n (row-major, its lower triangle read) from A into L (L = A allowed):
+ * the lower factor, and its reciprocal pivots in rd where given; 0 if not PD. One division a
+ * column, not one an entry. */
+static inline __attribute__((always_inline)) int chol_into(int n, const double *A, double *L, double *rd) {
     UNROLL for (int j = 0; j < n; j++) {
         double s = A[j * n + j];
-        UNROLL for (int t = 0; t < j; t++) s -= A[j * n + t] * A[j * n + t];
+        UNROLL for (int t = 0; t < j; t++) s -= L[j * n + t] * L[j * n + t];
         if (!(s > 0) || !isfinite(s)) return 0;
-        double l = sqrt(s);
-        A[j * n + j] = l;
+        const double l = sqrt(s), inv = 1 / l;
+        L[j * n + j] = l;
+        if (rd) rd[j] = inv;
         UNROLL for (int i = j + 1; i < n; i++) {
             double x = A[i * n + j];
-            UNROLL for (int t = 0; t < j; t++) x -= A[i * n + t] * A[j * n + t];
-            A[i * n + j] = x / l;
+            UNROLL for (int t = 0; t < j; t++) x -= L[i * n + t] * L[j * n + t];
+            L[i * n + j] = x * inv;
         }
     }
     return 1;
+}
+static inline __attribute__((always_inline)) int chol_inplace(int n, double *A) { return chol_into(n, A, A, NULL); }
+
+/* x <- L^-1 x and x <- L^-T x with the reciprocal pivots rd (chol_into) */
+static inline __attribute__((always_inline)) void lower_solve_rd(int K, const double *L, const double *rd, double *x) {
+    UNROLL for (int i = 0; i < K; i++) {
+        double s = x[i];
+        UNROLL for (int t = 0; t < i; t++) s -= L[i * K + t] * x[t];
+        x[i] = s * rd[i];
+    }
+}
+static inline __attribute__((always_inline)) void lower_solve_T_rd(int K, const double *L, const double *rd, double *x) {
+    UNROLL for (int i = K - 1; i >= 0; i--) {
+        double s = x[i];
+        UNROLL for (int t = i + 1; t < K; t++) s -= L[t * K + i] * x[t];
+        x[i] = s * rd[i];
+    }
+}
+static inline __attribute__((always_inline)) void chol_solve_rd(int K, const double *L, const double *rd, double *x) {
+    lower_solve_rd(K, L, rd, x);
+    lower_solve_T_rd(K, L, rd, x);
 }
 
 /* schur0 = M_rr(0) - P Mee^-1 P^T (Mee positive definite: checked when the flex data was set) */
@@ -496,19 +525,19 @@ static inline __attribute__((always_inline)) int modal_back(const vt_model *m, v
     for (int r = 0; r < 3; r++) S3[r] = P->mc[r] + dS[r];
     sym6 A; /* M_rr(eta), then M*_i's rigid block, then A~ */
     sym6_rigid(P->mass, S3, P->Io, &A);
-    double p[6 + VT_MAX_MODES], Bm[6 * VT_MAX_MODES], C[VT_MAX_MODES * VT_MAX_MODES];
+    double p[6 + VT_MAX_MODES], Bm[6 * VT_MAX_MODES];
     UNROLL for (int c = 0; c < 6 + nm; c++) p[c] = 0;
-    if (nm) { /* B = P = [Pt; Pr], column i at Bm + 6 i; C = Mee */
-        memcpy(Bm, B->P6, sizeof(double) * (size_t)(6 * nm));
-        memcpy(C, B->Mee, sizeof(double) * (size_t)(nm * nm));
-    }
+    /* M*_i's B = P = [Pt; Pr] (column i at 6 i) and C = Mee, read from the model until a child on a
+     * node adds to them: then Bm and the workspace's Lc hold the sums (no copies of P and Mee) */
+    const double *Bc = B->P6, *Cc = B->Mee;
+    double *Lc = w.Lc, *W = w.W, *z = w.z;
     if (vel) { /* the inertial force reads (M V)'s rigid rows only: M_rr v + P eta_dot */
         double V[6 + VT_MAX_MODES], MV[6];
         for (int c = 0; c < 6; c++) V[c] = d->vel[6 * k + c];
         UNROLL for (int i = 0; i < nm; i++) V[6 + i] = etad[i];
         rb_momentum(P->mass, S3, P->Io, V, MV); /* M_rr v, M_rr's zeros left out */
         UNROLL for (int i = 0; i < nm; i++)
-            UNROLL for (int c = 0; c < 6; c++) MV[c] += Bm[6 * i + c] * etad[i];
+            UNROLL for (int c = 0; c < 6; c++) MV[c] += Bc[6 * i + c] * etad[i];
         modal_inertial(nm, B->Pt, V, MV, p);
     }
     if (grav) {
@@ -516,7 +545,7 @@ static inline __attribute__((always_inline)) int modal_back(const vt_model *m, v
         double t[3];
         v3_cross(S3, gb, t);
         for (int r = 0; r < 3; r++) { p[r] += P->mass * gb[r]; p[3 + r] += t[r]; }
-        UNROLL for (int i = 0; i < nm; i++) p[6 + i] += Bm[6 * i] * gb[0] + Bm[6 * i + 1] * gb[1] + Bm[6 * i + 2] * gb[2];
+        UNROLL for (int i = 0; i < nm; i++) p[6 + i] += Bc[6 * i] * gb[0] + Bc[6 * i + 1] * gb[1] + Bc[6 * i + 2] * gb[2];
     }
     if (nm && (m->plan & VT_EFFECT_SPRINGS) && !d->minv) modal_strain(nm, B->Kee, B->Dee, eta, etad, p + 6);
     if (app)
@@ -529,32 +558,35 @@ static inline __attribute__((always_inline)) int modal_back(const vt_model *m, v
         const int mj = m->pb[j].mi;
         if (mj >= 0 && m->mb[mj].mp) {
             mws_t wj = ws_of(m, d, &m->mb[mj]);
-            UNROLL for (int i = 0; i < nm * 6; i++) Bm[i] += wj.hx[i];
-            UNROLL for (int i = 0; i < nm * nm; i++) C[i] += wj.hm[i];
+            UNROLL for (int i = 0; i < nm * 6; i++) Bm[i] = Bc[i] + wj.hx[i];
+            UNROLL for (int i = 0; i < nm * nm; i++) Lc[i] = Cc[i] + wj.hm[i];
             UNROLL for (int i = 0; i < nm; i++) p[6 + i] += wj.hp[i];
+            Bc = Bm;
+            Cc = Lc;
         }
     }
     /* condense the modes: Lc, W, A~ = A - W^T W, z0 and p6 - W^T z0 */
-    double *Lc = w.Lc, *W = w.W, *z = w.z;
-    if (nm && d->arm && (m->plan & VT_EFFECT_SPRINGS)) /* (M + g1 D + g2 K)^-1: an implicit step's shift */
-        for (int i = 0; i < nm * nm; i++) C[i] += d->arm_g1 * B->Dee[i] + d->arm_g2 * B->Kee[i];
+    if (nm && d->arm && (m->plan & VT_EFFECT_SPRINGS)) { /* (M + g1 D + g2 K)^-1: an implicit step's shift */
+        for (int i = 0; i < nm * nm; i++) Lc[i] = Cc[i] + d->arm_g1 * B->Dee[i] + d->arm_g2 * B->Kee[i];
+        Cc = Lc;
+    }
     if (nm) {
-        memcpy(Lc, C, sizeof(double) * (size_t)(nm * nm));
-        if (!chol_inplace(nm, Lc)) return 0;
+        double *const rd = w.rd;
+        if (!chol_into(nm, Cc, Lc, rd)) return 0;
         UNROLL for (int i = 0; i < nm; i++) {
             double x[6], *wi = W + 6 * i;
-            UNROLL for (int c = 0; c < 6; c++) x[c] = Bm[6 * i + c];
+            UNROLL for (int c = 0; c < 6; c++) x[c] = Bc[6 * i + c];
             UNROLL for (int t = 0; t < i; t++) {
                 const double l = Lc[i * nm + t];
                 UNROLL for (int c = 0; c < 6; c++) x[c] -= l * W[6 * t + c];
             }
-            const double inv = 1 / Lc[i * nm + i];
+            const double inv = rd[i];
             UNROLL for (int c = 0; c < 6; c++) wi[c] = x[c] * inv;
             sym6_sub_outer(&A, wi, 1.0);
         }
         const double *tqm = d->tau_eff + B->tau_m;
         UNROLL for (int i = 0; i < nm; i++) z[i] = tqm[i] + p[6 + i];
-        lower_solve(nm, Lc, z);
+        lower_solve_rd(nm, Lc, rd, z);
         UNROLL for (int i = 0; i < nm; i++)
             UNROLL for (int c = 0; c < 6; c++) p[c] -= W[6 * i + c] * z[i];
     }
@@ -579,6 +611,7 @@ static inline __attribute__((always_inline)) int modal_back(const vt_model *m, v
         if (d->arm) D += d->arm[P->dof];
         if (!(D > 0) || !isfinite(D)) return 0;
         Ld[0] = sqrt(D);
+        w.rd[nm] = 1 / Ld[0];
         Dj = D;
         rho[0] = (tqj[0] + (ja[0] * p[3] + ja[1] * p[4] + ja[2] * p[5])) / D;
         UNROLL for (int i = 0; i < nm; i++) w.WS[i] = ja[0] * W[6 * i + 3] + ja[1] * W[6 * i + 4] + ja[2] * W[6 * i + 5];
@@ -589,9 +622,9 @@ static inline __attribute__((always_inline)) int modal_back(const vt_model *m, v
                 Ld[a * nvj + c] = Ld[c * nvj + a] = 0.5 * (dot6(S + 6 * a, As + 6 * c) + dot6(S + 6 * c, As + 6 * a));
         if (d->arm)
             for (int a = 0; a < nvj; a++) Ld[a * nvj + a] += d->arm[P->dof + a];
-        if (nvj && !chol_inplace(nvj, Ld)) return 0;
+        if (nvj && !chol_into(nvj, Ld, Ld, w.rd + nm)) return 0;
         for (int a = 0; a < nvj; a++) rho[a] = tqj[a] + dot6(S + 6 * a, p);
-        if (nvj) chol_solve_lower(nvj, Ld, rho);
+        if (nvj) chol_solve_rd(nvj, Ld, w.rd + nm, rho);
         UNROLL for (int i = 0; i < nm; i++)
             UNROLL for (int a = 0; a < nvj; a++) w.WS[i * nvj + a] = dot6(W + 6 * i, S + 6 * a);
     }
@@ -609,7 +642,7 @@ static inline __attribute__((always_inline)) int modal_back(const vt_model *m, v
             for (int c = 0; c < 6; c++) {
                 double x = As[6 * a + c];
                 for (int t = 0; t < a; t++) x -= Ld[a * nvj + t] * Y[6 * t + c];
-                Y[6 * a + c] = x / Ld[a * nvj + a];
+                Y[6 * a + c] = x * w.rd[nm + a];
             }
             sym6_sub_outer(&A, Y + 6 * a, 1.0);
         }
@@ -682,16 +715,16 @@ int vt__modal_back(const vt_model *m, vt_data *d, int k, int vel, int grav, int 
 /* M'_i y = [rj; rm] by the block factor: zz = Lc^-1 rm, Ld Ld^T yj = rj - (W S)^T zz, ym = Lc^-T (zz - W S yj) */
 static void solve_Mp(const mws_t *w, int nvj, int nm, const double *rj, const double *rm, double *yj, double *ym) {
     UNROLL for (int i = 0; i < nm; i++) ym[i] = rm ? rm[i] : 0;
-    lower_solve(nm, w->Lc, ym);
+    lower_solve_rd(nm, w->Lc, w->rd, ym);
     for (int a = 0; a < nvj; a++) {
         double x = rj[a];
         UNROLL for (int i = 0; i < nm; i++) x -= w->WS[i * nvj + a] * ym[i];
         yj[a] = x;
     }
-    if (nvj) chol_solve_lower(nvj, w->Ld, yj);
+    if (nvj) chol_solve_rd(nvj, w->Ld, w->rd + nm, yj);
     UNROLL for (int i = 0; i < nm; i++)
         UNROLL for (int a = 0; a < nvj; a++) ym[i] -= w->WS[i * nvj + a] * yj[a];
-    lower_solve_T(nm, w->Lc, ym);
+    lower_solve_T_rd(nm, w->Lc, w->rd, ym);
 }
 
 /* v'_dot_i = a'_i - M'^-1 U^T x for x = R_{i,i-1} v_dot_{i-1}: rho1 = rho' - D^-1 As^T x and
@@ -701,7 +734,7 @@ static inline __attribute__((always_inline)) void accel_from_t(const mws_t *w, c
                                                                 double *rho1, double *eta1) {
     double y[6], u[6];
     for (int a = 0; a < nvj; a++) y[a] = dot6(w->As + 6 * a, x);
-    if (nvj) chol_solve_lower(nvj, w->Ld, y);
+    if (nvj) chol_solve_rd(nvj, w->Ld, w->rd + nm, y);
     for (int c = 0; c < 6; c++) u[c] = x[c];
     if (JREV) {
         rho1[0] = w->rho[0] - y[0];
@@ -712,7 +745,7 @@ static inline __attribute__((always_inline)) void accel_from_t(const mws_t *w, c
             for (int c = 0; c < 6; c++) u[c] += w->S[6 * a + c] * rho1[a];
         }
     UNROLL for (int i = 0; i < nm; i++) eta1[i] = w->z[i] - dot6(w->W + 6 * i, u);
-    lower_solve_T(nm, w->Lc, eta1);
+    lower_solve_T_rd(nm, w->Lc, w->rd, eta1);
 }
 static void accel_from(const mws_t *w, const vt_mbody *B, int nvj, int nm, const double x[6], double *rho1, double *eta1) {
     accel_from_t(w, B, nvj, nm, 0, x, rho1, eta1);
@@ -814,13 +847,13 @@ int vt__modal_loop_g(const vt_model *m, const vt_data *d, int k, const double *h
     const int nm = B->nm, nvj = P->nv;
     double *gm = g + nvj;
     for (int i = 0; i < nm; i++) gm[i] = h[6 + i];
-    lower_solve(nm, ws.Lc, gm);
+    lower_solve_rd(nm, ws.Lc, ws.rd, gm);
     for (int a = 0; a < nvj; a++) {
         double x = dot6(h, ws.S + 6 * a);
         for (int i = 0; i < nm; i++) x -= ws.WS[i * nvj + a] * gm[i];
         g[a] = x;
     }
-    lower_solve(nvj, ws.Ld, g);
+    lower_solve_rd(nvj, ws.Ld, ws.rd + nm, g);
     return nvj + nm;
 }
 
@@ -834,14 +867,14 @@ void vt__modal_through(const vt_model *m, const vt_data *d, int k, const double 
     const int nm = B->nm, nvj = P->nv;
     double zm[VT_MAX_MODES], pt[6], y[6];
     for (int i = 0; i < nm; i++) zm[i] = h[6 + i];
-    lower_solve(nm, ws.Lc, zm);
+    lower_solve_rd(nm, ws.Lc, ws.rd, zm);
     for (int c = 0; c < 6; c++) {
         double x = h[c];
         for (int i = 0; i < nm; i++) x -= ws.W[6 * i + c] * zm[i];
         pt[c] = x;
     }
     for (int a = 0; a < nvj; a++) y[a] = dot6(ws.S + 6 * a, pt);
-    if (nvj) chol_solve_lower(nvj, ws.Ld, y);
+    if (nvj) chol_solve_rd(nvj, ws.Ld, ws.rd + nm, y);
     for (int a = 0; a < nvj; a++)
         for (int c = 0; c < 6; c++) pt[c] -= ws.As[6 * a + c] * y[a];
     sv_xform_force_T(d->El + 9 * k, d->rl + 3 * k, pt, out);
