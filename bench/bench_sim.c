@@ -82,51 +82,54 @@ static const variant variants[] = {{"euler", VT_INT_EULER, 0},          {"rk4", 
                                    {"bdf+baumgarte", VT_INT_BDF, 1}};
 enum { NVAR = sizeof variants / sizeof variants[0] };
 
-/* ns per step of one variant, fastest of 3 runs of `steps` steps, each after steps / 4 untimed ones
- * from the initial state (an adaptive method's start: its first step size, order 1, the first
+/* ns per step of one variant: one run of `steps` steps, after steps / 4 untimed ones from the
+ * initial state (an adaptive method's start: its first step size, order 1, the first
  * preconditioner; on the large trees, where only a few steps are timed, those would be most of the
- * time); NAN when a step fails (printed) */
-static double step_ns(const vt_model *m, const variant *V, int steps, double dt) {
-    double best = INFINITY;
-    for (int rep = 0; rep < 3; rep++) {
-        vt_data *d = vt_data_create(m);
-        vt_data_set_threads(d, 1);
-        vt_error perr;
-        /* the velocities onto C v = 0 first (redundant anchors make K singular: off the manifold, d
-         * would be outside its range) */
-        if (vt_project_state(m, d, 0, NULL, NULL, &perr) != VT_OK) die("initial projection", &perr);
-        vt_sim_options o;
-        vt_sim_options_init(&o);
-        o.method = V->method;
-        o.dt = dt;
-        o.stabilization = V->stab;
-        vt_error err;
-        vt_sim *s = vt_sim_create(m, d, &o, &err);
-        if (!s) die(V->name, &err);
-        double t = 0;
-        for (int i = -(steps / 4); i < steps; i++) {
-            if (i == 0) t = now();
-            if (vt_sim_step(s, &err) != VT_OK) {
-                fprintf(stderr, "bench_sim: %s failed: %s\n", V->name, err.msg);
-                vt_sim_free(s);
-                vt_data_free(d);
-                return NAN;
-            }
+ * time); NAN when a step fails (printed). `last`: the round whose counts are printed. */
+static double step_ns(const vt_model *m, const variant *V, int steps, double dt, int last) {
+    vt_data *d = vt_data_create(m);
+    vt_data_set_threads(d, 1);
+    vt_error perr;
+    /* the velocities onto C v = 0 first (redundant anchors make K singular: off the manifold, d
+     * would be outside its range) */
+    if (vt_project_state(m, d, 0, NULL, NULL, &perr) != VT_OK) die("initial projection", &perr);
+    vt_sim_options o;
+    vt_sim_options_init(&o);
+    o.method = V->method;
+    o.dt = dt;
+    o.stabilization = V->stab;
+    vt_error err;
+    vt_sim *s = vt_sim_create(m, d, &o, &err);
+    if (!s) die(V->name, &err);
+    double t = 0;
+    for (int i = -(steps / 4); i < steps; i++) {
+        if (i == 0) t = now();
+        if (vt_sim_step(s, &err) != VT_OK) {
+            fprintf(stderr, "bench_sim: %s failed: %s\n", V->name, err.msg);
+            vt_sim_free(s);
+            vt_data_free(d);
+            return NAN;
         }
-        t = (now() - t) * 1e9 / steps;
-        if (t < best) best = t;
-        if (rep == 2 && V->method == VT_INT_BDF) { /* where a step's cost in forward calls comes from */
-            long nni = 0, nnf = 0, nli = 0;
-            int ls = 0;
-            vt_sim_newton_stats(s, &nni, &nnf, &nli, &ls);
-            const double st = (double)vt_sim_steps(s);
-            fprintf(stderr, "  %s, n %d: per step %.2f evaluations, %.2f Newton, %.2f linear iterations (%ld failures)\n",
-                    V->name, vt_model_nbodies(m), vt_sim_evaluations(s) / st, nni / st, nli / st, nnf);
-        }
-        vt_sim_free(s);
-        vt_data_free(d);
     }
-    return best;
+    t = (now() - t) * 1e9 / steps;
+    if (last && V->method == VT_INT_BDF) { /* where a step's cost in forward calls comes from */
+        long nni = 0, nnf = 0, nli = 0;
+        int ls = 0;
+        vt_sim_newton_stats(s, &nni, &nnf, &nli, &ls);
+        const double st = (double)vt_sim_steps(s);
+        fprintf(stderr, "  %s, n %d: per step %.2f evaluations, %.2f Newton, %.2f linear iterations (%ld failures)\n",
+                V->name, vt_model_nbodies(m), vt_sim_evaluations(s) / st, nni / st, nli / st, nnf);
+    }
+    if (last && V->stab == 2) { /* what the projection took: full corrections and chord steps */
+        long full = 0, chord = 0;
+        vt_sim_projection_stats(s, &full, &chord);
+        const double st = (double)vt_sim_steps(s);
+        fprintf(stderr, "  %s, n %d: per step %.2f full corrections, %.2f chord steps\n", V->name,
+                vt_model_nbodies(m), full / st, chord / st);
+    }
+    vt_sim_free(s);
+    vt_data_free(d);
+    return t;
 }
 
 static void run(const char *kind, vt_builder *b, int nloops, double seconds) {
@@ -138,11 +141,21 @@ static void run(const char *kind, vt_builder *b, int nloops, double seconds) {
     vt_data_set_threads(d, 1);
     if (vt_project_state(m, d, 0, NULL, NULL, &err) != VT_OK) die("initial projection", &err);
     long calls = (long)fmax(3, 2e6 / n * seconds);
-    double fd = INFINITY;
-    for (int rep = 0; rep < 3; rep++) { const double t = forward_ns(m, d, calls); if (t < fd) fd = t; }
     const int steps = (int)fmax(20, 2e5 / n * seconds);
-    double ns[NVAR];
-    for (int v = 0; v < NVAR; v++) ns[v] = step_ns(m, &variants[v], steps, 1e-4);
+    /* ROUNDS rounds, the forward call and every variant once in each, and each keeps its fastest
+     * round: a slow phase of the shared host falls on all of them alike, not on one variant's runs */
+    enum { ROUNDS = 3 };
+    double fd = INFINITY, ns[NVAR];
+    for (int v = 0; v < NVAR; v++) ns[v] = INFINITY;
+    for (int rep = 0; rep < ROUNDS; rep++) {
+        const double t = forward_ns(m, d, calls);
+        if (t < fd) fd = t;
+        for (int v = 0; v < NVAR; v++) {
+            if (isnan(ns[v])) continue;
+            const double x = step_ns(m, &variants[v], steps, 1e-4, rep == ROUNDS - 1);
+            ns[v] = isnan(x) ? NAN : fmin(ns[v], x);
+        }
+    }
     printf("%s,%d,%d,forward,%.1f,1.00\n", kind, n, nloops, fd / n);
     for (int v = 0; v < NVAR; v++)
         if (isnan(ns[v])) printf("%s,%d,%d,%s,failed,\n", kind, n, nloops, variants[v].name);
