@@ -228,10 +228,11 @@ typedef struct {
     const double *Phi, *Psi;                 /* the node (mp > 0) */
     double mc0[3], p00[3], R00[9];           /* undeformed first moment and joint frame (flex off) */
     double schur0[36];   /* M_rr - P Mee^-1 P^T at eta = 0 (P = [Pt; Pr]): only S moves it with eta */
-    double pd_gain;      /* M_i(eta) is positive definite while |Pt eta| pd_gain < 1 (modal.c) */
+    double pd_gain[3];   /* M_i(eta) is positive definite while sum_k |(Pt eta)_k| pd_gain_k < 1 (modal.c) */
     int ws;              /* its workspace in data->mws (flex on) */
     int jrev;            /* the joint is one rotation (T_joint = [0; ja], r_j = 0): step 1's revolute kernel */
     int r0_eye;          /* the joint's input frame is not rotated (R0 = E3): the node's pose skips R0 */
+    int strain_diag;     /* Kee and Dee are diagonal (the usual modal basis): step 2's strain reads m each */
     double ja[3];        /* jrev: the axis */
 } vt_mbody;
 

@@ -60,6 +60,10 @@ static inline mws_t ws_of(const vt_model *m, const vt_data *d, const vt_mbody *B
  * (VT_UNROLL_SMALL). Sanitizer and fuzzing builds (VT_SANITIZE) compile the generic kernel alone, not
  * unrolled: the unrolled instances under clang's instrumentation took a quarter of an hour to compile. */
 #define UNROLL VT_UNROLL_SMALL
+/* the outer loop of a nest over the modes (the factor's columns, W's rows, node_share's G^T C G, the
+ * node's G columns) is left to the compiler: unrolled too, the 8-mode step 2 was about 50 KB of
+ * code, more than the first-level instruction cache, and ran 12% slower */
+#define UNROLL_OUTER
 #ifdef VT_SANITIZE
 #define MODAL_INSTANCES 0
 #else
@@ -74,14 +78,14 @@ static inline double dot6(const double *a, const double *b) {
  * the lower factor, and its reciprocal pivots in rd where given; 0 if not PD. One division a
  * column, not one an entry. */
 static inline __attribute__((always_inline)) int chol_into(int n, const double *A, double *L, double *rd) {
-    UNROLL for (int j = 0; j < n; j++) {
+    UNROLL_OUTER for (int j = 0; j < n; j++) {
         double s = A[j * n + j];
         UNROLL for (int t = 0; t < j; t++) s -= L[j * n + t] * L[j * n + t];
         if (!(s > 0) || !isfinite(s)) return 0;
         const double l = sqrt(s), inv = 1 / l;
         L[j * n + j] = l;
         if (rd) rd[j] = inv;
-        UNROLL for (int i = j + 1; i < n; i++) {
+        UNROLL_OUTER for (int i = j + 1; i < n; i++) {
             double x = A[i * n + j];
             UNROLL for (int t = 0; t < j; t++) x -= L[i * n + t] * L[j * n + t];
             L[i * n + j] = x * inv;
@@ -134,11 +138,13 @@ static void schur_at_rest(const vt_pbody *P, vt_mbody *B) {
         }
     /* pd_gain: with schur0 = L0 L0^T and the change E(dS) = sum_k dS_k E_k, the complement is
      * L0 (I + F(dS)) L0^T, F = sum_k dS_k L0^-1 E_k L0^-T, positive definite while ||F||_2 < 1; and
-     * ||F||_2 <= |dS| sqrt(sum_k ||F_k||_2^2) =: |dS| pd_gain. (The plain Weyl bound |dS| <
+     * ||F||_2 <= sum_k |dS_k| ||F_k||_2, the gains pd_gain[k] = ||F_k||_2 (the triangle inequality
+     * per axis: never looser than |dS| sqrt(sum_k ||F_k||_2^2), and on the 8-mode beam of bench_modal
+     * it holds where that failed at every body). (The plain Weyl bound |dS| <
      * lambda_min(schur0) is useless on a beam whose modes carry almost all of its transverse mass.) */
-    double L0[36], g2 = 0;
+    double L0[36], gk[3];
     memcpy(L0, B->schur0, sizeof L0);
-    B->pd_gain = INFINITY;
+    for (int k = 0; k < 3; k++) B->pd_gain[k] = INFINITY;
     if (!chol_inplace(6, L0)) return;
     for (int k = 0; k < 3; k++) {
         double dS[3] = {0, 0, 0}, F[36], ev[6];
@@ -155,10 +161,10 @@ static void schur_at_rest(const vt_pbody *P, vt_mbody *B) {
             }
         for (int r = 0; r < 6; r++) lower_solve(6, L0, F + 6 * r); /* (L0^-1 (L0^-1 E)^T)^T = L0^-1 E L0^-T */
         if (LAPACKE_dsyev(LAPACK_ROW_MAJOR, 'N', 'U', 6, F, 6, ev) != 0) return;
-        const double nk = fmax(fabs(ev[0]), fabs(ev[5]));
-        g2 += nk * nk;
+        gk[k] = fmax(fabs(ev[0]), fabs(ev[5]));
     }
-    if (isfinite(g2)) B->pd_gain = 1.001 * sqrt(g2);
+    for (int k = 0; k < 3; k++)
+        if (isfinite(gk[k])) B->pd_gain[k] = 1.001 * gk[k];
 }
 
 /* ---- compile --------------------------------------------------------------------------- */
@@ -236,6 +242,9 @@ vt_status vt__modal_compile(vt_model *m, const vt_builder *b, vt_error *err) {
             B->P6 = P6;
             dp += 6 * nm;
             for (int t = 0; t < 2 * nm * nm; t++) any_strain |= B->Kee[t] != 0;
+            B->strain_diag = 1;
+            for (int i = 0; i < nm; i++)
+                for (int j = 0; j < nm; j++) B->strain_diag &= i == j || (B->Kee[i * nm + j] == 0 && B->Dee[i * nm + j] == 0);
         }
         if (B->nm) schur_at_rest(P, B);
         const vt_jgeom *g = &m->jg[k];
@@ -309,7 +318,7 @@ static inline __attribute__((always_inline)) void node_kin(const int MP, const v
                     al * th[2] * th[0] - sinc * th[1], al * th[2] * th[1] + sinc * th[0], c0 + al * th[2] * th[2]};
     if (B->r0_eye) memcpy(Rn, En, sizeof En);
     else m3_mul(En, R0, Rn);
-    UNROLL for (int i = 0; i < MP; i++) {
+    UNROLL_OUTER for (int i = 0; i < MP; i++) {
         const double sv[3] = {Psi[i], Psi[MP + i], Psi[2 * MP + i]};
         double t1[3], t2[3], w[3], lin[3];
         v3_cross(th, sv, t1);
@@ -457,10 +466,10 @@ void vt__modal_kin(const vt_model *m, vt_data *d, int k, int want_vel, int want_
 
 /* M_i(eta) positive definite: with P = [Pt; Pr], M > 0 iff Mee > 0 (checked on load) and the Schur
  * complement M_rr(eta) - P Mee^-1 P^T > 0. Only the first moment S = m c + Pt eta moves with eta, by
- * -[dS]x and [dS]x in the off-diagonal blocks of M_rr; while |dS| pd_gain < 1 (schur_at_rest) the
+ * -[dS]x and [dS]x in the off-diagonal blocks of M_rr; while sum_k |dS_k| pd_gain_k < 1 (schur_at_rest) the
  * complement is positive definite without a factorisation. */
 static int modal_mass_pd(const vt_mbody *B, const double dS[3]) {
-    if ((dS[0] * dS[0] + dS[1] * dS[1] + dS[2] * dS[2]) * B->pd_gain * B->pd_gain < 1) return 1;
+    if (fabs(dS[0]) * B->pd_gain[0] + fabs(dS[1]) * B->pd_gain[1] + fabs(dS[2]) * B->pd_gain[2] < 1) return 1;
     double Sc[36];
     memcpy(Sc, B->schur0, sizeof Sc);
     const double X[9] = {0, -dS[2], dS[1], dS[2], 0, -dS[0], -dS[1], dS[0], 0}; /* [dS]x */
@@ -491,15 +500,16 @@ int vt__modal_mass_ok(const vt_model *m, const vt_data *d, int k) {
 }
 
 /* a joint on a node: R^T Ia R with R = X [E6 | G] is [[C, C G], [G^T C, G^T C G]] (C the share
- * already in the parent's axes) and G^T of the bias: the parent's modal rows and columns */
+ * already in the parent's axes) and G^T of the bias: the parent's modal rows and columns (of the
+ * symmetric G^T C G its lower triangle, what the parent's factor reads) */
 static inline __attribute__((always_inline)) void node_share(const mws_t *w, const sym6 *C, const double *pc,
                                                               const int mp) {
-    UNROLL for (int i = 0; i < mp; i++) {
+    UNROLL_OUTER for (int i = 0; i < mp; i++) {
         sym6_mulv(C, w->Gp + 6 * i, w->hx + 6 * i);
         w->hp[i] = dot6(w->Gp + 6 * i, pc);
     }
-    UNROLL for (int i = 0; i < mp; i++)
-        UNROLL for (int l = i; l < mp; l++) w->hm[i * mp + l] = w->hm[l * mp + i] = dot6(w->Gp + 6 * i, w->hx + 6 * l);
+    UNROLL_OUTER for (int i = 0; i < mp; i++)
+        UNROLL for (int l = 0; l <= i; l++) w->hm[i * mp + l] = dot6(w->Gp + 6 * i, w->hx + 6 * l);
 }
 
 /* ---- step 2 ------------------------------------------------------------------------------ */
@@ -547,7 +557,12 @@ static inline __attribute__((always_inline)) int modal_back(const vt_model *m, v
         for (int r = 0; r < 3; r++) { p[r] += P->mass * gb[r]; p[3 + r] += t[r]; }
         UNROLL for (int i = 0; i < nm; i++) p[6 + i] += Bc[6 * i] * gb[0] + Bc[6 * i + 1] * gb[1] + Bc[6 * i + 2] * gb[2];
     }
-    if (nm && (m->plan & VT_EFFECT_SPRINGS) && !d->minv) modal_strain(nm, B->Kee, B->Dee, eta, etad, p + 6);
+    if (nm && (m->plan & VT_EFFECT_SPRINGS) && !d->minv) {
+        if (B->strain_diag)
+            UNROLL for (int i = 0; i < nm; i++) p[6 + i] -= B->Kee[i * (nm + 1)] * eta[i] + B->Dee[i * (nm + 1)] * etad[i];
+        else
+            modal_strain(nm, B->Kee, B->Dee, eta, etad, p + 6);
+    }
     if (app)
         for (int c = 0; c < 6; c++) p[c] += d->fext[6 * k + c];
     /* children: R_ji^T M*_j A_ji and R_ji^T (p_j - M*_j a_j), with the node's G on our modal rows */
@@ -559,7 +574,8 @@ static inline __attribute__((always_inline)) int modal_back(const vt_model *m, v
         if (mj >= 0 && m->mb[mj].mp) {
             mws_t wj = ws_of(m, d, &m->mb[mj]);
             UNROLL for (int i = 0; i < nm * 6; i++) Bm[i] = Bc[i] + wj.hx[i];
-            UNROLL for (int i = 0; i < nm * nm; i++) Lc[i] = Cc[i] + wj.hm[i];
+            UNROLL_OUTER for (int i = 0; i < nm; i++) /* the lower triangles: all that chol_into reads */
+                UNROLL for (int l = 0; l <= i; l++) Lc[i * nm + l] = Cc[i * nm + l] + wj.hm[i * nm + l];
             UNROLL for (int i = 0; i < nm; i++) p[6 + i] += wj.hp[i];
             Bc = Bm;
             Cc = Lc;
@@ -567,13 +583,15 @@ static inline __attribute__((always_inline)) int modal_back(const vt_model *m, v
     }
     /* condense the modes: Lc, W, A~ = A - W^T W, z0 and p6 - W^T z0 */
     if (nm && d->arm && (m->plan & VT_EFFECT_SPRINGS)) { /* (M + g1 D + g2 K)^-1: an implicit step's shift */
-        for (int i = 0; i < nm * nm; i++) Lc[i] = Cc[i] + d->arm_g1 * B->Dee[i] + d->arm_g2 * B->Kee[i];
+        for (int i = 0; i < nm; i++)
+            for (int l = 0; l <= i; l++)
+                Lc[i * nm + l] = Cc[i * nm + l] + d->arm_g1 * B->Dee[i * nm + l] + d->arm_g2 * B->Kee[i * nm + l];
         Cc = Lc;
     }
     if (nm) {
         double *const rd = w.rd;
         if (!chol_into(nm, Cc, Lc, rd)) return 0;
-        UNROLL for (int i = 0; i < nm; i++) {
+        UNROLL_OUTER for (int i = 0; i < nm; i++) {
             double x[6], *wi = W + 6 * i;
             UNROLL for (int c = 0; c < 6; c++) x[c] = Bc[6 * i + c];
             UNROLL for (int t = 0; t < i; t++) {
