@@ -385,25 +385,34 @@ static inline __attribute__((always_inline)) void modal_kin_rev(const vt_model *
     const double qd = d->v[P->voff];
     const double *vp = P->parent >= 0 ? d->vel + 6 * P->parent : zero6;
     double *v = d->vel + 6 * k, *b = d->bias + 6 * k;
-    const double u[6] = {0, 0, 0, a[0] * qd, a[1] * qd, a[2] * qd}; /* T_joint rho */
-    double n[6] = {0, 0, 0, 0, 0, 0}, ur[6], x[6];
-    if (MP) { /* X G eta_dot_{i-1}: G eta_dot summed in the parent's axes, then carried */
-        double gs[6] = {0, 0, 0, 0, 0, 0};
+    const double wu[3] = {a[0] * qd, a[1] * qd, a[2] * qd}; /* T_joint rho = [0; wu] */
+    /* With n = X G eta_dot_{i-1} and u = T_joint rho, v_i = X v_{i-1} + n + u and b_i = v_i x (u +
+     * n) + X G_dot eta_dot_{i-1} - u x n. Write y = v_{i-1} + G eta_dot_{i-1} (parent axes), so that
+     * X y = X v_{i-1} + n: b_i = (X y) x u + (X y) x n + X G_dot eta_dot, and as X carries motion
+     * cross products, (X y) x n = X (y x G eta_dot): b_i = (X y) x u + X (y x G eta_dot + G_dot
+     * eta_dot). Two transforms instead of three; u's zero linear part left out of (X y) x u. */
+    double y[6], xy[6];
+    UNROLL for (int c = 0; c < 6; c++) y[c] = vp[c];
+    if (MP) {
+        double gs[6] = {0, 0, 0, 0, 0, 0}, t[6];
         UNROLL for (int i = 0; i < MP; i++)
             UNROLL for (int c = 0; c < 6; c++) gs[c] += Gp[6 * i + c] * etad_p[i];
-        sv_xform_motion(E, r, gs, n);
-    }
-    sv_xform_motion(E, r, vp, v);
-    UNROLL for (int c = 0; c < 6; c++) { ur[c] = u[c] + n[c]; v[c] += ur[c]; }
-    /* b_i = v_i x u_rel + X G_dot eta_dot_{i-1} - (T rho) x (X G eta_dot_{i-1}) */
-    sv_crm(v, ur, x);
-    if (MP) {
-        double g[6], y[6];
-        sv_xform_motion(E, r, gd, g);
-        sv_crm(u, n, y);
-        UNROLL for (int c = 0; c < 6; c++) b[c] = x[c] + (g[c] - y[c]);
+        UNROLL for (int c = 0; c < 6; c++) y[c] += gs[c];
+        sv_crm(y, gs, t);
+        UNROLL for (int c = 0; c < 6; c++) t[c] += gd[c];
+        sv_xform_motion(E, r, t, b); /* X (y x G eta_dot + G_dot eta_dot) */
     } else
-        UNROLL for (int c = 0; c < 6; c++) b[c] = x[c];
+        UNROLL for (int c = 0; c < 6; c++) b[c] = 0;
+    sv_xform_motion(E, r, y, xy);
+    double t1[3], t2[3];
+    v3_cross(xy, wu, t1);     /* (X y)_lin x wu */
+    v3_cross(xy + 3, wu, t2); /* (X y)_ang x wu */
+    UNROLL for (int c = 0; c < 3; c++) {
+        b[c] += t1[c];
+        b[3 + c] += t2[c];
+        v[c] = xy[c];
+        v[3 + c] = xy[3 + c] + wu[c];
+    }
 }
 
 /* (q, v) => (R_{i,i-1} with the node, G, v_i by Eq. 6 with v_i = R v_{i-1} + T_ii v'_i, b_i by Eq. 8) */

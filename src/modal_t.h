@@ -12,7 +12,7 @@
 
 /* alpha = (1 - cos a) / a^2, beta = (a - sin a) / a^3, sinc = sin a / a and the derivatives
  * alpha'(a) / a, beta'(a) / a, by series below a = 0.1 (the closed forms cancel there) */
-static inline void F_(so3_coeffs)(R_ a2, R_ *sinc, R_ *alpha, R_ *beta, R_ *dalpha, R_ *dbeta) {
+VT_INLINE void F_(so3_coeffs)(R_ a2, R_ *sinc, R_ *alpha, R_ *beta, R_ *dalpha, R_ *dbeta) {
     if (a2 < (R_)0.01) { /* the series' divisors as reciprocals folded at compile time: no division here */
         R_ x = a2;
 #define INV_(c) ((R_)1 / (R_)(c))
