@@ -782,7 +782,8 @@ static void accel_from(const mws_t *w, const vt_mbody *B, int nvj, int nm, const
 static inline __attribute__((always_inline)) void through_R_t(const vt_data *d, int k, const mws_t *w, const int mp,
                                                                const double *x6, const double *xm, double out[6]) {
     double y[6];
-    for (int c = 0; c < 6; c++) y[c] = x6 ? x6[c] : 0;
+    const double *x = x6 ? x6 : zero6; /* (the choice once, not per entry: 48 instructions a body) */
+    for (int c = 0; c < 6; c++) y[c] = x[c];
     if (mp && xm)
         UNROLL for (int i = 0; i < mp; i++)
             UNROLL for (int c = 0; c < 6; c++) y[c] += w->Gp[6 * i + c] * xm[i];
