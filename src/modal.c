@@ -362,6 +362,50 @@ static inline __attribute__((always_inline)) void world_and_gravity(const vt_mod
     if (want_grav) m3t_mulv(E, parent >= 0 ? d->gb + 3 * parent : m->gravity, d->gb + 3 * k);
 }
 
+/* v_i and b_i (Eqs. 6, 8) of a joint on a node of mp modes (none: mp = 0), u = T_joint rho in the
+ * body's axes, gd = G_dot eta_dot_{i-1}. With n = X G eta_dot_{i-1}, v_i = X v_{i-1} + n + u and
+ * b_i = v_i x (u + n) + X G_dot eta_dot_{i-1} - u x n (T_dot rho, a multi-primitive joint's, is the
+ * caller's). Write y = v_{i-1} + G eta_dot_{i-1} (parent axes), so that X y = X v_{i-1} + n: b_i =
+ * (X y) x u + (X y) x n + X G_dot eta_dot, and as X carries motion cross products, (X y) x n =
+ * X (y x G eta_dot): b_i = (X y) x u + X (y x G eta_dot + G_dot eta_dot). Two transforms instead
+ * of three. U_ANG: u's linear part is zero (one rotation), left out of (X y) x u. */
+static inline __attribute__((always_inline)) void node_motion(const double E[9], const double r[3], const double vp[6],
+                                                               const double *Gp, const double *etad_p,
+                                                               const double gd[6], const int mp, const double u[6],
+                                                               const int U_ANG, double v[6], double b[6]) {
+    double y[6], xy[6];
+    UNROLL for (int c = 0; c < 6; c++) y[c] = vp[c];
+    if (mp) {
+        double gs[6] = {0, 0, 0, 0, 0, 0}, t[6];
+        UNROLL for (int i = 0; i < mp; i++)
+            UNROLL for (int c = 0; c < 6; c++) gs[c] += Gp[6 * i + c] * etad_p[i];
+        UNROLL for (int c = 0; c < 6; c++) y[c] += gs[c];
+        sv_crm(y, gs, t);
+        UNROLL for (int c = 0; c < 6; c++) t[c] += gd[c];
+        sv_xform_motion(E, r, t, b); /* X (y x G eta_dot + G_dot eta_dot) */
+    } else
+        UNROLL for (int c = 0; c < 6; c++) b[c] = 0;
+    sv_xform_motion(E, r, y, xy);
+    if (U_ANG) {
+        double t1[3], t2[3];
+        v3_cross(xy, u + 3, t1);     /* (X y)_lin x u_ang */
+        v3_cross(xy + 3, u + 3, t2); /* (X y)_ang x u_ang */
+        UNROLL for (int c = 0; c < 3; c++) {
+            b[c] += t1[c];
+            b[3 + c] += t2[c];
+            v[c] = xy[c];
+            v[3 + c] = xy[3 + c] + u[3 + c];
+        }
+    } else {
+        double t[6];
+        sv_crm(xy, u, t);
+        UNROLL for (int c = 0; c < 6; c++) {
+            b[c] += t[c];
+            v[c] = xy[c] + u[c];
+        }
+    }
+}
+
 /* step 1 of a modal body or node whose joint is one rotation about ja (B->jrev): T_joint = [0; ja]
  * and r_j = 0, so E = Rn Rot(ja, q), r = pn and T_joint rho = [0; ja qd]; MP (the node's modes) a
  * constant. The same quantities as the generic kernel below. */
@@ -385,34 +429,8 @@ static inline __attribute__((always_inline)) void modal_kin_rev(const vt_model *
     const double qd = d->v[P->voff];
     const double *vp = P->parent >= 0 ? d->vel + 6 * P->parent : zero6;
     double *v = d->vel + 6 * k, *b = d->bias + 6 * k;
-    const double wu[3] = {a[0] * qd, a[1] * qd, a[2] * qd}; /* T_joint rho = [0; wu] */
-    /* With n = X G eta_dot_{i-1} and u = T_joint rho, v_i = X v_{i-1} + n + u and b_i = v_i x (u +
-     * n) + X G_dot eta_dot_{i-1} - u x n. Write y = v_{i-1} + G eta_dot_{i-1} (parent axes), so that
-     * X y = X v_{i-1} + n: b_i = (X y) x u + (X y) x n + X G_dot eta_dot, and as X carries motion
-     * cross products, (X y) x n = X (y x G eta_dot): b_i = (X y) x u + X (y x G eta_dot + G_dot
-     * eta_dot). Two transforms instead of three; u's zero linear part left out of (X y) x u. */
-    double y[6], xy[6];
-    UNROLL for (int c = 0; c < 6; c++) y[c] = vp[c];
-    if (MP) {
-        double gs[6] = {0, 0, 0, 0, 0, 0}, t[6];
-        UNROLL for (int i = 0; i < MP; i++)
-            UNROLL for (int c = 0; c < 6; c++) gs[c] += Gp[6 * i + c] * etad_p[i];
-        UNROLL for (int c = 0; c < 6; c++) y[c] += gs[c];
-        sv_crm(y, gs, t);
-        UNROLL for (int c = 0; c < 6; c++) t[c] += gd[c];
-        sv_xform_motion(E, r, t, b); /* X (y x G eta_dot + G_dot eta_dot) */
-    } else
-        UNROLL for (int c = 0; c < 6; c++) b[c] = 0;
-    sv_xform_motion(E, r, y, xy);
-    double t1[3], t2[3];
-    v3_cross(xy, wu, t1);     /* (X y)_lin x wu */
-    v3_cross(xy + 3, wu, t2); /* (X y)_ang x wu */
-    UNROLL for (int c = 0; c < 3; c++) {
-        b[c] += t1[c];
-        b[3 + c] += t2[c];
-        v[c] = xy[c];
-        v[3 + c] = xy[3 + c] + wu[c];
-    }
+    const double u[6] = {0, 0, 0, a[0] * qd, a[1] * qd, a[2] * qd}; /* T_joint rho */
+    node_motion(E, r, vp, Gp, etad_p, gd, MP, u, 1, v, b);
 }
 
 /* (q, v) => (R_{i,i-1} with the node, G, v_i by Eq. 6 with v_i = R v_{i-1} + T_ii v'_i, b_i by Eq. 8) */
@@ -451,26 +469,11 @@ void vt__modal_kin(const vt_model *m, vt_data *d, int k, int want_vel, int want_
     if (!want_vel) return;
     const double *vp = P->parent >= 0 ? d->vel + 6 * P->parent : zero6;
     double *v = d->vel + 6 * k, *b = d->bias + 6 * k;
-    double u[6] = {0, 0, 0, 0, 0, 0}, n[6] = {0, 0, 0, 0, 0, 0}, ur[6], x[6];
+    double u[6] = {0, 0, 0, 0, 0, 0};
     for (int j = 0; j < P->nv; j++)
         for (int c = 0; c < 6; c++) u[c] += w.S[6 * j + c] * qd[j]; /* T_joint rho */
-    if (B->mp) { /* X G eta_dot_{i-1}: G eta_dot summed in the parent's axes, then carried */
-        double gs[6] = {0, 0, 0, 0, 0, 0};
-        UNROLL for (int i = 0; i < B->mp; i++)
-            UNROLL for (int c = 0; c < 6; c++) gs[c] += w.Gp[6 * i + c] * etad_p[i];
-        sv_xform_motion(E, r, gs, n);
-    }
-    sv_xform_motion(E, r, vp, v);
-    for (int c = 0; c < 6; c++) { ur[c] = u[c] + n[c]; v[c] += ur[c]; }
-    /* b_i = v_i x u_rel + T_dot rho + X G_dot eta_dot_{i-1} - (T rho) x (X G eta_dot_{i-1}) */
-    sv_crm(v, ur, x);
-    for (int c = 0; c < 6; c++) b[c] = x[c] + cd[c];
-    if (B->mp) {
-        double g[6], y[6];
-        sv_xform_motion(E, r, gd, g);
-        sv_crm(u, n, y);
-        for (int c = 0; c < 6; c++) b[c] += g[c] - y[c];
-    }
+    node_motion(E, r, vp, w.Gp, etad_p, gd, B->mp, u, 0, v, b);
+    for (int c = 0; c < 6; c++) b[c] += cd[c]; /* + T_dot rho */
 }
 
 /* M_i(eta) positive definite: with P = [Pt; Pr], M > 0 iff Mee > 0 (checked on load) and the Schur
