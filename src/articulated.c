@@ -255,8 +255,10 @@ VT_INLINE void prefetch_shares(const vt_model *m, const vt_data *d, int p, int h
 /* The streams step 2 walks in pass order, VT_FAR bodies ahead: on trees larger than the caches the
  * hardware prefetcher alone falls behind on them, mostly on the three lines of pb. Only addresses
  * known without a load: a prefetch whose address waits on a missing line holds up retirement
- * (through pb[k - 16].voff, a scattered tau's address, it cost more than the whole gain). */
-VT_INLINE void prefetch_far_back(const vt_data *d, const vt_pbody *pb, int f) {
+ * (through pb[k - 16].voff, a scattered tau's address, it cost more than the whole gain). With far
+ * (the tree outruns the last-level cache, m->stream) also the full pose and b_i of the kinds that
+ * store them, and VT_AHEAD bodies ahead (pb[k - 8] is in by then) the per-dof lines. */
+VT_INLINE void prefetch_far_back(const vt_data *d, const vt_pbody *pb, int kind, int far, int f) {
     const char *q = (const char *)&pb[f];
     __builtin_prefetch(q);
     __builtin_prefetch(q + 64);
@@ -264,6 +266,24 @@ VT_INLINE void prefetch_far_back(const vt_data *d, const vt_pbody *pb, int f) {
     __builtin_prefetch(d->vel + 6 * f);
     __builtin_prefetch(d->cs + 3 * f);
     __builtin_prefetch(d->gb + 3 * f);
+    if (kind != VT_K_REV && far) { /* the pose and b_i that step 1 stored in full */
+        __builtin_prefetch(d->El + 9 * f);
+        __builtin_prefetch(d->bias + 6 * f);
+        if (kind != VT_K_FIXED) __builtin_prefetch(d->rl + 3 * f);
+    }
+}
+/* the per-dof lines of a body whose geometry is in: T_ii (multi-DOF), U, a' and M'_i's factor it writes */
+VT_INLINE void prefetch_back_dof(const vt_data *d, const vt_pbody *P, int kind) {
+    const double *S = d->S + 6 * P->dof, *U = d->U + 6 * P->dof, *L = d->L + P->d2;
+    if (kind == VT_K_MULTI) { __builtin_prefetch(S); __builtin_prefetch(S + 8); __builtin_prefetch(S + 16); }
+    __builtin_prefetch(U, 1);
+    __builtin_prefetch(d->apr + P->dof, 1);
+    __builtin_prefetch(L, 1);
+    if (kind == VT_K_MULTI || kind == VT_K_SPH) { /* up to 3 columns of U and a 3 x 3 factor */
+        __builtin_prefetch(U + 8, 1);
+        __builtin_prefetch(U + 16, 1);
+        __builtin_prefetch(L + 8, 1);
+    }
 }
 /* A body whose parent is in the same range (the same run where modal kernels run) hands its share
  * through a stack on the C stack, not through con/pcon. In reverse preorder the shares a body waits
@@ -276,17 +296,23 @@ VT_INLINE void prefetch_far_back(const vt_data *d, const vt_pbody *pb, int f) {
  * between stack and memory but never changes a bit. */
 #define BACK_BODY(K, AX) ok = back_body(m, d, pb, K, AX, k, vel, grav, app, st)
 #define BACK_RUN(K)                                                                                          \
-    static __attribute__((noinline)) int back_run_##K(const vt_model *m, vt_data *d, const vt_pbody *pb, int lo, \
-                                                      int hi, int b, int sparse, int vel, int grav, int app, \
-                                                      share_stack *st) {                                     \
+    VT_INLINE int back_loop_##K(const vt_model *m, vt_data *d, const vt_pbody *pb, int lo, int hi, int b,    \
+                                int sparse, int vel, int grav, int app, share_stack *st, const int far) {   \
         for (int k = hi - 1; k >= lo; k--) {                                                                 \
             if (k - VT_AHEAD >= b) prefetch_shares(m, d, k - VT_AHEAD, st->hi);                              \
-            if (k - VT_FAR >= b) prefetch_far_back(d, pb, k - VT_FAR);                                       \
+            if (k - VT_FAR >= b) prefetch_far_back(d, pb, K, far, k - VT_FAR);                               \
+            if (far && k - VT_AHEAD >= b) prefetch_back_dof(d, &pb[k - VT_AHEAD], K);                        \
             int ok;                                                                                          \
             DISPATCH_AXIS(K, sparse, pb[k].ax, BACK_BODY);                                                   \
             if (!ok) return k;                                                                               \
         }                                                                                                    \
         return -1;                                                                                           \
+    }                                                                                                        \
+    static __attribute__((noinline)) int back_run_##K(const vt_model *m, vt_data *d, const vt_pbody *pb, int lo, \
+                                                      int hi, int b, int sparse, int vel, int grav, int app, \
+                                                      share_stack *st) {                                     \
+        if (m->stream) return back_loop_##K(m, d, pb, lo, hi, b, sparse, vel, grav, app, st, 1);              \
+        return back_loop_##K(m, d, pb, lo, hi, b, sparse, vel, grav, app, st, 0);                             \
     }
 BACK_RUN(VT_K_FIXED) BACK_RUN(VT_K_REV) BACK_RUN(VT_K_PRI) BACK_RUN(VT_K_MULTI) BACK_RUN(VT_K_SPH) BACK_RUN(VT_K_FREE)
 #pragma GCC diagnostic pop
@@ -407,16 +433,48 @@ VT_INLINE void fwd_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const
             }
         }
 
+/* Where the tree outruns the last-level cache (m->stream), the streams step 8 walks in pass order,
+ * VT_FAR bodies ahead (as step 2's): the body's geometry, its pose and b_i, and the line of v_dot_i
+ * it writes; the per-dof lines follow from pb (prefetch_fwd_dof, VT_AHEAD bodies ahead, once it is
+ * in). Measured with step 1's (kinematics.c), docs/performance.md. */
+VT_INLINE void prefetch_far_fwd(const vt_data *d, const vt_pbody *pb, int kind, int f) {
+    __builtin_prefetch(&pb[f]);
+    if (kind == VT_K_PRI || kind == VT_K_REV) __builtin_prefetch((const char *)&pb[f] + 128); /* the axis */
+    __builtin_prefetch(d->acc + 6 * f, 1);
+    if (kind == VT_K_REV) { __builtin_prefetch(d->cs + 3 * f); __builtin_prefetch(d->vel + 6 * f); }
+    else {
+        __builtin_prefetch(d->El + 9 * f);
+        __builtin_prefetch(d->bias + 6 * f);
+        if (kind != VT_K_FIXED) __builtin_prefetch(d->rl + 3 * f);
+    }
+}
+VT_INLINE void prefetch_fwd_dof(const vt_data *d, const vt_pbody *P, int kind) {
+    const double *S = d->S + 6 * P->dof, *U = d->U + 6 * P->dof;
+    __builtin_prefetch(U);
+    __builtin_prefetch(d->apr + P->dof);
+    __builtin_prefetch(d->L + P->d2);
+    __builtin_prefetch(d->qdd + P->voff, 1);
+    if (kind == VT_K_MULTI || kind == VT_K_SPH) { __builtin_prefetch(U + 8); __builtin_prefetch(U + 16); }
+    if (kind == VT_K_MULTI) { __builtin_prefetch(S); __builtin_prefetch(S + 8); __builtin_prefetch(S + 16); }
+}
+
 /* step 8 over [b, e), parents first: (A'_{i,i-1}, a'_i, v_dot_{i-1}) => v'_dot_i (Eq. 25), v_dot_i (Eq. 7):
  * v'_dot_i = a'_i - M'^-1 U^T (R_{i,i-1} v_dot_{i-1}),  v_dot_i = R_{i,i-1} v_dot_{i-1} + T_ii v'_dot_i + b_i */
 #define FWD_BODY(K, AX) fwd_body(m, d, pb, K, AX, k, vel, loops)
 #define FWD_RUN(K)                                                                                           \
-    static __attribute__((noinline)) void fwd_run_##K(const vt_model *m, vt_data *d, const vt_pbody *pb, int lo, \
-                                                      int hi, int e, int sparse, int vel, int loops) {       \
+    VT_INLINE void fwd_loop_##K(const vt_model *m, vt_data *d, const vt_pbody *pb, int lo, int hi, int e,    \
+                                int sparse, int vel, int loops, const int far) {                            \
         for (int k = lo; k < hi; k++) {                                                                      \
             if (k + VT_AHEAD < e) prefetch_fwd(d, &pb[k + VT_AHEAD]);                                        \
+            if (far && k + VT_AHEAD < e) prefetch_fwd_dof(d, &pb[k + VT_AHEAD], K);                             \
+            if (far && k + VT_FAR < e) prefetch_far_fwd(d, pb, K, k + VT_FAR);                               \
             DISPATCH_AXIS(K, sparse, pb[k].ax, FWD_BODY);                                                    \
         }                                                                                                    \
+    }                                                                                                        \
+    static __attribute__((noinline)) void fwd_run_##K(const vt_model *m, vt_data *d, const vt_pbody *pb, int lo, \
+                                                      int hi, int e, int sparse, int vel, int loops) {       \
+        if (m->stream) fwd_loop_##K(m, d, pb, lo, hi, e, sparse, vel, loops, 1);                             \
+        else fwd_loop_##K(m, d, pb, lo, hi, e, sparse, vel, loops, 0);                                       \
     }
 FWD_RUN(VT_K_FIXED) FWD_RUN(VT_K_REV) FWD_RUN(VT_K_PRI) FWD_RUN(VT_K_MULTI) FWD_RUN(VT_K_SPH) FWD_RUN(VT_K_FREE)
 

@@ -5,17 +5,18 @@
 #include <pthread.h>
 #include <stdlib.h>
 
-/* cores and L2 size (bytes) from hwloc; 1 core and 1 MiB when it cannot tell. Loading the
+/* cores, L2 and last-level cache sizes (bytes) from hwloc; 1 core, 1 MiB and the L2 when it cannot tell. Loading the
  * topology costs ~20 ms, so it is read once per process: the one piece of process-wide state in
  * the library, immutable after pthread_once. */
 static int hw_cores = 1;
-static long hw_l2 = 1L << 20;
+static long hw_l2 = 1L << 20, hw_llc = 0;
 static pthread_once_t hw_once = PTHREAD_ONCE_INIT;
 static void hw_load(void);
-void vt__hw_query(int *cores, long *l2) {
+void vt__hw_query(int *cores, long *l2, long *llc) {
     pthread_once(&hw_once, hw_load);
     *cores = hw_cores;
     *l2 = hw_l2;
+    if (llc) *llc = hw_llc > hw_l2 ? hw_llc : hw_l2;
 }
 /* the cores of the topology that the process may run on (its CPU binding: taskset, mpirun
  * --bind-to, a batch system's cpuset), as a cpuset the caller frees; NULL when hwloc cannot say */
@@ -56,6 +57,12 @@ static void hw_load(void) {
         if (nc >= 1) *cores = nc;
         hwloc_obj_t c = hwloc_get_obj_by_type(t, HWLOC_OBJ_L2CACHE, 0);
         if (c && c->attr && c->attr->cache.size > 0) *l2 = (long)c->attr->cache.size;
+        /* the largest cache level there is: L3 on most machines (one instance, shared by its cores) */
+        const hwloc_obj_type_t lv[3] = {HWLOC_OBJ_L3CACHE, HWLOC_OBJ_L4CACHE, HWLOC_OBJ_L5CACHE};
+        for (int i = 0; i < 3; i++) {
+            hwloc_obj_t x = hwloc_get_obj_by_type(t, lv[i], 0);
+            if (x && x->attr && (long)x->attr->cache.size > hw_llc) hw_llc = (long)x->attr->cache.size;
+        }
     }
     hwloc_topology_destroy(t);
 }
@@ -63,7 +70,7 @@ static void hw_load(void) {
 int vt_default_threads(void) {
     int cores;
     long l2;
-    vt__hw_query(&cores, &l2);
+    vt__hw_query(&cores, &l2, NULL);
     return getenv("OMP_NUM_THREADS") ? omp_get_max_threads() : cores;
 }
 

@@ -288,7 +288,10 @@ struct vt_model {
     int *sched_bodies, *sched_ranges, *sched_spawn;
     int grain;                /* subtree size from which a subtree is a task */
     int default_threads;      /* cores reported by hwloc */
-    long l2_bytes;
+    long l2_bytes, llc_bytes; /* the machine's L2 and last-level cache */
+    /* the passes' streams outrun the last-level cache (schedule.c): steps 1, 2 and 8 prefetch every
+     * stream of a body VT_FAR bodies ahead, which on a tree that fits costs issue slots for nothing */
+    int stream;
     int *subtree_size;
     /* data->tau_eff is in pass order, so that step 2 streams it: the joint coordinates at pb.dof,
      * then each modal body's at mb.tau_m; tau_src[i] is entry i's index in the layout, tau_dst its
@@ -434,7 +437,7 @@ static inline int vt__host_loads(const vt_model *m, const vt_data *d) {
  * pointers the pipeline hands it. */
 
 /* ---- layer 0: the machine (hw.c) ---- */
-VT_HIDDEN void vt__hw_query(int *cores, long *l2);
+VT_HIDDEN void vt__hw_query(int *cores, long *l2, long *llc);
 
 /* ---- layer 1: the model alone (model.c) ---- */
 /* the body (scene index) whose coordinates hold q[k] (in_q) or v[k] / qdd[k] / tau[k] */

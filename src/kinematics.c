@@ -135,6 +135,27 @@ VT_INLINE void prefetch_kin(const vt_data *d, const vt_pbody *P) {
     }
 }
 
+/* Where the tree outruns the last-level cache (m->stream), the streams step 1 walks in pass order,
+ * VT_FAR bodies ahead (as step 2's, articulated.c): the body's geometry, a multi-DOF joint's
+ * primitives, and the lines it writes. Only addresses known without a load. On a tree that fits,
+ * they cost issue slots for nothing, so each run function has both loops (far a constant). */
+VT_INLINE void prefetch_far_kin(const vt_model *m, const vt_data *d, const vt_pbody *pb, int kind, int f) {
+    const char *q = (const char *)&pb[f];
+    __builtin_prefetch(q);
+    if (kind != VT_K_REV) { __builtin_prefetch(q + 128); __builtin_prefetch(q + 192); } /* R0 */
+    if (kind == VT_K_PRI) __builtin_prefetch(q + offsetof(vt_pbody, R0a));
+    if (kind == VT_K_MULTI) {
+        const char *g = (const char *)&m->jg[f];
+        __builtin_prefetch(g);
+        __builtin_prefetch(g + 64);
+        __builtin_prefetch(g + 128);
+    }
+    __builtin_prefetch(d->vel + 6 * f, 1);
+    __builtin_prefetch(d->gb + 3 * f, 1);
+    if (kind != VT_K_REV) { __builtin_prefetch(d->bias + 6 * f, 1); __builtin_prefetch(d->El + 9 * f, 1); }
+    else __builtin_prefetch(d->cs + 3 * f, 1);
+}
+
 /* step 1 over the pass-order range [b, e), parents first: (q, v) => (R_{i,i-1}, T_ii, v_i by Eq. 6,
  * b_i by Eq. 8; world rotations, gravity in body axes). Dispatch once per run of same-kind bodies. */
 /* One function per kernel kind and stage (not inlined into the dispatcher): each is compiled on its
@@ -145,14 +166,21 @@ VT_INLINE void prefetch_kin(const vt_data *d, const vt_pbody *P) {
  * body's b_i is written and read by the same kind of kernel. */
 #define KIN_BODY(K, AX) kin_body(m, d, pb, K, AX, k, want_vel, world, want_grav)
 #define KIN_RUN(K)                                                                                           \
-    static __attribute__((noinline)) void kin_run_##K(const vt_model *m, vt_data *d, const vt_pbody *pb, int lo, \
-                                                      int hi, int e, int sparse, int want_vel, int want_world,  \
-                                                      const int *world_at, int want_grav) {                  \
+    VT_INLINE void kin_loop_##K(const vt_model *m, vt_data *d, const vt_pbody *pb, int lo, int hi, int e,    \
+                                int sparse, int want_vel, int want_world, const int *world_at, int want_grav, \
+                                const int far) {                                                             \
         for (int k = lo; k < hi; k++) {                                                                      \
             if (k + VT_AHEAD < e) prefetch_kin(d, &pb[k + VT_AHEAD]);                                        \
+            if (far && k + VT_FAR < e) prefetch_far_kin(m, d, pb, K, k + VT_FAR);                            \
             const int world = want_world || (world_at && world_at[k]);                                      \
             DISPATCH_AXIS(K, sparse, pb[k].ax, KIN_BODY);                                                    \
         }                                                                                                    \
+    }                                                                                                        \
+    static __attribute__((noinline)) void kin_run_##K(const vt_model *m, vt_data *d, const vt_pbody *pb, int lo, \
+                                                      int hi, int e, int sparse, int want_vel, int want_world,  \
+                                                      const int *world_at, int want_grav) {                  \
+        if (m->stream) kin_loop_##K(m, d, pb, lo, hi, e, sparse, want_vel, want_world, world_at, want_grav, 1); \
+        else kin_loop_##K(m, d, pb, lo, hi, e, sparse, want_vel, want_world, world_at, want_grav, 0);        \
     }
 KIN_RUN(VT_K_FIXED) KIN_RUN(VT_K_REV) KIN_RUN(VT_K_PRI) KIN_RUN(VT_K_MULTI) KIN_RUN(VT_K_SPH) KIN_RUN(VT_K_FREE)
 

@@ -104,6 +104,41 @@ static void test_bitwise_random_trees(void **s) {
     }
 }
 
+/* The far prefetches of trees larger than the last-level cache (VTDYN_STREAM=1 forces them on small
+ * ones): the same kernels, so the same bits, serially and as tasks, with every joint kind and loops */
+static void test_stream_same_bits(void **s) {
+    (void)s;
+    const char *kinds[] = {"random", "binary", "chain"}, *joints[] = {"mixed", "revolute", "prismatic"};
+    for (int k = 0; k < 3; k++) {
+        vt_generate_options o = {.kind = kinds[k], .n = 400, .joint = joints[k], .free_base = k == 0, .seed = 9,
+                                 .loops = k == 0 ? 2 : 0};
+        unsetenv("VTDYN_STREAM");
+        vt_model *m0 = generated_model(&o, 8);
+        setenv("VTDYN_STREAM", "1", 1);
+        vt_model *m1 = generated_model(&o, 8);
+        unsetenv("VTDYN_STREAM");
+        const int len = outputs_len(m0);
+        double *a = malloc(sizeof(double) * (size_t)len), *b = malloc(sizeof(double) * (size_t)len);
+        vt_data *d0 = vt_data_create(m0), *d1 = vt_data_create(m1);
+        for (int th = 1; th <= 2; th++) {
+            vt_data_set_threads(d0, th);
+            vt_data_set_threads(d1, th);
+            outputs(m0, d0, a);
+            memset(b, 0, sizeof(double) * (size_t)len);
+            outputs(m1, d1, b);
+            if (memcmp(a, b, sizeof(double) * (size_t)len) != 0)
+                fail_msg("%s tree, %d thread(s): the prefetching passes differ", kinds[k], th);
+        }
+        same_bits(m1);
+        vt_data_free(d0);
+        vt_data_free(d1);
+        vt_model_free(m0);
+        vt_model_free(m1);
+        free(a);
+        free(b);
+    }
+}
+
 /* a loop whose path is longer than one chunk of K's row block (VT_K_CHUNK = 512 slots): two arms of
  * 300 revolute bodies from one base, tips welded where they are, so that K's one row block is summed
  * from two partials. The same bits on every thread count and every grain, and the dense reference's
@@ -268,6 +303,7 @@ int main(void) {
         cmocka_unit_test(test_bitwise_with_modal_bodies),
         cmocka_unit_test(test_bitwise_random_trees),
         cmocka_unit_test(test_long_loop_chunks),
+        cmocka_unit_test(test_stream_same_bits),
         cmocka_unit_test(test_bitwise_with_loops),
         cmocka_unit_test(test_parallel_vs_reference),
         cmocka_unit_test(test_batch_equals_single),
