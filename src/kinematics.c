@@ -136,13 +136,16 @@ VT_INLINE void prefetch_kin(const vt_data *d, const vt_pbody *P) {
 }
 
 /* Where the tree outruns the last-level cache (m->stream), the streams step 1 walks in pass order,
- * VT_FAR bodies ahead (as step 2's, articulated.c): the body's geometry, a multi-DOF joint's
- * primitives, and the lines it writes. Only addresses known without a load. On a tree that fits,
- * they cost issue slots for nothing, so each run function has both loops (far a constant). */
+ * VT_FAR bodies ahead (as step 2's, articulated.c): the body's geometry with R0, a multi-DOF joint's
+ * primitives, and the lines it writes. Only addresses known without a load. On a tree that fits they
+ * cost issue slots for nothing, so each run function has both loops (far a constant). The revolute
+ * kernels go without them: on a revolute tree they gained nothing on one thread and cost 1.5% on
+ * two (2^16-body binary tree), where the hardware prefetcher keeps up with their few streams. */
 VT_INLINE void prefetch_far_kin(const vt_model *m, const vt_data *d, const vt_pbody *pb, int kind, int f) {
     const char *q = (const char *)&pb[f];
     __builtin_prefetch(q);
-    if (kind != VT_K_REV) { __builtin_prefetch(q + 128); __builtin_prefetch(q + 192); } /* R0 */
+    __builtin_prefetch(q + 128);
+    __builtin_prefetch(q + 192);
     if (kind == VT_K_PRI) __builtin_prefetch(q + offsetof(vt_pbody, R0a));
     if (kind == VT_K_MULTI) {
         const char *g = (const char *)&m->jg[f];
@@ -152,8 +155,8 @@ VT_INLINE void prefetch_far_kin(const vt_model *m, const vt_data *d, const vt_pb
     }
     __builtin_prefetch(d->vel + 6 * f, 1);
     __builtin_prefetch(d->gb + 3 * f, 1);
-    if (kind != VT_K_REV) { __builtin_prefetch(d->bias + 6 * f, 1); __builtin_prefetch(d->El + 9 * f, 1); }
-    else __builtin_prefetch(d->cs + 3 * f, 1);
+    __builtin_prefetch(d->bias + 6 * f, 1);
+    __builtin_prefetch(d->El + 9 * f, 1);
 }
 
 /* step 1 over the pass-order range [b, e), parents first: (q, v) => (R_{i,i-1}, T_ii, v_i by Eq. 6,
@@ -171,7 +174,7 @@ VT_INLINE void prefetch_far_kin(const vt_model *m, const vt_data *d, const vt_pb
                                 const int far) {                                                             \
         for (int k = lo; k < hi; k++) {                                                                      \
             if (k + VT_AHEAD < e) prefetch_kin(d, &pb[k + VT_AHEAD]);                                        \
-            if (far && k + VT_FAR < e) prefetch_far_kin(m, d, pb, K, k + VT_FAR);                            \
+            if (far && K != VT_K_REV && k + VT_FAR < e) prefetch_far_kin(m, d, pb, K, k + VT_FAR);            \
             const int world = want_world || (world_at && world_at[k]);                                      \
             DISPATCH_AXIS(K, sparse, pb[k].ax, KIN_BODY);                                                    \
         }                                                                                                    \

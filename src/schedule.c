@@ -126,8 +126,8 @@ void vt__schedule_build(vt_model *m) {
     vt__hw_query(&cores, &m->l2_bytes, &m->llc_bytes);
     /* About 2.3 KB of model and data a body (vtdyn info: 1064 + 1258 on revolute trees, 1116 + 1400
      * on mixed ones) pass through the caches each call. Measured (1 thread, AMD EPYC, 32 MiB L3,
-     * random trees of mixed joints): at 10^5 bodies the prefetches took 7-9% off a call; at 3000 and
-     * 10^4, which fit, and on 1024-body revolute trees they cost 0-2%. */
+     * random trees of mixed joints): at 10^5 bodies the prefetches took 11% off a call; at 3000 and
+     * 10^4 bodies, which fit, they gained nothing and cost up to 2% where they ran. */
     /* The cache a core can fill from: the last level, but not more than 32 L2s (a virtual machine
      * may report the whole package's L3, 508 MiB on the EPYC host, where one core's share is 32 MiB). */
     const double llc = m->llc_bytes < 32 * m->l2_bytes ? (double)m->llc_bytes : 32.0 * (double)m->l2_bytes;
