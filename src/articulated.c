@@ -256,9 +256,8 @@ VT_INLINE void prefetch_shares(const vt_model *m, const vt_data *d, int p, int h
  * hardware prefetcher alone falls behind on them, mostly on the three lines of pb. Only addresses
  * known without a load: a prefetch whose address waits on a missing line holds up retirement
  * (through pb[k - 16].voff, a scattered tau's address, it cost more than the whole gain). With far
- * (the tree outruns the last-level cache, m->stream) also, for the kinds other than revolute
- * (kinematics.c says why), the full pose and b_i, and VT_AHEAD bodies ahead (pb[k - 8] is in by
- * then) the per-dof lines. */
+ * (the tree outruns the last-level cache, m->stream_kinds) also the full pose and b_i of the kinds
+ * that store them, and VT_AHEAD bodies ahead (pb[k - 8] is in by then) the per-dof lines. */
 VT_INLINE void prefetch_far_back(const vt_data *d, const vt_pbody *pb, int kind, int far, int f) {
     const char *q = (const char *)&pb[f];
     __builtin_prefetch(q);
@@ -267,7 +266,7 @@ VT_INLINE void prefetch_far_back(const vt_data *d, const vt_pbody *pb, int kind,
     __builtin_prefetch(d->vel + 6 * f);
     __builtin_prefetch(d->cs + 3 * f);
     __builtin_prefetch(d->gb + 3 * f);
-    if (kind != VT_K_REV && far) { /* the pose and b_i step 1 stored in full */
+    if (kind != VT_K_REV && far) { /* the pose and b_i that step 1 stored in full */
         __builtin_prefetch(d->El + 9 * f);
         __builtin_prefetch(d->bias + 6 * f);
         if (kind != VT_K_FIXED) __builtin_prefetch(d->rl + 3 * f);
@@ -302,7 +301,7 @@ VT_INLINE void prefetch_back_dof(const vt_data *d, const vt_pbody *P, int kind) 
         for (int k = hi - 1; k >= lo; k--) {                                                                 \
             if (k - VT_AHEAD >= b) prefetch_shares(m, d, k - VT_AHEAD, st->hi);                              \
             if (k - VT_FAR >= b) prefetch_far_back(d, pb, K, far, k - VT_FAR);                               \
-            if (far && K != VT_K_REV && k - VT_AHEAD >= b) prefetch_back_dof(d, &pb[k - VT_AHEAD], K);        \
+            if (far && k - VT_AHEAD >= b) prefetch_back_dof(d, &pb[k - VT_AHEAD], K);                         \
             int ok;                                                                                          \
             DISPATCH_AXIS(K, sparse, pb[k].ax, BACK_BODY);                                                   \
             if (!ok) return k;                                                                               \
@@ -312,7 +311,7 @@ VT_INLINE void prefetch_back_dof(const vt_data *d, const vt_pbody *P, int kind) 
     static __attribute__((noinline)) int back_run_##K(const vt_model *m, vt_data *d, const vt_pbody *pb, int lo, \
                                                       int hi, int b, int sparse, int vel, int grav, int app, \
                                                       share_stack *st) {                                     \
-        if (m->stream) return back_loop_##K(m, d, pb, lo, hi, b, sparse, vel, grav, app, st, 1);              \
+        if ((m->stream_kinds >> K) & 1) return back_loop_##K(m, d, pb, lo, hi, b, sparse, vel, grav, app, st, 1);              \
         return back_loop_##K(m, d, pb, lo, hi, b, sparse, vel, grav, app, st, 0);                             \
     }
 BACK_RUN(VT_K_FIXED) BACK_RUN(VT_K_REV) BACK_RUN(VT_K_PRI) BACK_RUN(VT_K_MULTI) BACK_RUN(VT_K_SPH) BACK_RUN(VT_K_FREE)
@@ -434,14 +433,15 @@ VT_INLINE void fwd_body(const vt_model *m, vt_data *d, const vt_pbody *pb, const
             }
         }
 
-/* Where the tree outruns the last-level cache (m->stream), the streams step 8 walks in pass order,
- * VT_FAR bodies ahead (as step 2's), for the kinds other than revolute (kinematics.c says why): the
- * body's geometry, its pose and b_i, and the line of v_dot_i it writes; the per-dof lines follow from
- * pb (prefetch_fwd_dof, VT_AHEAD bodies ahead, once it is in). */
+/* Where the tree outruns the last-level cache (m->stream_kinds), the streams step 8 walks in pass
+ * order, VT_FAR bodies ahead (as step 2's): the body's geometry, its pose (the compact one of a sparse
+ * joint) and b_i, and the line of v_dot_i it writes; the per-dof lines follow from pb
+ * (prefetch_fwd_dof, VT_AHEAD bodies ahead, once it is in). */
 VT_INLINE void prefetch_far_fwd(const vt_data *d, const vt_pbody *pb, int kind, int f) {
     __builtin_prefetch(&pb[f]);
-    if (kind == VT_K_PRI) __builtin_prefetch((const char *)&pb[f] + 128); /* the axis */
+    if (kind == VT_K_PRI || kind == VT_K_REV) __builtin_prefetch((const char *)&pb[f] + 128); /* the axis */
     __builtin_prefetch(d->acc + 6 * f, 1);
+    if (kind == VT_K_REV) { __builtin_prefetch(d->cs + 3 * f); __builtin_prefetch(d->vel + 6 * f); return; }
     __builtin_prefetch(d->El + 9 * f);
     __builtin_prefetch(d->bias + 6 * f);
     if (kind != VT_K_FIXED) __builtin_prefetch(d->rl + 3 * f);
@@ -464,14 +464,14 @@ VT_INLINE void prefetch_fwd_dof(const vt_data *d, const vt_pbody *P, int kind) {
                                 int sparse, int vel, int loops, const int far) {                            \
         for (int k = lo; k < hi; k++) {                                                                      \
             if (k + VT_AHEAD < e) prefetch_fwd(d, &pb[k + VT_AHEAD]);                                        \
-            if (far && K != VT_K_REV && k + VT_AHEAD < e) prefetch_fwd_dof(d, &pb[k + VT_AHEAD], K);          \
-            if (far && K != VT_K_REV && k + VT_FAR < e) prefetch_far_fwd(d, pb, K, k + VT_FAR);               \
+            if (far && k + VT_AHEAD < e) prefetch_fwd_dof(d, &pb[k + VT_AHEAD], K);                           \
+            if (far && k + VT_FAR < e) prefetch_far_fwd(d, pb, K, k + VT_FAR);                                \
             DISPATCH_AXIS(K, sparse, pb[k].ax, FWD_BODY);                                                    \
         }                                                                                                    \
     }                                                                                                        \
     static __attribute__((noinline)) void fwd_run_##K(const vt_model *m, vt_data *d, const vt_pbody *pb, int lo, \
                                                       int hi, int e, int sparse, int vel, int loops) {       \
-        if (m->stream) fwd_loop_##K(m, d, pb, lo, hi, e, sparse, vel, loops, 1);                             \
+        if ((m->stream_kinds >> K) & 1) fwd_loop_##K(m, d, pb, lo, hi, e, sparse, vel, loops, 1);                             \
         else fwd_loop_##K(m, d, pb, lo, hi, e, sparse, vel, loops, 0);                                       \
     }
 FWD_RUN(VT_K_FIXED) FWD_RUN(VT_K_REV) FWD_RUN(VT_K_PRI) FWD_RUN(VT_K_MULTI) FWD_RUN(VT_K_SPH) FWD_RUN(VT_K_FREE)

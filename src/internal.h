@@ -289,9 +289,10 @@ struct vt_model {
     int grain;                /* subtree size from which a subtree is a task */
     int default_threads;      /* cores reported by hwloc */
     long l2_bytes, llc_bytes; /* the machine's L2 and last-level cache */
-    /* the passes' streams outrun the last-level cache (schedule.c): steps 1, 2 and 8 prefetch every
-     * stream of a body VT_FAR bodies ahead, which on a tree that fits costs issue slots for nothing */
-    int stream;
+    /* the kernel kinds (bit VT_K_*) whose steps 1, 2 and 8 prefetch every stream of a body VT_FAR
+     * bodies ahead: where the passes' streams outrun the last-level cache (schedule.c); on a tree that
+     * fits it costs issue slots for nothing */
+    int stream_kinds;
     int *subtree_size;
     /* data->tau_eff is in pass order, so that step 2 streams it: the joint coordinates at pb.dof,
      * then each modal body's at mb.tau_m; tau_src[i] is entry i's index in the layout, tau_dst its

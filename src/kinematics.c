@@ -135,15 +135,17 @@ VT_INLINE void prefetch_kin(const vt_data *d, const vt_pbody *P) {
     }
 }
 
-/* Where the tree outruns the last-level cache (m->stream), the streams step 1 walks in pass order,
- * VT_FAR bodies ahead (as step 2's, articulated.c): the body's geometry with R0, a multi-DOF joint's
- * primitives, and the lines it writes. Only addresses known without a load. On a tree that fits they
- * cost issue slots for nothing, so each run function has both loops (far a constant). The revolute
- * kernels go without them: on a revolute tree they gained nothing on one thread and cost 1.5% on
- * two (2^16-body binary tree), where the hardware prefetcher keeps up with their few streams. */
+/* Where the tree outruns the last-level cache (m->stream_kinds, schedule.c), the streams step 1
+ * walks in pass order, VT_FAR bodies ahead (as step 2's, articulated.c): the body's geometry (with
+ * R0 where the kind reads it), a multi-DOF joint's primitives, and the lines it writes. Only
+ * addresses known without a load. On a tree that fits they cost issue slots for nothing, so each run
+ * function has both loops (far a constant). */
 VT_INLINE void prefetch_far_kin(const vt_model *m, const vt_data *d, const vt_pbody *pb, int kind, int f) {
     const char *q = (const char *)&pb[f];
     __builtin_prefetch(q);
+    __builtin_prefetch(d->vel + 6 * f, 1);
+    __builtin_prefetch(d->gb + 3 * f, 1);
+    if (kind == VT_K_REV) { __builtin_prefetch(d->cs + 3 * f, 1); return; }
     __builtin_prefetch(q + 128);
     __builtin_prefetch(q + 192);
     if (kind == VT_K_PRI) __builtin_prefetch(q + offsetof(vt_pbody, R0a));
@@ -153,8 +155,6 @@ VT_INLINE void prefetch_far_kin(const vt_model *m, const vt_data *d, const vt_pb
         __builtin_prefetch(g + 64);
         __builtin_prefetch(g + 128);
     }
-    __builtin_prefetch(d->vel + 6 * f, 1);
-    __builtin_prefetch(d->gb + 3 * f, 1);
     __builtin_prefetch(d->bias + 6 * f, 1);
     __builtin_prefetch(d->El + 9 * f, 1);
 }
@@ -174,7 +174,7 @@ VT_INLINE void prefetch_far_kin(const vt_model *m, const vt_data *d, const vt_pb
                                 const int far) {                                                             \
         for (int k = lo; k < hi; k++) {                                                                      \
             if (k + VT_AHEAD < e) prefetch_kin(d, &pb[k + VT_AHEAD]);                                        \
-            if (far && K != VT_K_REV && k + VT_FAR < e) prefetch_far_kin(m, d, pb, K, k + VT_FAR);            \
+            if (far && k + VT_FAR < e) prefetch_far_kin(m, d, pb, K, k + VT_FAR);                             \
             const int world = want_world || (world_at && world_at[k]);                                      \
             DISPATCH_AXIS(K, sparse, pb[k].ax, KIN_BODY);                                                    \
         }                                                                                                    \
@@ -182,7 +182,7 @@ VT_INLINE void prefetch_far_kin(const vt_model *m, const vt_data *d, const vt_pb
     static __attribute__((noinline)) void kin_run_##K(const vt_model *m, vt_data *d, const vt_pbody *pb, int lo, \
                                                       int hi, int e, int sparse, int want_vel, int want_world,  \
                                                       const int *world_at, int want_grav) {                  \
-        if (m->stream) kin_loop_##K(m, d, pb, lo, hi, e, sparse, want_vel, want_world, world_at, want_grav, 1); \
+        if ((m->stream_kinds >> K) & 1) kin_loop_##K(m, d, pb, lo, hi, e, sparse, want_vel, want_world, world_at, want_grav, 1); \
         else kin_loop_##K(m, d, pb, lo, hi, e, sparse, want_vel, want_world, world_at, want_grav, 0);        \
     }
 KIN_RUN(VT_K_FIXED) KIN_RUN(VT_K_REV) KIN_RUN(VT_K_PRI) KIN_RUN(VT_K_MULTI) KIN_RUN(VT_K_SPH) KIN_RUN(VT_K_FREE)

@@ -131,9 +131,16 @@ void vt__schedule_build(vt_model *m) {
     /* The cache a core can fill from: the last level, but not more than 32 L2s (a virtual machine
      * may report the whole package's L3, 508 MiB on the EPYC host, where one core's share is 32 MiB). */
     const double llc = m->llc_bytes < 32 * m->l2_bytes ? (double)m->llc_bytes : 32.0 * (double)m->l2_bytes;
-    m->stream = (double)m->n * 2300.0 > llc;
+    const int stream = (double)m->n * 2300.0 > llc;
+    /* The sparse revolute kernels' few streams the hardware prefetcher follows where their runs are
+     * long (a revolute tree: nothing gained on one thread, 1.5% lost on two on the 2^16-body binary
+     * tree). Where the kernel changes every body or two (a tree of mixed joints), the bodies VT_FAR
+     * ahead of a revolute one are of any kind, and without its prefetches they go without:
+     * bench_sim's 10^5-body mixed tree with one loop ran 369 ns/body against 325 with them. */
+    const int short_runs = 4L * m->nruns > (long)m->n; /* runs under 4 bodies long on average */
+    m->stream_kinds = !stream ? 0 : short_runs ? ~0 : ~(1 << VT_K_REV);
     const char *sf = getenv("VTDYN_STREAM"); /* tests: both sides of the choice on small trees */
-    if (sf) m->stream = atoi(sf) != 0;
+    if (sf) m->stream_kinds = atoi(sf) ? ~0 : 0;
     /* OMP_NUM_THREADS, where set, is the user's choice of default (the test matrix uses it) */
     m->default_threads = vt_default_threads();
     /* VTDYN_GRAIN overrides the default grain (tests use tiny grains to run the tasks on small trees) */
