@@ -274,8 +274,13 @@ VT_INLINE void prefetch_far_back(const vt_data *d, const vt_pbody *pb, int kind,
 }
 /* the per-dof lines of a body whose geometry is in: T_ii (multi-DOF), U, a' and M'_i's factor it writes */
 VT_INLINE void prefetch_back_dof(const vt_data *d, const vt_pbody *P, int kind) {
-    const double *S = d->S + 6 * P->dof, *U = d->U + 6 * P->dof, *L = d->L + P->d2;
-    if (kind == VT_K_MULTI) { __builtin_prefetch(S); __builtin_prefetch(S + 8); __builtin_prefetch(S + 16); }
+    const double *U = d->U + 6 * P->dof, *L = d->L + P->d2;
+    if (kind == VT_K_MULTI) { /* (S exists where a model has multi-DOF joints) */
+        const double *S = d->S + 6 * P->dof;
+        __builtin_prefetch(S);
+        __builtin_prefetch(S + 8);
+        __builtin_prefetch(S + 16);
+    }
     __builtin_prefetch(U, 1);
     __builtin_prefetch(d->apr + P->dof, 1);
     __builtin_prefetch(L, 1);
@@ -301,7 +306,7 @@ VT_INLINE void prefetch_back_dof(const vt_data *d, const vt_pbody *P, int kind) 
         for (int k = hi - 1; k >= lo; k--) {                                                                 \
             if (k - VT_AHEAD >= b) prefetch_shares(m, d, k - VT_AHEAD, st->hi);                              \
             if (k - VT_FAR >= b) prefetch_far_back(d, pb, K, far, k - VT_FAR);                               \
-            if (far && k - VT_AHEAD >= b) prefetch_back_dof(d, &pb[k - VT_AHEAD], K);                         \
+            if (far && k - VT_AHEAD >= b) prefetch_back_dof(d, &pb[k - VT_AHEAD], K);                        \
             int ok;                                                                                          \
             DISPATCH_AXIS(K, sparse, pb[k].ax, BACK_BODY);                                                   \
             if (!ok) return k;                                                                               \
@@ -311,7 +316,8 @@ VT_INLINE void prefetch_back_dof(const vt_data *d, const vt_pbody *P, int kind) 
     static __attribute__((noinline)) int back_run_##K(const vt_model *m, vt_data *d, const vt_pbody *pb, int lo, \
                                                       int hi, int b, int sparse, int vel, int grav, int app, \
                                                       share_stack *st) {                                     \
-        if ((m->stream_kinds >> K) & 1) return back_loop_##K(m, d, pb, lo, hi, b, sparse, vel, grav, app, st, 1);              \
+        if ((m->stream_kinds >> K) & 1) /* far a constant in each loop */                                    \
+            return back_loop_##K(m, d, pb, lo, hi, b, sparse, vel, grav, app, st, 1);                        \
         return back_loop_##K(m, d, pb, lo, hi, b, sparse, vel, grav, app, st, 0);                             \
     }
 BACK_RUN(VT_K_FIXED) BACK_RUN(VT_K_REV) BACK_RUN(VT_K_PRI) BACK_RUN(VT_K_MULTI) BACK_RUN(VT_K_SPH) BACK_RUN(VT_K_FREE)
@@ -447,13 +453,18 @@ VT_INLINE void prefetch_far_fwd(const vt_data *d, const vt_pbody *pb, int kind, 
     if (kind != VT_K_FIXED) __builtin_prefetch(d->rl + 3 * f);
 }
 VT_INLINE void prefetch_fwd_dof(const vt_data *d, const vt_pbody *P, int kind) {
-    const double *S = d->S + 6 * P->dof, *U = d->U + 6 * P->dof;
+    const double *U = d->U + 6 * P->dof;
     __builtin_prefetch(U);
     __builtin_prefetch(d->apr + P->dof);
     __builtin_prefetch(d->L + P->d2);
     __builtin_prefetch(d->qdd + P->voff, 1);
     if (kind == VT_K_MULTI || kind == VT_K_SPH) { __builtin_prefetch(U + 8); __builtin_prefetch(U + 16); }
-    if (kind == VT_K_MULTI) { __builtin_prefetch(S); __builtin_prefetch(S + 8); __builtin_prefetch(S + 16); }
+    if (kind == VT_K_MULTI) {
+        const double *S = d->S + 6 * P->dof;
+        __builtin_prefetch(S);
+        __builtin_prefetch(S + 8);
+        __builtin_prefetch(S + 16);
+    }
 }
 
 /* step 8 over [b, e), parents first: (A'_{i,i-1}, a'_i, v_dot_{i-1}) => v'_dot_i (Eq. 25), v_dot_i (Eq. 7):
@@ -464,14 +475,14 @@ VT_INLINE void prefetch_fwd_dof(const vt_data *d, const vt_pbody *P, int kind) {
                                 int sparse, int vel, int loops, const int far) {                            \
         for (int k = lo; k < hi; k++) {                                                                      \
             if (k + VT_AHEAD < e) prefetch_fwd(d, &pb[k + VT_AHEAD]);                                        \
-            if (far && k + VT_AHEAD < e) prefetch_fwd_dof(d, &pb[k + VT_AHEAD], K);                           \
-            if (far && k + VT_FAR < e) prefetch_far_fwd(d, pb, K, k + VT_FAR);                                \
+            if (far && k + VT_AHEAD < e) prefetch_fwd_dof(d, &pb[k + VT_AHEAD], K);                          \
+            if (far && k + VT_FAR < e) prefetch_far_fwd(d, pb, K, k + VT_FAR);                               \
             DISPATCH_AXIS(K, sparse, pb[k].ax, FWD_BODY);                                                    \
         }                                                                                                    \
     }                                                                                                        \
     static __attribute__((noinline)) void fwd_run_##K(const vt_model *m, vt_data *d, const vt_pbody *pb, int lo, \
                                                       int hi, int e, int sparse, int vel, int loops) {       \
-        if ((m->stream_kinds >> K) & 1) fwd_loop_##K(m, d, pb, lo, hi, e, sparse, vel, loops, 1);                             \
+        if ((m->stream_kinds >> K) & 1) fwd_loop_##K(m, d, pb, lo, hi, e, sparse, vel, loops, 1);            \
         else fwd_loop_##K(m, d, pb, lo, hi, e, sparse, vel, loops, 0);                                       \
     }
 FWD_RUN(VT_K_FIXED) FWD_RUN(VT_K_REV) FWD_RUN(VT_K_PRI) FWD_RUN(VT_K_MULTI) FWD_RUN(VT_K_SPH) FWD_RUN(VT_K_FREE)

@@ -174,7 +174,7 @@ VT_INLINE void prefetch_far_kin(const vt_model *m, const vt_data *d, const vt_pb
                                 const int far) {                                                             \
         for (int k = lo; k < hi; k++) {                                                                      \
             if (k + VT_AHEAD < e) prefetch_kin(d, &pb[k + VT_AHEAD]);                                        \
-            if (far && k + VT_FAR < e) prefetch_far_kin(m, d, pb, K, k + VT_FAR);                             \
+            if (far && k + VT_FAR < e) prefetch_far_kin(m, d, pb, K, k + VT_FAR);                            \
             const int world = want_world || (world_at && world_at[k]);                                      \
             DISPATCH_AXIS(K, sparse, pb[k].ax, KIN_BODY);                                                    \
         }                                                                                                    \
@@ -182,7 +182,8 @@ VT_INLINE void prefetch_far_kin(const vt_model *m, const vt_data *d, const vt_pb
     static __attribute__((noinline)) void kin_run_##K(const vt_model *m, vt_data *d, const vt_pbody *pb, int lo, \
                                                       int hi, int e, int sparse, int want_vel, int want_world,  \
                                                       const int *world_at, int want_grav) {                  \
-        if ((m->stream_kinds >> K) & 1) kin_loop_##K(m, d, pb, lo, hi, e, sparse, want_vel, want_world, world_at, want_grav, 1); \
+        if ((m->stream_kinds >> K) & 1) /* far a constant in each loop */                                    \
+            kin_loop_##K(m, d, pb, lo, hi, e, sparse, want_vel, want_world, world_at, want_grav, 1);         \
         else kin_loop_##K(m, d, pb, lo, hi, e, sparse, want_vel, want_world, world_at, want_grav, 0);        \
     }
 KIN_RUN(VT_K_FIXED) KIN_RUN(VT_K_REV) KIN_RUN(VT_K_PRI) KIN_RUN(VT_K_MULTI) KIN_RUN(VT_K_SPH) KIN_RUN(VT_K_FREE)
