@@ -258,6 +258,12 @@ VT_INLINE void prefetch_shares(const vt_model *m, const vt_data *d, int p, int h
  * (through pb[k - 16].voff, a scattered tau's address, it cost more than the whole gain). With far
  * (the tree outruns the last-level cache, m->stream_kinds) also the full pose and b_i of the kinds
  * that store them, and VT_AHEAD bodies ahead (pb[k - 8] is in by then) the per-dof lines. */
+/* the full pose and b_i that step 1 stores for the kinds other than a sparse revolute joint */
+VT_INLINE void prefetch_full_pose(const vt_data *d, int kind, int f) {
+    __builtin_prefetch(d->El + 9 * f);
+    __builtin_prefetch(d->bias + 6 * f);
+    if (kind != VT_K_FIXED) __builtin_prefetch(d->rl + 3 * f);
+}
 VT_INLINE void prefetch_far_back(const vt_data *d, const vt_pbody *pb, int kind, int far, int f) {
     const char *q = (const char *)&pb[f];
     __builtin_prefetch(q);
@@ -266,11 +272,7 @@ VT_INLINE void prefetch_far_back(const vt_data *d, const vt_pbody *pb, int kind,
     __builtin_prefetch(d->vel + 6 * f);
     __builtin_prefetch(d->cs + 3 * f);
     __builtin_prefetch(d->gb + 3 * f);
-    if (kind != VT_K_REV && far) { /* the pose and b_i that step 1 stored in full */
-        __builtin_prefetch(d->El + 9 * f);
-        __builtin_prefetch(d->bias + 6 * f);
-        if (kind != VT_K_FIXED) __builtin_prefetch(d->rl + 3 * f);
-    }
+    if (kind != VT_K_REV && far) prefetch_full_pose(d, kind, f);
 }
 /* the per-dof lines of a body whose geometry is in: T_ii (multi-DOF), U, a' and M'_i's factor it writes */
 VT_INLINE void prefetch_back_dof(const vt_data *d, const vt_pbody *P, int kind) {
@@ -448,9 +450,7 @@ VT_INLINE void prefetch_far_fwd(const vt_data *d, const vt_pbody *pb, int kind, 
     if (kind == VT_K_PRI || kind == VT_K_REV) __builtin_prefetch((const char *)&pb[f] + 128); /* the axis */
     __builtin_prefetch(d->acc + 6 * f, 1);
     if (kind == VT_K_REV) { __builtin_prefetch(d->cs + 3 * f); __builtin_prefetch(d->vel + 6 * f); return; }
-    __builtin_prefetch(d->El + 9 * f);
-    __builtin_prefetch(d->bias + 6 * f);
-    if (kind != VT_K_FIXED) __builtin_prefetch(d->rl + 3 * f);
+    prefetch_full_pose(d, kind, f);
 }
 VT_INLINE void prefetch_fwd_dof(const vt_data *d, const vt_pbody *P, int kind) {
     const double *U = d->U + 6 * P->dof;

@@ -205,7 +205,7 @@ VT_INLINE void inertia_to_parent(const vt_data *d, const vt_pbody *P, const int 
  * parent other than k - 1 was visited a whole subtree ago: ask for body k's of those a few bodies
  * ahead, so the misses overlap the work. */
 #define VT_AHEAD 8
-#define VT_FAR 16 /* the streams of step 2 (prefetch_far_back) */
+#define VT_FAR 16 /* the pass-order streams of step 2, and of steps 1, 2 and 8 past the last-level cache */
 
 /* Cholesky of a symmetric K x K (upper triangle of A read), lower factor into L. 0 if not PD. */
 static inline int chol(int K, const double *A, double *L) {

@@ -5,9 +5,9 @@
 #include <pthread.h>
 #include <stdlib.h>
 
-/* cores, L2 and last-level cache sizes (bytes) from hwloc; 1 core, 1 MiB and the L2 when it cannot tell. Loading the
- * topology costs ~20 ms, so it is read once per process: the one piece of process-wide state in
- * the library, immutable after pthread_once. */
+/* cores, L2 and last-level cache sizes (bytes) from hwloc; 1 core, 1 MiB and the L2 when it cannot
+ * tell. Loading the topology costs ~20 ms, so it is read once per process: the one piece of
+ * process-wide state in the library, immutable after pthread_once. */
 static int hw_cores = 1;
 static long hw_l2 = 1L << 20, hw_llc = 0;
 static pthread_once_t hw_once = PTHREAD_ONCE_INIT;

@@ -288,7 +288,7 @@ struct vt_model {
     int *sched_bodies, *sched_ranges, *sched_spawn;
     int grain;                /* subtree size from which a subtree is a task */
     int default_threads;      /* cores reported by hwloc */
-    long l2_bytes, llc_bytes; /* the machine's L2 and last-level cache */
+    long l2_bytes;
     /* the kernel kinds (bit VT_K_*) whose steps 1, 2 and 8 prefetch every stream of a body VT_FAR
      * bodies ahead: where the passes' streams outrun the last-level cache (schedule.c); on a tree that
      * fits it costs issue slots for nothing */

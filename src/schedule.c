@@ -123,14 +123,15 @@ static long makespan(const vt_model *m, int p, long *w) {
 
 void vt__schedule_build(vt_model *m) {
     int cores;
-    vt__hw_query(&cores, &m->l2_bytes, &m->llc_bytes);
+    long llc_bytes;
+    vt__hw_query(&cores, &m->l2_bytes, &llc_bytes);
     /* About 2.3 KB of model and data a body (vtdyn info: 1064 + 1258 on revolute trees, 1116 + 1400
      * on mixed ones) pass through the caches each call. Measured (1 thread, AMD EPYC, 32 MiB L3,
-     * random trees of mixed joints): at 10^5 bodies the prefetches took 11% off a call; at 3000 and
-     * 10^4 bodies, which fit, they gained nothing and cost up to 2% where they ran. */
-    /* The cache a core can fill from: the last level, but not more than 32 L2s (a virtual machine
-     * may report the whole package's L3, 508 MiB on the EPYC host, where one core's share is 32 MiB). */
-    const double llc = m->llc_bytes < 32 * m->l2_bytes ? (double)m->llc_bytes : 32.0 * (double)m->l2_bytes;
+     * random trees of mixed joints): at 10^5 bodies the prefetches took 12-15% off a call; at 3000
+     * and 10^4 bodies, which fit, they gained nothing and cost up to 2% where they ran. The cache a
+     * core can fill from: the last level, but not more than 32 L2s (a virtual machine may report the
+     * whole package's L3, 508 MiB on the EPYC host, where one core's share is 32 MiB). */
+    const double llc = llc_bytes < 32 * m->l2_bytes ? (double)llc_bytes : 32.0 * (double)m->l2_bytes;
     const int stream = (double)m->n * 2300.0 > llc;
     /* The sparse revolute kernels' few streams the hardware prefetcher follows where their runs are
      * long (a revolute tree: nothing gained on one thread, 1.5% lost on two on the 2^16-body binary
