@@ -398,6 +398,8 @@ struct vt_data {
                           * 3 certified by the bound, 4 pivoted Cholesky of certified rank */
     int loop_eigen_only; /* tests: rank-deficient Ks by their eigenvalues (no pivoted certificate) */
     double k_cond;       /* condition estimate of K (1 / rcond, or the eigenvalue ratio) */
+    double k_cond_wf;    /* loop_solver 4: ||W||_F^2 of the last pivoted solve; k_cond is formed from it and
+                          * the factor Kf when asked for (vt_data_loop_condition), not on every call */
     vt_force_callback cb;
     void *cb_user;
     int in_cb;

@@ -330,36 +330,26 @@ VT_INLINE void through_onedof(const double u[6], const double E[9], const double
     sv_xform_force_T_ax(E, r, y, out, ax);
 }
 
-/* h <- h A_{k,p}: h - (h T) M'^-1 U^T, then carried to the parent (1-DOF joints: onedof_slot). h has
- * 6 + m entries on a modal body; out gets 6, plus the parent's modes through a node: returns how many */
-static int through_joint(const vt_model *m, const vt_data *d, int k, const double *h, double *out) {
-    double y[6], t[6], g[6];
+/* h <- h A_{k,p} on a rigid body that is not 1-DOF (onedof_slot has those): h - (h T) M'^-1 U^T, then
+ * carried to the parent. The row's G, g = L^-1 T^T h, is at hand, so M'^-1 T^T h = L^-T g: no second
+ * T^T h and forward solve (the same bits as the full solve, which runs the same two) */
+static void through_joint_rigid(const vt_model *m, const vt_data *d, int k, const double h[6], const double *g,
+                                double out[6]) {
+    double y[6], t[6], x[6];
     const vt_pbody *P = &m->pb[k];
-    if (P->kind == VT_K_MODAL) {
-        vt__modal_through(m, d, k, h, out);
-        return 6 + m->mb[P->mi].mp;
-    }
     if (P->kind == VT_K_FREE) { /* A_{i,i-1} = 0 exactly: nothing crosses a free joint */
         memset(out, 0, 6 * sizeof(double));
-        return 6;
+        return;
     }
     if (P->nv > 0) {
-        vt__apply_DinvSt(m, d, k, h, y);
+        memcpy(y, g, sizeof(double) * (size_t)P->nv);
+        lower_solve_T(P->nv, d->L + P->d2, y);
         vt__apply_U(m, d, k, y, t);
-        for (int c = 0; c < 6; c++) g[c] = h[c] - t[c];
+        for (int c = 0; c < 6; c++) x[c] = h[c] - t[c];
     } else {
-        memcpy(g, h, sizeof g);
+        memcpy(x, h, sizeof x);
     }
-    sv_xform_force_T(d->El + 9 * k, d->rl + 3 * k, g, out);
-    return 6;
-}
-
-/* through_joint for rows of h (stride nb) into out (stride no): returns the entries per row */
-static int through_rows(const vt_model *m, const vt_data *d, int k, const double *h, int nb, int rows, double *out,
-                        int no) {
-    int w = 6;
-    for (int i = 0; i < rows; i++) w = through_joint(m, d, k, h + nb * i, out + no * i);
-    return w;
+    sv_xform_force_T(d->El + 9 * k, d->rl + 3 * k, x, out);
 }
 
 /* the loop a row belongs to */
@@ -483,6 +473,26 @@ VT_INLINE void k_dest(const vt_model *m, vt_data *d, int t, double **Kb, size_t 
  * block of l1 for the loops l2 >= l1 through k (Eq. 52), and -H_k(l1) a_k in l1's rows of d (see
  * own_acc). Every block's sum runs over its bodies in descending pass order, chunk by chunk (k_dest),
  * whoever adds it up: vt__loop_k_chunk, or the serial sweep of steps 4-5 body by body. */
+/* k_slot's K summands of slot t1 with every later slot of its body: G_a . G_c, nv entries each */
+VT_INLINE void k_pairs(const vt_model *m, vt_data *d, int t1, double *Kb, size_t ld, const int nv) {
+    const int gs = m->gstride, k = m->act_body[t1], row1 = m->loops[m->act_loop[t1]].row;
+    const int r1 = m->loops[m->act_loop[t1]].rows;
+    for (int t2 = t1; t2 < m->act_begin[k + 1]; t2++) { /* act_loop ascends: loops l2 >= l1 */
+        const vt_mloop *L2 = &m->loops[m->act_loop[t2]];
+        for (int a = 0; a < r1; a++) {
+            const double *ga = d->Gall + (size_t)gs * (size_t)(m->act_grow[t1] + a);
+            double *Krow = Kb + (size_t)a * ld + (size_t)(L2->row - row1);
+            for (int c = t2 == t1 ? a : 0; c < L2->rows; c++) {
+                const double *gc = d->Gall + (size_t)gs * (size_t)(m->act_grow[t2] + c);
+                double x = 0;
+                _Pragma("GCC unroll 8")
+                for (int j = 0; j < nv; j++) x += ga[j] * gc[j];
+                Krow[c] += x;
+            }
+        }
+    }
+}
+
 static void k_slot(const vt_model *m, vt_data *d, int t1) {
     const int gs = m->gstride, k = m->act_body[t1];
     const vt_mloop *L1 = &m->loops[m->act_loop[t1]];
@@ -516,18 +526,11 @@ static void k_slot(const vt_model *m, vt_data *d, int t1) {
         }
         return;
     }
-    for (int t2 = t1; t2 < m->act_begin[k + 1]; t2++) { /* act_loop ascends: loops l2 >= l1 */
-        const vt_mloop *L2 = &m->loops[m->act_loop[t2]];
-        for (int a = 0; a < r1; a++) {
-            const double *ga = d->Gall + (size_t)gs * (size_t)(m->act_grow[t1] + a);
-            double *Krow = Kb + (size_t)a * ld + (size_t)(L2->row - row1);
-            for (int c = t2 == t1 ? a : 0; c < L2->rows; c++) {
-                const double *gc = d->Gall + (size_t)gs * (size_t)(m->act_grow[t2] + c);
-                double x = 0;
-                for (int j = 0; j < nv; j++) x += ga[j] * gc[j];
-                Krow[c] += x;
-            }
-        }
+    switch (nv) { /* the rigid joints' widths as constants: the dot products unrolled */
+    case 2: k_pairs(m, d, t1, Kb, ld, 2); break;
+    case 3: k_pairs(m, d, t1, Kb, ld, 3); break;
+    case 6: k_pairs(m, d, t1, Kb, ld, 6); break;
+    default: k_pairs(m, d, t1, Kb, ld, nv); break;
     }
 }
 
@@ -686,24 +689,25 @@ void vt__loop_h_body(const vt_model *m, vt_data *d, int k, int sum_k) {
             const int rows = m->loops[m->act_loop[t]].rows;
             double *h = d->H + m->act_off[t];
             h_gather(m, d, t, h, nb, rows);
+            int direct = 0;
+            double *out = h_out(m, d, t, &direct);
+            /* H_{a,i-1} gets H_ai A_{i,i-1}: 6 entries a row, or 6 + the node's modes (<= pnb) */
+            const int no = modal ? 6 + m->mb[P->mi].mp : 6;
             for (int i = 0; i < rows; i++) {
                 double *hi = h + nb * i, *g = d->Gall + (size_t)gs * (size_t)(m->act_grow[t] + i);
-                if (modal) vt__modal_loop_g(m, d, k, hi, g); /* already L^-1 T^T h */
-                else {
+                if (modal) {
+                    vt__modal_loop_g(m, d, k, hi, g); /* already L^-1 T^T h */
+                    if (out) vt__modal_through(m, d, k, hi, out + pnb * i);
+                } else {
                     for (int j = 0; j < nv; j++) {
                         const double *sj = S + 6 * j;
                         g[j] = hi[0] * sj[0] + hi[1] * sj[1] + hi[2] * sj[2] + hi[3] * sj[3] + hi[4] * sj[4] + hi[5] * sj[5];
                     }
                     lower_solve(nv, d->L + P->d2, g); /* L y = g */
+                    if (out) through_joint_rigid(m, d, k, hi, g, out + pnb * i);
                 }
-            }
-            int direct = 0;
-            double *out = h_out(m, d, t, &direct);
-            if (out) { /* H_{a,i-1} gets H_ai A_{i,i-1}: 6, or 6 + the node's modes <= pnb */
-                const int no = through_rows(m, d, k, h, nb, rows, out, pnb);
-                if (direct)
-                    for (int i = 0; i < rows; i++)
-                        for (int c = no; c < pnb; c++) out[pnb * i + c] = 0;
+                if (out && direct)
+                    for (int c = no; c < pnb; c++) out[pnb * i + c] = 0;
             }
         }
     }
@@ -861,12 +865,26 @@ static int solve_pivoted(const vt_model *m, vt_data *d, double *anorm_out) {
     woodbury_ginv(W, H, mr, k, y, t);
     w_mulv(W, mr, k, y, y + k); /* the dropped rows of [I; W] w */
     for (int i = 0; i < r; i++) d->lambda[piv[i] - 1] = y[i];
-    /* the condition over the kept part, kappa(L)^2, with kappa(L) <= kappa(L_11) sqrt(1 + ||W||_2^2):
-     * L_11's from dtrcon's 1-norm estimate, ||W||_F in place of ||W||_2 (an estimate, as dtrcon's is) */
-    double rc = 0;
-    LAPACKE_dtrcon_work(LAPACK_COL_MAJOR, '1', 'L', 'N', k, Lf, r, &rc, t, d->iwork + r);
-    d->k_cond = rc > 0 ? (1 + wf) / (rc * rc) : INFINITY;
+    /* the condition estimate waits for vt_data_loop_condition (pivoted_condition): dtrcon took a
+     * quarter of this solve's instructions, for a number no step of the dynamics reads */
+    d->k_cond_wf = wf;
     return k;
+}
+
+/* the condition over the kept part of the last pivoted solve, kappa(L)^2, with kappa(L) <=
+ * kappa(L_11) sqrt(1 + ||W||_2^2): L_11's from dtrcon's 1-norm estimate, ||W||_F in place of ||W||_2
+ * (an estimate, as dtrcon's is). L_11 is still in Kf: only a loop solve writes it. A query, not a
+ * dynamics call, so its workspace is its own (NaN where it cannot have it). */
+static double pivoted_condition(const vt_data *d) {
+    const int r = d->m->nrows, k = d->loop_rank;
+    double *t = malloc(sizeof(double) * 3 * (size_t)k);
+    int *iw = malloc(sizeof(int) * (size_t)k);
+    double rc = 0, cond = NAN;
+    if (t && iw && LAPACKE_dtrcon_work(LAPACK_COL_MAJOR, '1', 'L', 'N', k, d->Kf, r, &rc, t, iw) == 0)
+        cond = rc > 0 ? (1 + d->k_cond_wf) / (rc * rc) : INFINITY;
+    free(t);
+    free(iw);
+    return cond;
 }
 
 /* the minimum-norm lambda = V diag(1/e) V^T d over K's eigenvalues above the rank tolerance;
@@ -984,7 +1002,10 @@ vt_status vt__loop_solve(const vt_model *m, vt_data *d, vt_error *err) {
 
 /* ---- outputs --------------------------------------------------------------------------------- */
 int vt_data_loop_rank(const vt_data *d) { return d->m->nloops ? d->loop_rank : 0; }
-double vt_data_loop_condition(const vt_data *d) { return d->m->nloops ? d->k_cond : 1; }
+double vt_data_loop_condition(const vt_data *d) {
+    if (!d->m->nloops) return 1;
+    return d->loop_solver == 4 ? pivoted_condition(d) : d->k_cond;
+}
 const char *vt_data_loop_solver(const vt_data *d) {
     static const char *const names[] = {"cholesky", "cholesky, certified", "eigen", "cholesky, certified by a bound",
                                         "pivoted cholesky, certified rank"};

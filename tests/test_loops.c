@@ -271,6 +271,7 @@ static void pivoted_vs_eigen(vt_model *m, vt_data *d, const char *what, double *
     memcpy(q1, vt_data_qdd(d), sizeof(double) * (size_t)nv);
     memcpy(q1 + nv, vt_data_loop_lambda(d), sizeof(double) * (size_t)r);
     const double cond = vt_data_loop_condition(d);
+    assert_true(vt_data_loop_condition(d) == cond);
     assert_int_equal(vt_reference_forward(m, d, 1, ref, NULL, &err), VT_OK);
     d->loop_eigen_only = 1;
     forward_ok(m, d);
@@ -281,6 +282,10 @@ static void pivoted_vs_eigen(vt_model *m, vt_data *d, const char *what, double *
     const double dl = rel_err(q1 + nv, vt_data_loop_lambda(d), r);
     print_message("%-34s rank %2d of %d, cond %.1e (eigen %.1e): qdd error %.1e pivoted, %.1e eigen; lambda differ by %.1e\n",
                   what, rank, r, cond, vt_data_loop_condition(d), ep, ee, dl);
+    /* the pivoted estimate is formed when asked for, from the factor the solve left: the same
+     * number on a second query, and the eigenvalue ratio within the estimate's looseness */
+    assert_true(isfinite(cond));
+    assert_true(cond > 0.1 * vt_data_loop_condition(d) && cond < 100 * vt_data_loop_condition(d));
     *eq = fmax(*eq, fmax(ep, ee) / allow);
     *el = fmax(*el, dl / fmax(1e-6, 1e-15 * vt_data_loop_condition(d) * 100));
     d->loop_eigen_only = 0;
