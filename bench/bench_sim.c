@@ -6,8 +6,11 @@
  * choose (a small slow tree takes steps of seconds under BDF, each with more Newton and GMRES
  * iterations; docs/performance.md).
  *   bench_sim [NMAX] [SECONDS] [NMIN] [CASE]   CSV on stdout: case,n,loops,method,ns_per_body_step,fd_per_step
- * n = NMIN (100), 10 NMIN, .. NMAX; CASE: chain, random1 or random10 alone (default all three) */
+ * n = NMIN (100), 10 NMIN, .. NMAX; CASE: chain, modal, random1 or random10 alone (default all four).
+ * chain: a coiled revolute chain closed to the world by a ball; modal: a chain of flexible links
+ * (modal_chain) closed the same way; random: mixed joints, 1 or 10 balls to the world. */
 #include "bench_util.h"
+#include <cjson/cJSON.h>
 #include <math.h>
 #ifndef M_PI
 #define M_PI 3.14159265358979323846
@@ -44,6 +47,38 @@ static vt_builder *coiled_chain(int n) {
         d.spring_d[0] = 1e-3;
         if (vt_builder_add_body(b, &d, &err) < 0) die("chain", &err);
     }
+    const double g0[3] = {0, 0, 0};
+    vt_builder_set_gravity(b, g0);
+    return b;
+}
+
+/* `vtdyn generate chain --flex 2`: flexible links of two bending modes each, on their parent's tip
+ * node, with the generator's small deformation, released from rest (joint rates and modal rates 0)
+ * in zero gravity: the stored strain sets the links vibrating. anchor_loops closes the tip to the
+ * world. Why not the generator's state as it is: every joint turns at 0.2 rad/s, so the tip of a
+ * straight chain of 10^2 to 10^5 links moves at up to km/s, and the projection onto C v = 0 that
+ * stops it is an impulse at the tip, which spins the last links (18 rad/s at 10^2 links) and drives
+ * their modes out of the small-deformation model (M_i(eta) indefinite) within a few steps. */
+static vt_builder *modal_chain(int n) {
+    vt_generate_options g = {.kind = "chain", .n = n, .flex = 2, .seed = 7};
+    char *json = vt_generate(&g, &(vt_error){0});
+    cJSON *doc = json ? cJSON_Parse(json) : NULL;
+    free(json);
+    if (!doc) die("modal chain", NULL);
+    const cJSON *body;
+    cJSON_ArrayForEach(body, cJSON_GetObjectItemCaseSensitive(doc, "bodies")) {
+        cJSON *v;
+        cJSON_ArrayForEach(v, cJSON_GetObjectItemCaseSensitive(cJSON_GetObjectItemCaseSensitive(body, "joint"), "v"))
+            cJSON_SetNumberValue(v, 0);
+        cJSON_ArrayForEach(v, cJSON_GetObjectItemCaseSensitive(cJSON_GetObjectItemCaseSensitive(body, "flex"), "etad"))
+            cJSON_SetNumberValue(v, 0);
+    }
+    json = cJSON_PrintUnformatted(doc);
+    cJSON_Delete(doc);
+    vt_builder *b;
+    vt_error err;
+    if (!json || vt_scene_parse(json, strlen(json), "modal", &b, &err) != VT_OK) die("modal", &err);
+    free(json);
     const double g0[3] = {0, 0, 0};
     vt_builder_set_gravity(b, g0);
     return b;
@@ -181,6 +216,12 @@ int main(int argc, char **argv) {
             b = coiled_chain(n);
             anchor_loops(b, 1);
             run("chain", b, 1, seconds);
+            vt_builder_free(b);
+        }
+        if (!*only || !strcmp(only, "modal")) {
+            b = modal_chain(n);
+            anchor_loops(b, 1);
+            run("modal", b, 1, seconds);
             vt_builder_free(b);
         }
         for (int nl = 1; nl <= 10; nl += 9) {
