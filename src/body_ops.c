@@ -34,20 +34,6 @@ void vt__apply_DinvUt(const vt_model *m, const vt_data *d, int k, const double x
     }
 }
 
-/* z = M'^-1 T^T f (nv): N'_ii f */
-void vt__apply_DinvSt(const vt_model *m, const vt_data *d, int k, const double f[6], double *z) {
-    const vt_pbody *P = &m->pb[k];
-    double S[36];
-    if (P->nv == 0) return;
-    vt__body_S(m, d, k, S);
-    for (int i = 0; i < P->nv; i++) {
-        const double *s = S + 6 * i;
-        z[i] = s[0] * f[0] + s[1] * f[1] + s[2] * f[2] + s[3] * f[3] + s[4] * f[4] + s[5] * f[5];
-    }
-    if (P->kind == VT_K_REV || P->kind == VT_K_PRI) z[0] *= d->L[P->d2];
-    else chol_solve_lower(P->nv, d->L + P->d2, z);
-}
-
 /* out = U y (U = M*_i T_ii; for a free joint U = M*_i, recovered from its factor) */
 void vt__apply_U(const vt_model *m, const vt_data *d, int k, const double *y, double out[6]) {
     const vt_pbody *P = &m->pb[k];

@@ -230,8 +230,6 @@ static inline int chol(int K, const double *A, double *L) {
 VT_HIDDEN void vt__body_S(const vt_model *m, const vt_data *d, int k, double *S);
 /* z = M'^-1 U^T x (nv): minus A'_{i,i-1} applied to R_{i,i-1}-transported x */
 VT_HIDDEN void vt__apply_DinvUt(const vt_model *m, const vt_data *d, int k, const double x[6], double *z);
-/* z = M'^-1 T^T f (nv): N'_ii f */
-VT_HIDDEN void vt__apply_DinvSt(const vt_model *m, const vt_data *d, int k, const double f[6], double *z);
 /* out = U y (U = M*_i T_ii; for a free joint U = M*_i, recovered from its factor) */
 VT_HIDDEN void vt__apply_U(const vt_model *m, const vt_data *d, int k, const double *y, double out[6]);
 #endif

@@ -469,10 +469,6 @@ VT_INLINE void k_dest(const vt_model *m, vt_data *d, int t, double **Kb, size_t 
     }
 }
 
-/* Slot t1's share of K and d (body k on loop l1's path): the summands G_k(l1) G_k(l2)^T of K's row
- * block of l1 for the loops l2 >= l1 through k (Eq. 52), and -H_k(l1) a_k in l1's rows of d (see
- * own_acc). Every block's sum runs over its bodies in descending pass order, chunk by chunk (k_dest),
- * whoever adds it up: vt__loop_k_chunk, or the serial sweep of steps 4-5 body by body. */
 /* k_slot's K summands of slot t1 with every later slot of its body: G_a . G_c, nv entries each */
 VT_INLINE void k_pairs(const vt_model *m, vt_data *d, int t1, double *Kb, size_t ld, const int nv) {
     const int gs = m->gstride, k = m->act_body[t1], row1 = m->loops[m->act_loop[t1]].row;
@@ -493,6 +489,10 @@ VT_INLINE void k_pairs(const vt_model *m, vt_data *d, int t1, double *Kb, size_t
     }
 }
 
+/* Slot t1's share of K and d (body k on loop l1's path): the summands G_k(l1) G_k(l2)^T of K's row
+ * block of l1 for the loops l2 >= l1 through k (Eq. 52), and -H_k(l1) a_k in l1's rows of d (see
+ * own_acc). Every block's sum runs over its bodies in descending pass order, chunk by chunk (k_dest),
+ * whoever adds it up: vt__loop_k_chunk, or the serial sweep of steps 4-5 body by body. */
 static void k_slot(const vt_model *m, vt_data *d, int t1) {
     const int gs = m->gstride, k = m->act_body[t1];
     const vt_mloop *L1 = &m->loops[m->act_loop[t1]];
