@@ -429,7 +429,10 @@ static vt_status correction(const vt_model *m, vt_data *d, const double *e, doub
     vt__factors_at_q(m, d, 0);
     vt_status st = VT_OK;
     if (how != CORR_POSED) {
-        if (how == CORR_FORWARD) memset(d->apr, 0, sizeof(double) * (size_t)m->nv);
+        if (how == CORR_FORWARD) {
+            memset(d->apr, 0, sizeof(double) * (size_t)m->nv);
+            if (m->nmb) vt__modal_zero_accel_terms(m, d);
+        }
         for (int i = 0; i < m->nrows; i++) d->dvec[i] = -e[i];
     } else {
         const int bad = vt__back_range(m, d, 0, m->n);

@@ -693,11 +693,11 @@ vt_status vt_sim_advance(vt_sim *s, double t_out, vt_error *err) {
             if (whole_step) s->kstep++;
             s->t = whole_step ? s->t0 + (double)s->kstep * s->o.dt : t_out;
             if (s->o.stabilization == 2 && m->nloops) { /* onto the manifold after every step */
-                /* the projection's first step with the last stage's operator (rigid models, loops
+                /* the projection's first step with the last stage's operator (loops
                  * on, a step that ended on a forward call): d->q is still that stage's. Where the
                  * step went far, that step contracts little and the next is a full one (a coiled
                  * 10^5-body chain at dt 1e-4 moves 0.11-0.13 rad a step, and the chord still paid) */
-                int after_forward = !m->nmb && (m->plan & VT_EFFECT_LOOPS) && s->o.method != VT_INT_SYMPLECTIC;
+                int after_forward = (m->plan & VT_EFFECT_LOOPS) && s->o.method != VT_INT_SYMPLECTIC;
                 for (int j = 0; after_forward && j < nq; j++) after_forward = fabs(s->y[j] - s->d->q[j]) <= 0.25;
                 memcpy(s->d->q, s->y, sizeof(double) * (size_t)nq);
                 memcpy(s->d->v, s->y + nq, sizeof(double) * (size_t)nv);

@@ -489,6 +489,7 @@ VT_HIDDEN void vt__modal_fwd(const vt_model *m, vt_data *d, int k, int vel, int 
 VT_HIDDEN void vt__flex_lock(const vt_model *m, vt_data *d);
 VT_HIDDEN int vt__modal_mass_ok(const vt_model *m, const vt_data *d, int k);
 VT_HIDDEN double vt__modal_pivot(const vt_model *m, const vt_data *d, int k);
+VT_HIDDEN void vt__modal_zero_accel_terms(const vt_model *m, vt_data *d);
 /* the loop stage on a body running the modal kernels (loops.c): w_dot_i (Eq. 42); g = L^-1 T^T h
  * (nt) for K (Eq. 52); h A_{i,i-1} (6 + the parent's modes) for Eqs. 51 and 37 */
 VT_HIDDEN void vt__modal_wdot(const vt_model *m, const vt_data *d, int k, const double *wp, const double *wpm, int vel,

@@ -845,8 +845,21 @@ void vt__modal_fwd(const vt_model *m, vt_data *d, int k, int vel, int loops) {
     modal_fwd(m, d, k, vel, loops, nm, m->pb[k].nv, -1, 0);
 }
 
+/* a'_i of every modal body zeroed (rho', and z, the modes' part): step 2's factors then serve a pass
+ * whose forces are all zero, as a'_i = 0 does for the rigid bodies (the projection's chord step with
+ * a forward call's operator) */
+void vt__modal_zero_accel_terms(const vt_model *m, vt_data *d) {
+    for (int i = 0; i < m->nmb; i++) {
+        const vt_mbody *B = &m->mb[i];
+        const mws_t w = ws_of(m, d, B);
+        memset(w.rho, 0, sizeof(double) * (size_t)m->pb[B->body].nv);
+        memset(w.z, 0, sizeof(double) * (size_t)B->nm);
+    }
+}
+
 #else
 int vt__modal_mass_ok(const vt_model *m, const vt_data *d, int k) { return 1; }
+void vt__modal_zero_accel_terms(const vt_model *m, vt_data *d) {}
 #endif
 
 #ifndef VT_NO_MODAL

@@ -461,6 +461,45 @@ static void test_loop_stabilization(void **s) {
     assert_true(err_none > 10 * err_baum);
 }
 
+/* The projection's chord step with a forward call's operator (its factors, H rows and K, a'_i
+ * zeroed) against the full correction, both at the q that forward call ran at: the same operator,
+ * so the same x to rounding. On a modal model a'_i also lives in the modal kernels' workspace (rho'
+ * and z); a bias term left there would show as an O(1) difference. Rigid: a mixed random tree with
+ * two loops; modal: a chain of flexible links with one. The states are moved off the manifold. */
+static void test_chord_after_forward(void **st) {
+    (void)st;
+    const vt_generate_options cases[2] = {{.kind = "random", .n = 40, .joint = "mixed", .loops = 2, .seed = 3},
+                                          {.kind = "chain", .n = 30, .flex = 2, .loops = 1, .seed = 5}};
+    for (int c = 0; c < 2; c++) {
+        vt_model *m = generated_model(&cases[c], 0);
+        vt_data *d = vt_data_create(m);
+        vt_data_set_threads(d, 1);
+        const int nq = vt_model_nq(m), nv = vt_model_nv(m), r = vt_model_loop_rows(m);
+        /* (the modal chain less: its links' modes leave the small-deformation model near 4e-3) */
+        for (int k = 0; k < nq; k++) vt_data_q(d)[k] += (c ? 1e-5 : 1e-3) * sin(k + 1.0);
+        vt__normalise_quaternions(m, vt_data_q(d));
+        double *phi = malloc(sizeof(double) * (size_t)r), *x1 = malloc(sizeof(double) * (size_t)nv),
+               *x2 = malloc(sizeof(double) * (size_t)nv);
+        vt_error err;
+        assert_int_equal(vt_forward(m, d, &err), VT_OK);
+        vt_loop_rates(m, d, phi, NULL); /* step 1 at the same q: the forward call's factors stay */
+        double e = 0;
+        for (int i = 0; i < r; i++) e = fmax(e, fabs(phi[i]));
+        assert_true(e > 1e-8);
+        if (vt__constraint_correction_after_forward(m, d, phi, x1, &err) != VT_OK) fail_msg("%s", err.msg);
+        vt_loop_rates(m, d, phi, NULL);
+        if (vt__constraint_correction_posed(m, d, phi, x2, &err) != VT_OK) fail_msg("%s", err.msg);
+        double dx = 0, xn = 0;
+        for (int k = 0; k < nv; k++) { dx = fmax(dx, fabs(x1[k] - x2[k])); xn = fmax(xn, fabs(x2[k])); }
+        print_message("%s: |phi| %.1e, |x| %.1e, chord step with the forward call's operator against the full one: %.1e\n",
+                      c ? "modal chain, 30 links, 1 loop" : "mixed random tree, 40 bodies, 2 loops", e, xn, dx / xn);
+        assert_true(xn > 0 && dx <= 1e-9 * xn);
+        free(phi); free(x1); free(x2);
+        vt_data_free(d);
+        vt_model_free(m);
+    }
+}
+
 /* a free body spinning about its intermediate axis (with a small perturbation) flips over;
  * energy and world angular momentum stay to 1e-8 with DOPRI at rtol 1e-12 */
 static void test_intermediate_axis(void **s) {
@@ -637,6 +676,7 @@ int main(void) {
         cmocka_unit_test(test_symplectic_quasi_velocities),
         cmocka_unit_test(test_energy),
         cmocka_unit_test(test_loop_stabilization),
+        cmocka_unit_test(test_chord_after_forward),
         cmocka_unit_test(test_intermediate_axis),
         cmocka_unit_test(test_layout_invariance),
     };
