@@ -414,9 +414,9 @@ vt_status vt_body_jacobian(const vt_model *m, vt_data *d, int body, const double
  * poses of the current q in step 8: x = -M0^-1 C0^T K0^+ e, steps 6-8 only. For the iterations after
  * a small correction, where the operator's change, O(|dq|), only slows the convergence by that
  * factor; the data's passes must not have run since that correction (positions may).
- * FORWARD, the same chord with the last forward call's operator (rigid bodies only: the modal
- * kernels keep their bias terms elsewhere): that call's a'_i carry gravity, velocity terms and loads,
- * the correction's are zero. */
+ * FORWARD, the same chord with the last forward call's operator: that call's a'_i carry gravity,
+ * velocity terms and loads, the correction's are zero (d->apr, and on modal bodies rho' and z in the
+ * modal workspace, vt__modal_zero_accel_terms). */
 enum { CORR_POSED, CORR_AGAIN, CORR_FORWARD };
 static vt_status correction(const vt_model *m, vt_data *d, const double *e, double *x, int how, vt_error *err) {
     memset(d->tau_eff, 0, sizeof(double) * (size_t)m->nv);

@@ -119,7 +119,7 @@ static double phi_floor(const vt_model *m, const vt_data *d) {
  * x = -H^-1 J^T K^+ e: through the loop stage (O(n) per iteration, no allocation: the data's pwork;
  * once a correction is small, the next ones with its operator) or, dense, by the reference; returns
  * the largest corrections. after_forward: the data's factors are a vt_forward's at a q near d->q (an
- * integrator's last stage, rigid bodies only), so the first step can be a chord step with them. */
+ * integrator's last stage), so the first step can be a chord step with them. */
 static vt_status project_with(const vt_model *m, vt_data *d, int dense, int after_forward, long counts[2], double *dq_out,
                               double *dv_out, vt_error *err) {
     const int nv = m->nv, r = m->nrows;
