@@ -849,6 +849,7 @@ void vt__modal_fwd(const vt_model *m, vt_data *d, int k, int vel, int loops) {
  * whose forces are all zero, as a'_i = 0 does for the rigid bodies (the projection's chord step with
  * a forward call's operator) */
 void vt__modal_zero_accel_terms(const vt_model *m, vt_data *d) {
+    if (m->flex_locked) return; /* flex off: rigid kernels on the bodies, and no modal workspace */
     for (int i = 0; i < m->nmb; i++) {
         const vt_mbody *B = &m->mb[i];
         const mws_t w = ws_of(m, d, B);

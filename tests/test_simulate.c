@@ -468,15 +468,21 @@ static void test_loop_stabilization(void **s) {
  * two loops; modal: a chain of flexible links with one. The states are moved off the manifold. */
 static void test_chord_after_forward(void **st) {
     (void)st;
-    const vt_generate_options cases[2] = {{.kind = "random", .n = 40, .joint = "mixed", .loops = 2, .seed = 3},
+    const vt_generate_options cases[3] = {{.kind = "random", .n = 40, .joint = "mixed", .loops = 2, .seed = 3},
+                                          {.kind = "chain", .n = 30, .flex = 2, .loops = 1, .seed = 5},
                                           {.kind = "chain", .n = 30, .flex = 2, .loops = 1, .seed = 5}};
-    for (int c = 0; c < 2; c++) {
-        vt_model *m = generated_model(&cases[c], 0);
+    static const char *const what[3] = {"mixed random tree, 40 bodies, 2 loops", "modal chain, 30 links, 1 loop",
+                                        "the same, flex off (rigid at its eta)"};
+    for (int c = 0; c < 3; c++) {
+        vt_builder *b = generated_builder(&cases[c]);
+        if (c == 2) vt_builder_set_effect(b, VT_EFFECT_FLEX, 0); /* no modal workspace to zero */
+        vt_model *m = compile_ok(b);
+        vt_builder_free(b);
         vt_data *d = vt_data_create(m);
         vt_data_set_threads(d, 1);
         const int nq = vt_model_nq(m), nv = vt_model_nv(m), r = vt_model_loop_rows(m);
         /* (the modal chain less: its links' modes leave the small-deformation model near 4e-3) */
-        for (int k = 0; k < nq; k++) vt_data_q(d)[k] += (c ? 1e-5 : 1e-3) * sin(k + 1.0);
+        for (int k = 0; k < nq; k++) vt_data_q(d)[k] += (c == 1 ? 1e-5 : 1e-3) * sin(k + 1.0);
         vt__normalise_quaternions(m, vt_data_q(d));
         double *phi = malloc(sizeof(double) * (size_t)r), *x1 = malloc(sizeof(double) * (size_t)nv),
                *x2 = malloc(sizeof(double) * (size_t)nv);
@@ -492,7 +498,7 @@ static void test_chord_after_forward(void **st) {
         double dx = 0, xn = 0;
         for (int k = 0; k < nv; k++) { dx = fmax(dx, fabs(x1[k] - x2[k])); xn = fmax(xn, fabs(x2[k])); }
         print_message("%s: |phi| %.1e, |x| %.1e, chord step with the forward call's operator against the full one: %.1e\n",
-                      c ? "modal chain, 30 links, 1 loop" : "mixed random tree, 40 bodies, 2 loops", e, xn, dx / xn);
+                      what[c], e, xn, dx / xn);
         assert_true(xn > 0 && dx <= 1e-9 * xn);
         free(phi); free(x1); free(x2);
         vt_data_free(d);
