@@ -274,15 +274,17 @@ VT_INLINE void prefetch_far_back(const vt_data *d, const vt_pbody *pb, int kind,
     __builtin_prefetch(d->gb + 3 * f);
     if (kind != VT_K_REV && far) prefetch_full_pose(d, kind, f);
 }
+/* a multi-DOF joint's T_ii, its three lines (S exists only where a model has multi-DOF joints) */
+VT_INLINE void prefetch_S(const vt_data *d, const vt_pbody *P) {
+    const double *S = d->S + 6 * P->dof;
+    __builtin_prefetch(S);
+    __builtin_prefetch(S + 8);
+    __builtin_prefetch(S + 16);
+}
 /* the per-dof lines of a body whose geometry is in: T_ii (multi-DOF), U, a' and M'_i's factor it writes */
 VT_INLINE void prefetch_back_dof(const vt_data *d, const vt_pbody *P, int kind) {
     const double *U = d->U + 6 * P->dof, *L = d->L + P->d2;
-    if (kind == VT_K_MULTI) { /* (S exists where a model has multi-DOF joints) */
-        const double *S = d->S + 6 * P->dof;
-        __builtin_prefetch(S);
-        __builtin_prefetch(S + 8);
-        __builtin_prefetch(S + 16);
-    }
+    if (kind == VT_K_MULTI) prefetch_S(d, P);
     __builtin_prefetch(U, 1);
     __builtin_prefetch(d->apr + P->dof, 1);
     __builtin_prefetch(L, 1);
@@ -459,12 +461,7 @@ VT_INLINE void prefetch_fwd_dof(const vt_data *d, const vt_pbody *P, int kind) {
     __builtin_prefetch(d->L + P->d2);
     __builtin_prefetch(d->qdd + P->voff, 1);
     if (kind == VT_K_MULTI || kind == VT_K_SPH) { __builtin_prefetch(U + 8); __builtin_prefetch(U + 16); }
-    if (kind == VT_K_MULTI) {
-        const double *S = d->S + 6 * P->dof;
-        __builtin_prefetch(S);
-        __builtin_prefetch(S + 8);
-        __builtin_prefetch(S + 16);
-    }
+    if (kind == VT_K_MULTI) prefetch_S(d, P);
 }
 
 /* step 8 over [b, e), parents first: (A'_{i,i-1}, a'_i, v_dot_{i-1}) => v'_dot_i (Eq. 25), v_dot_i (Eq. 7):
