@@ -397,7 +397,9 @@ struct vt_data {
     int loop_solver;     /* how K lambda = d was solved last: 0 Cholesky, 1 certified by the shifted factor, 2 eigen,
                           * 3 certified by the bound, 4 pivoted Cholesky of certified rank */
     int loop_eigen_only; /* tests: rank-deficient Ks by their eigenvalues (no pivoted certificate) */
-    double k_cond;       /* condition estimate of K (1 / rcond, or the eigenvalue ratio) */
+    double k_cond;       /* condition estimate of K (1 / rcond, or the eigenvalue ratio); NaN after a
+                          * Cholesky solve whose bound settled the rank: formed when asked for */
+    double k_anorm;      /* ||K||_1 of the last full-rank Cholesky solve (that estimate's input) */
     double k_cond_wf;    /* loop_solver 4: ||W||_F^2 of the last pivoted solve; k_cond is formed from it and
                           * the factor Kf when asked for (vt_data_loop_condition), not on every call */
     vt_force_callback cb;

@@ -887,6 +887,20 @@ static double pivoted_condition(const vt_data *d) {
     return cond;
 }
 
+/* 1 / dpocon's estimate from the factor Kf of the last full-rank solve that left it for the query
+ * (vt__loop_solve): the number the solve would have formed. Its workspace is its own, as
+ * pivoted_condition's (NaN where it cannot have it). */
+static double cholesky_condition(const vt_data *d) {
+    const int r = d->m->nrows;
+    double *t = malloc(sizeof(double) * 3 * (size_t)r);
+    int *iw = malloc(sizeof(int) * (size_t)r);
+    double rc = 0, cond = NAN;
+    if (t && iw && LAPACKE_dpocon_work(LAPACK_COL_MAJOR, 'L', r, d->Kf, r, d->k_anorm, &rc, t, iw) == 0) cond = 1 / rc;
+    free(t);
+    free(iw);
+    return cond;
+}
+
 /* the minimum-norm lambda = V diag(1/e) V^T d over K's eigenvalues above the rank tolerance;
  * the rank, the condition over the kept eigenvalues, and lambda_max into *emax */
 static vt_status solve_eigen(const vt_model *m, vt_data *d, double *emax_out, vt_error *err) {
@@ -932,27 +946,34 @@ vt_status vt__loop_solve(const vt_model *m, vt_data *d, vt_error *err) {
     /* K is symmetric, so its row-major storage is also column-major: the _work, column-major entry
      * points take it as it is, with the data's workspace (no copy, no allocation) */
     int info = LAPACKE_dpotrf_work(LAPACK_COL_MAJOR, 'L', r, d->Kf, r);
-    double rcond = 0, anorm = 0; /* ||K||_1 only where K has a factor (a failed one goes to the eigenvalues) */
+    double rcond = NAN, anorm = 0; /* ||K||_1 only where K has a factor (a failed one goes to the eigenvalues) */
+    int full = 0;
     if (info == 0) {
+        /* Full rank for certain: first by a rigorous bound on ||K^-1||_2 from the factor, lambda_min(L L^T)
+         * >= 1 / B2 (inv_factor_bound: two triangular solves of positive terms). L L^T is K up to
+         * Cholesky's backward error (about r u ||K||), so lambda_min(K) > tol ||K||_1 >= tol lambda_max
+         * when 1 / B2 clears it with that error and a factor 2 to spare. Where it clears it 100 times
+         * over (the condition is below 1 / (200 tol) for certain), that is all the solve needs: dpocon's
+         * estimate then waits for vt_data_loop_condition (on a ball-closed 100-body chain it was 14k
+         * instructions a call, a tenth of the forward call). */
         anorm = anorm_upper(d->K, r, d->ev);
-        LAPACKE_dpocon_work(LAPACK_COL_MAJOR, 'L', r, d->Kf, r, anorm, &rcond, d->lwork, d->iwork);
-    }
-    /* Full rank for certain when the condition estimate is far from the rank tolerance: for a
-     * symmetric positive definite K the 2-norm condition is at most the 1-norm one, which dpocon
-     * estimates from below (within a small factor); a margin of 100 covers that. Nearer the
-     * tolerance, a bound on ||K^-1||_2 from the factor (inv_factor_bound) may settle it; otherwise
-     * K - sigma I with sigma = tol ||K||_1 >= tol lambda_max is factored too: if it is
-     * positive definite, lambda_min > sigma, which is full rank by model.md's definition (Cholesky's
-     * backward error, about r u ||K||, is far below sigma), at the cost of one more factorisation
-     * instead of an eigen-decomposition (9x the flops). Otherwise decide from the eigenvalues. */
-    int full = info == 0 && rcond > 100.0 * m->rank_tol;
-    if (info == 0 && !full) {
-        /* first the cheap certificate: lambda_min(L L^T) >= 1 / B2, and L L^T is K up to Cholesky's
-         * backward error (about r u ||K||), so lambda_min(K) > tol ||K||_1 >= tol lambda_max when 1 / B2
-         * clears it with that error and a factor 2 to spare; two triangular solves instead of a
-         * factorisation. The bound can be pessimistic; then the shifted factorisation decides. */
-        const double B2 = inv_factor_bound(d->Kf, r, r, d->Gs);
-        if (1 / B2 > 2 * (m->rank_tol + 4 * r * DBL_EPSILON) * anorm) full = 4;
+        const double need = 2 * (m->rank_tol + 4 * r * DBL_EPSILON) * anorm, B2 = inv_factor_bound(d->Kf, r, r, d->Gs);
+        if (1 / B2 > 100 * need) full = 1;
+        else {
+            /* Nearer the tolerance: the 1-norm condition estimate (for a symmetric positive definite K
+             * the 2-norm condition is at most the 1-norm one, which dpocon estimates from below, within
+             * a small factor; a margin of 100 covers that), then the bound with its margin of 2 alone;
+             * otherwise K - sigma I with sigma = tol ||K||_1 >= tol lambda_max is factored too: if it
+             * is positive definite, lambda_min > sigma, which is full rank by model.md's definition
+             * (Cholesky's backward error, about r u ||K||, is far below sigma), at the cost of one
+             * more factorisation instead of an eigen-decomposition (9x the flops). Otherwise decide
+             * from the eigenvalues. The bound can be pessimistic (a long K); the estimate is not a
+             * proof: each settles what the other cannot. */
+            rcond = 0;
+            LAPACKE_dpocon_work(LAPACK_COL_MAJOR, 'L', r, d->Kf, r, anorm, &rcond, d->lwork, d->iwork);
+            if (rcond > 100.0 * m->rank_tol) full = 1;
+            else if (1 / B2 > need) full = 4;
+        }
     }
     if (info == 0 && !full) {
         double *Ks = d->lwork; /* r x r of the dsyevd workspace, which is 1 + 6r + 2r^2 long */
@@ -961,12 +982,13 @@ vt_status vt__loop_solve(const vt_model *m, vt_data *d, vt_error *err) {
         for (int i = 0; i < r; i++) Ks[(size_t)i * r + i] -= sigma;
         full = LAPACKE_dpotrf_work(LAPACK_COL_MAJOR, 'L', r, Ks, r) == 0 ? 2 : 0;
     }
-    d->loop_solver = full ? full - 1 : 2; /* full: 1 estimate, 2 shifted factor, 4 bound */
+    d->loop_solver = full ? full - 1 : 2; /* full: 1 a wide margin (bound or estimate), 2 shifted factor, 4 bound */
     if (full) {
         memcpy(d->lambda, d->dvec, sizeof(double) * (size_t)r);
         LAPACKE_dpotrs_work(LAPACK_COL_MAJOR, 'L', r, 1, d->Kf, r, d->lambda, r);
         d->loop_rank = r;
-        d->k_cond = 1 / rcond;
+        d->k_cond = 1 / rcond; /* NaN: the bound settled it, and the estimate waits for its query */
+        d->k_anorm = anorm;
     } else {
         double scale = 0; /* lambda_max(K), or the bound ||K||_1 on it */
         const int rank = d->loop_eigen_only ? 0 : solve_pivoted(m, d, &scale);
@@ -1004,7 +1026,8 @@ vt_status vt__loop_solve(const vt_model *m, vt_data *d, vt_error *err) {
 int vt_data_loop_rank(const vt_data *d) { return d->m->nloops ? d->loop_rank : 0; }
 double vt_data_loop_condition(const vt_data *d) {
     if (!d->m->nloops) return 1;
-    return d->loop_solver == 4 ? pivoted_condition(d) : d->k_cond;
+    if (d->loop_solver == 4) return pivoted_condition(d);
+    return isnan(d->k_cond) && d->loop_solver == 0 ? cholesky_condition(d) : d->k_cond;
 }
 const char *vt_data_loop_solver(const vt_data *d) {
     static const char *const names[] = {"cholesky", "cholesky, certified", "eigen", "cholesky, certified by a bound",

@@ -4,6 +4,7 @@
  * four-bars, and the loop wrenches as external loads on the cut system. */
 #include "testutil.h"
 #include "internal.h" /* loop_eigen_only: the rank-deficient solve by eigenvalues, to compare */
+#include <lapacke.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -213,6 +214,23 @@ static void test_spatial_four_bar(void **s) {
     assert_int_equal(vt_data_loop_rank(d), 3);
     assert_string_equal(vt_data_loop_solver(d), "cholesky");
     check_reference(m, d, 1e-10);
+    /* the bound settled the rank, so the condition estimate is formed when asked for, from the factor
+     * the solve left: dpocon's number on K's own factor (as the solve formed it before), the same on
+     * a second query, and K's eigenvalue ratio within the estimate's looseness (K row-major is its
+     * upper triangle, so column-major its lower: the solve's storage) */
+    const double cond = vt_data_loop_condition(d);
+    assert_true(isnan(d->k_cond));
+    assert_true(vt_data_loop_condition(d) == cond);
+    double K[9], Kc[9], ev[3], rc = 0;
+    memcpy(K, d->K, sizeof K);
+    memcpy(Kc, d->K, sizeof K);
+    const double anorm = LAPACKE_dlansy(LAPACK_COL_MAJOR, '1', 'L', 3, K, 3);
+    assert_int_equal(LAPACKE_dpotrf(LAPACK_COL_MAJOR, 'L', 3, K, 3), 0);
+    assert_int_equal(LAPACKE_dpocon(LAPACK_COL_MAJOR, 'L', 3, K, 3, anorm, &rc), 0);
+    assert_int_equal(LAPACKE_dsyev(LAPACK_COL_MAJOR, 'N', 'L', 3, Kc, 3, ev), 0);
+    print_message("four-bar ball: cond %.6e, dpocon on K %.6e, eigenvalue ratio %.3e\n", cond, 1 / rc, ev[2] / ev[0]);
+    assert_true(fabs(cond * rc - 1) <= 1e-12);
+    assert_true(cond > 0.1 * ev[2] / ev[0] && cond < 100 * ev[2] / ev[0]);
     vt_data_free(d); vt_model_free(m); vt_builder_free(bb);
 }
 

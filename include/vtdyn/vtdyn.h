@@ -431,7 +431,8 @@ VT_API const double *vt_data_loop_phi(const vt_data *d);
 VT_API int vt_data_loop_rank(const vt_data *d);
 /* after vt_forward: the condition estimate of K (over its retained eigenvalues when rank-deficient) */
 VT_API double vt_data_loop_condition(const vt_data *d);
-/* after vt_forward: how K lambda = d was solved: "cholesky" (full rank by the condition estimate),
+/* after vt_forward: how K lambda = d was solved: "cholesky" (full rank with a wide margin: by a
+ * rigorous bound on ||K^-1|| from the factor, or else by the condition estimate),
  * "cholesky, certified by a bound" (an estimate near the rank tolerance, but a rigorous bound on
  * ||K^-1|| from the factor shows full rank), "cholesky, certified" (the bound could not tell;
  * K - tol ||K||_1 I factored too, so full rank for certain), "pivoted cholesky, certified rank"
