@@ -5,46 +5,84 @@
 #include <math.h>
 #include <string.h>
 
+/* The state and the per-body arrays come from one block, each on a cache line of its own, and each
+ * large one at its own offset modulo 4 KiB. Allocated one by one, the large arrays landed wherever
+ * the heap's history put them: glibc maps each anew, so that they began within a few hundred bytes
+ * of one another modulo 4 KiB (El at 32, vel at 128, bias at 144, pcon at 160, acc at 192 in one
+ * run), and which entries of vel, bias, pcon and acc shared their address bits below 4 KiB (what
+ * store-to-load forwarding compares first) depended on what the process had allocated before. One
+ * block makes the layout the model's alone; it is also one allocation and one free instead of 30.
+ * The modal kernels' and the stages' declared workspaces (vt__ws_declare) come from it too. */
+typedef struct {
+    char *base;
+    size_t off;
+    int nlarge;
+} arena_t;
+static void *carve(arena_t *a, size_t count, size_t size) {
+    const size_t bytes = count * size;
+    size_t off = (a->off + 63) & ~(size_t)63;
+    if (bytes >= 16384) { /* 4 KiB of padding at most, where the array is four times that or more */
+        const size_t want = (size_t)(a->nlarge++ * 3 % 64) * 64;
+        off += (want - off % 4096 + 4096) % 4096;
+    }
+    a->off = off + bytes;
+    return a->base ? a->base + off : NULL;
+}
+/* carves the arrays from a (a sizing pass where a->base is NULL) */
+static void carve_all(vt_data *d, const vt_model *m, arena_t *a) {
+    size_t n = (size_t)m->n, nv = (size_t)m->nv + 1, nq = (size_t)m->nq + 1;
+    d->q = carve(a, nq, sizeof(double));
+    d->v = carve(a, nv, sizeof(double));
+    d->tau = carve(a, nv, sizeof(double));
+    d->qdd = carve(a, nv, sizeof(double));
+    d->tau_eff = carve(a, nv, sizeof(double));
+    d->El = carve(a, 9 * n, sizeof(double));
+    d->rl = carve(a, 3 * n, sizeof(double));
+    d->cs = carve(a, 3 * n, sizeof(double));
+    d->Ew = carve(a, 9 * n, sizeof(double));
+    d->rw = carve(a, 3 * n, sizeof(double));
+    d->gb = carve(a, 3 * n, sizeof(double));
+    d->vel = carve(a, 6 * n, sizeof(double));
+    d->bias = carve(a, 6 * n, sizeof(double));
+    d->pcon = carve(a, 6 * n, sizeof(double));
+    d->con = carve(a, n, sizeof(sym6));
+    d->acc = carve(a, 6 * n, sizeof(double));
+    d->fext = carve(a, 6 * n, sizeof(double));
+    d->xfrc = carve(a, 6 * n + 1, sizeof(double));
+    d->xout = carve(a, 16 * n + 1, sizeof(double));
+    d->S = carve(a, 6 * nv, sizeof(double));
+    d->U = carve(a, 6 * nv, sizeof(double));
+    d->L = carve(a, (size_t)m->ndof2 + 1, sizeof(double));
+    d->apr = carve(a, nv, sizeof(double));
+    d->dyn_acc = carve(a, 6 * n + 1, sizeof(double));
+    d->dyn_f = carve(a, 6 * n + 1, sizeof(double));
+    d->dyn_ic = carve(a, n + 1, sizeof(sym6));
+    d->qfact = carve(a, nq, sizeof(double));
+    d->pwork = carve(a, nv + 2 * (size_t)m->nrows + 1, sizeof(double));
+    d->mws = carve(a, (size_t)m->mws_size + 1, sizeof(double));
+    d->acc_out = carve(a, 6 + VT_MAX_MODES, sizeof(double));
+    for (int w = 0; w < m->nws; w++) { /* what the stages declared (vt__ws_declare) */
+        void *p = carve(a, m->ws[w].count, m->ws[w].size);
+        memcpy((char *)d + m->ws[w].field, &p, sizeof p);
+    }
+}
+
 vt_data *vt_data_create(const vt_model *m) {
     if (!m) return NULL;
     vt_data *d = calloc(1, sizeof *d);
     if (!d) return NULL;
-    size_t n = (size_t)m->n, nv = (size_t)m->nv + 1, nq = (size_t)m->nq + 1;
+    size_t n = (size_t)m->n;
     d->m = m;
-    d->q = calloc(nq, sizeof(double));
-    d->v = calloc(nv, sizeof(double));
-    d->tau = calloc(nv, sizeof(double));
-    d->qdd = calloc(nv, sizeof(double));
-    d->tau_eff = calloc(nv, sizeof(double));
-    d->El = calloc(9 * n, sizeof(double));
-    d->rl = calloc(3 * n, sizeof(double));
-    d->cs = calloc(3 * n, sizeof(double));
-    d->Ew = calloc(9 * n, sizeof(double));
-    d->rw = calloc(3 * n, sizeof(double));
-    d->gb = calloc(3 * n, sizeof(double));
-    d->vel = calloc(6 * n, sizeof(double));
-    d->bias = calloc(6 * n, sizeof(double));
-    d->pcon = calloc(6 * n, sizeof(double));
-    d->con = calloc(n, sizeof(sym6));
-    d->acc = calloc(6 * n, sizeof(double));
-    d->fext = calloc(6 * n, sizeof(double));
-    d->xfrc = calloc(6 * n + 1, sizeof(double));
-    d->xout = calloc(16 * n + 1, sizeof(double));
-    d->S = calloc(6 * nv, sizeof(double));
-    d->U = calloc(6 * nv, sizeof(double));
-    d->L = calloc((size_t)m->ndof2 + 1, sizeof(double));
-    d->apr = calloc(nv, sizeof(double));
-    d->dyn_acc = calloc(6 * n + 1, sizeof(double));
-    d->dyn_f = calloc(6 * n + 1, sizeof(double));
-    d->dyn_ic = calloc(n + 1, sizeof(sym6));
-    d->qfact = calloc(nq, sizeof(double));
-    d->pwork = calloc(nv + 2 * (size_t)m->nrows + 1, sizeof(double));
-    if (!d->pwork || !d->qfact || !d->dyn_acc || !d->dyn_f || !d->dyn_ic || !d->q || !d->v || !d->tau || !d->qdd || !d->tau_eff || !d->El || !d->rl || !d->cs || !d->Ew || !d->rw || !d->gb ||
-        !d->vel || !d->bias || !d->pcon || !d->con || !d->acc || !d->fext || !d->xfrc || !d->xout || !d->S || !d->U || !d->L ||
-        !d->apr) {
+    arena_t a = {NULL, 0, 0};
+    carve_all(d, m, &a);
+    const size_t bytes = (a.off + 63) & ~(size_t)63;
+    if (!(d->arena = aligned_alloc(64, bytes))) {
         vt_data_free(d);
         return NULL;
     }
+    memset(d->arena, 0, bytes);
+    a = (arena_t){d->arena, 0, 0};
+    carve_all(d, m, &a);
     /* spherical joints: T_ii = [0; E3] is constant */
     for (int k = 0; k < m->n; k++)
         if (m->pb[k].kind == VT_K_SPH) {
@@ -60,32 +98,16 @@ vt_data *vt_data_create(const vt_model *m) {
     }
     for (int k = 0; k < m->n; k++) /* r_i of a joint that only turns or does not move (step 1 skips it) */
         if (d->pb[k].kind == VT_K_REV || d->pb[k].kind == VT_K_FIXED) memcpy(d->rl + 3 * k, d->pb[k].p0, 3 * sizeof(double));
-    d->mws = calloc((size_t)m->mws_size + 1, sizeof(double));
-    d->acc_out = calloc(6 + VT_MAX_MODES, sizeof(double));
-    if (!d->mws || !d->acc_out) { vt_data_free(d); return NULL; }
     d->task_bad = malloc(sizeof(int) * (size_t)(m->ntasks + 1));
     if (!d->task_bad) { vt_data_free(d); return NULL; }
     d->threads = m->default_threads;
-    for (int w = 0; w < m->nws; w++) { /* what the stages declared (vt__ws_declare) */
-        void *p = calloc(m->ws[w].count, m->ws[w].size);
-        if (!p) { vt_data_free(d); return NULL; }
-        memcpy((char *)d + m->ws[w].field, &p, sizeof p);
-    }
     vt_data_reset(m, d);
     return d;
 }
 
 void vt_data_free(vt_data *d) {
     if (!d) return;
-    free(d->q); free(d->v); free(d->tau); free(d->qdd); free(d->tau_eff);
-    free(d->El); free(d->rl); free(d->cs); free(d->Ew); free(d->rw); free(d->gb); free(d->vel); free(d->bias);
-    free(d->pcon); free(d->con); free(d->acc); free(d->fext); free(d->xfrc); free(d->xout); free(d->S); free(d->U); free(d->L);
-    free(d->apr); free(d->qfact); free(d->pwork); free(d->dyn_acc); free(d->dyn_f); free(d->dyn_ic); free(d->task_bad); free(d->pbl); free(d->mws); free(d->acc_out);
-    for (int w = 0; w < d->m->nws; w++) {
-        void *p;
-        memcpy(&p, (char *)d + d->m->ws[w].field, sizeof p);
-        free(p);
-    }
+    free(d->arena); free(d->task_bad); free(d->pbl);
     free(d);
 }
 

@@ -427,6 +427,7 @@ struct vt_data {
     double *qfact;
     double *dyn_acc, *dyn_f; /* 6 per body: a_i and f_i of Newton-Euler, accelerations of M^-1 y */
     sym6 *dyn_ic;        /* composite inertias (the mass matrix) */
+    void *arena;         /* the block that the state and the per-body arrays above are carved from (data.c) */
 };
 
 /* a body index the data's model has (d may be NULL) */
