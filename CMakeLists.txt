@@ -63,7 +63,7 @@ include(GNUInstallDirs)
 set(VTDYN_SOURCES
   src/error.c src/strbuf.c src/namemap.c src/hw.c src/integrators.c src/joints.c src/model.c src/builder.c src/schedule.c
   src/exec.c src/data.c src/body_ops.c src/modal.c src/forces.c src/kinematics.c src/articulated.c src/loops.c
-  src/forward.c src/quantities.c src/dynamics.c src/reference.c src/topology.c src/integrate.c src/io/readfile.c src/io/scene.c src/io/urdf.c
+  src/forward.c src/quantities.c src/dynamics.c src/reference.c src/topology.c src/nvec.c src/integrate.c src/io/readfile.c src/io/scene.c src/io/urdf.c
   src/generate.c src/io/cases.c src/sweep.c)
 
 add_library(vtdyn_obj OBJECT ${VTDYN_SOURCES})

@@ -25,6 +25,7 @@ cat <<'EOF'
 0 namemap     name -> index maps
 0 hw          the machine: cores, L2, thread placement (hwloc)
 0 integrators the integrators' public table (names)
+0 nvec        the serial N_Vector's arithmetic for SUNDIALS, compiled here
 1 readfile    reading a whole input file, within the limits
 1 joints      joint types: names, coordinates, geometry, body validation
 1 model       the compiled model's queries; workspace declarations

@@ -10,6 +10,7 @@
 #include <float.h>
 #include <math.h>
 #include <nvector/nvector_serial.h>
+#include "nvec.h"
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -299,6 +300,13 @@ static int sun_psolve(sunrealtype t, N_Vector yv, N_Vector fy, N_Vector rv, N_Ve
     return 0;
 }
 
+/* a serial N_Vector whose arithmetic is nvec.c's (the solvers' work vectors are its clones) */
+static N_Vector new_vector(sunindextype n, SUNContext ctx) {
+    N_Vector v = N_VNew_Serial(n, ctx);
+    if (v) vt__nvec_compiled_ops(v);
+    return v;
+}
+
 void vt_sim_free(vt_sim *s) {
     if (!s) return;
     if (s->mem) {
@@ -359,7 +367,7 @@ vt_sim *vt_sim_create(const vt_model *m, vt_data *d, const vt_sim_options *o, vt
         s->vs = calloc((size_t)m->nv + 1, sizeof(double));
         s->qs = calloc((size_t)m->nq + 1, sizeof(double));
         if (!s->pp || !s->pm || !s->vs || !s->qs) { vt_sim_free(s); vt__fail(err, VT_E_NOMEM, "out of memory"); return NULL; }
-        if (SUNContext_Create(NULL, &s->ctx) != 0 || !(s->fpv = N_VNew_Serial(m->nv, s->ctx)) ||
+        if (SUNContext_Create(NULL, &s->ctx) != 0 || !(s->fpv = new_vector(m->nv, s->ctx)) ||
             !(s->fp = SUNNonlinSol_FixedPoint(s->fpv, 5, s->ctx)) || SUNNonlinSolSetSysFn(s->fp, fp_sys) ||
             SUNNonlinSolSetConvTestFn(s->fp, fp_test, s) || SUNNonlinSolSetMaxIters(s->fp, 60) || SUNNonlinSolInitialize(s->fp)) {
             vt_sim_free(s);
@@ -376,7 +384,7 @@ vt_sim *vt_sim_create(const vt_model *m, vt_data *d, const vt_sim_options *o, vt
     memcpy(s->y + m->nq, d->v, sizeof(double) * (size_t)m->nv);
     memcpy(s->qv_out, s->y, sizeof(double) * (size_t)(m->nq + m->nv));
     if (o->method == VT_INT_DOPRI5 || o->method == VT_INT_BDF) {
-        if (SUNContext_Create(NULL, &s->ctx) != 0 || !(s->nv = N_VNew_Serial(s->ny, s->ctx))) {
+        if (SUNContext_Create(NULL, &s->ctx) != 0 || !(s->nv = new_vector(s->ny, s->ctx))) {
             vt_sim_free(s);
             vt__fail(err, VT_E_NOMEM, "simulate: SUNDIALS could not start");
             return NULL;

@@ -3,6 +3,7 @@
  * intermediate-axis flip. */
 #include "internal.h" /* vt__shifted_solve, the preconditioner's solve, checked against a dense one */
 #include "testutil.h"
+#include "nvec.h" /* the N_Vector arithmetic compiled with the library, against the library's */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -669,6 +670,73 @@ static void test_symplectic_converges_or_says_so(void **st) {
     vt_model_free(m);
 }
 
+/* nvec.c's N_Vector arithmetic against libsundials' own serial functions, on vectors of mixed signs
+ * and magnitudes, with coefficients off the library's special cases (a, b not 1, -1 or equal):
+ * the same definitions with the same order of operations, so the same bits */
+static void test_nvec_ops_match_library(void **st) {
+    (void)st;
+    SUNContext ctx;
+    assert_int_equal(SUNContext_Create(NULL, &ctx), 0);
+    const sunindextype n = 37;
+    N_Vector x = N_VNew_Serial(n, ctx), y = N_VNew_Serial(n, ctx), w = N_VNew_Serial(n, ctx), id = N_VNew_Serial(n, ctx);
+    N_Vector z1 = N_VNew_Serial(n, ctx), z2 = N_VNew_Serial(n, ctx), t = N_VNew_Serial(n, ctx);
+    vt__nvec_compiled_ops(z2);
+    N_Vector f = N_VClone(z2); /* a clone carries the table */
+    assert_ptr_equal(f->ops->nvlinearsum, z2->ops->nvlinearsum);
+    assert_ptr_not_equal(f->ops->nvlinearsum, z1->ops->nvlinearsum);
+    double *xd = N_VGetArrayPointer(x), *yd = N_VGetArrayPointer(y), *wd = N_VGetArrayPointer(w), *idd = N_VGetArrayPointer(id);
+    for (sunindextype i = 0; i < n; i++) {
+        xd[i] = sin(1.3 * (double)i + 0.2) * pow(10.0, (double)(i % 7) - 3);
+        yd[i] = cos(0.7 * (double)i) * 3.1 - 0.4;
+        wd[i] = 1 / (1e-6 + 1e-3 * fabs(yd[i]));
+        idd[i] = i % 3 ? 1 : 0;
+    }
+    /* f's entries are z2's data; run each op on f (ours) and the library's on z1, compare bits */
+#define SAME() assert_memory_equal(N_VGetArrayPointer(z1), N_VGetArrayPointer(f), sizeof(double) * (size_t)n)
+    N_VLinearSum_Serial(0.3, x, -1.7, y, z1); N_VLinearSum(0.3, x, -1.7, y, f); SAME();
+    N_VConst_Serial(2.5, z1); N_VConst(2.5, f); SAME();
+    N_VProd_Serial(x, y, z1); N_VProd(x, y, f); SAME();
+    N_VDiv_Serial(x, y, z1); N_VDiv(x, y, f); SAME();
+    N_VScale_Serial(-0.37, x, z1); N_VScale(-0.37, x, f); SAME();
+    N_VAbs_Serial(y, z1); N_VAbs(y, f); SAME();
+    N_VInv_Serial(y, z1); N_VInv(y, f); SAME();
+    N_VAddConst_Serial(x, 0.9, z1); N_VAddConst(x, 0.9, f); SAME();
+    N_VCompare_Serial(0.05, x, z1); N_VCompare(0.05, x, f); SAME();
+    /* the reductions: the vector f's table decides which runs (x's is the library's) */
+    memcpy(N_VGetArrayPointer(f), xd, sizeof(double) * (size_t)n);
+    assert_true(N_VDotProd_Serial(x, y) == N_VDotProd(f, y));
+    assert_true(N_VMaxNorm_Serial(x) == N_VMaxNorm(f));
+    assert_true(N_VWrmsNorm_Serial(x, w) == N_VWrmsNorm(f, w));
+    assert_true(N_VWrmsNormMask_Serial(x, w, id) == N_VWrmsNormMask(f, w, id));
+    assert_true(N_VWL2Norm_Serial(x, w) == N_VWL2Norm(f, w));
+    assert_true(N_VWSqrSumLocal_Serial(x, w) == N_VWSqrSumLocal(f, w));
+    assert_true(N_VWSqrSumMaskLocal_Serial(x, w, id) == N_VWSqrSumMaskLocal(f, w, id));
+    assert_true(N_VDotProd_Serial(x, y) == N_VDotProdLocal(f, y)); /* the library's local forms are its global ones */
+    assert_true(N_VMaxNorm_Serial(x) == N_VMaxNormLocal(f));
+    /* the fused ones: z = sum c_k X_k with z one of the X_k too, and Z_k = a_k x + Y_k */
+    double c[3] = {0.3, -1.1, 2.9};
+    N_Vector X1[3] = {x, y, w};
+    assert_int_equal(N_VLinearCombination_Serial(3, c, X1, z1), 0);
+    assert_int_equal(f->ops->nvlinearcombination(3, c, X1, f), 0);
+    SAME();
+    memcpy(N_VGetArrayPointer(t), xd, sizeof(double) * (size_t)n);
+    memcpy(N_VGetArrayPointer(f), xd, sizeof(double) * (size_t)n);
+    N_Vector X2[3] = {t, y, w}, X3[3] = {f, y, w};
+    assert_int_equal(N_VLinearCombination_Serial(3, c, X2, t), 0);
+    assert_int_equal(f->ops->nvlinearcombination(3, c, X3, f), 0);
+    assert_memory_equal(N_VGetArrayPointer(t), N_VGetArrayPointer(f), sizeof(double) * (size_t)n);
+    N_Vector Y[2] = {y, w}, Z1[2] = {z1, t}, Z2[2] = {f, z2};
+    double a[2] = {0.7, -2.3};
+    assert_int_equal(N_VScaleAddMulti_Serial(2, a, x, Y, Z1), 0);
+    assert_int_equal(f->ops->nvscaleaddmulti(2, a, x, Y, Z2), 0);
+    SAME();
+    assert_memory_equal(N_VGetArrayPointer(t), N_VGetArrayPointer(z2), sizeof(double) * (size_t)n);
+#undef SAME
+    N_Vector all[] = {x, y, w, id, z1, z2, t, f};
+    for (size_t i = 0; i < sizeof all / sizeof all[0]; i++) N_VDestroy(all[i]);
+    SUNContext_Free(&ctx);
+}
+
 int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_orders),
@@ -685,6 +753,7 @@ int main(void) {
         cmocka_unit_test(test_chord_after_forward),
         cmocka_unit_test(test_intermediate_axis),
         cmocka_unit_test(test_layout_invariance),
+        cmocka_unit_test(test_nvec_ops_match_library),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
