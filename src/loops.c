@@ -955,7 +955,7 @@ vt_status vt__loop_solve(const vt_model *m, vt_data *d, vt_error *err) {
          * when 1 / B2 clears it with that error and a factor 2 to spare. Where it clears it 100 times
          * over (the condition is below 1 / (200 tol) for certain), that is all the solve needs: dpocon's
          * estimate then waits for vt_data_loop_condition (on a ball-closed 100-body chain it was 14k
-         * instructions a call, a tenth of the forward call). */
+         * instructions a call, about 5% of the forward call's). */
         anorm = anorm_upper(d->K, r, d->ev);
         const double need = 2 * (m->rank_tol + 4 * r * DBL_EPSILON) * anorm, B2 = inv_factor_bound(d->Kf, r, r, d->Gs);
         if (1 / B2 > 100 * need) full = 1;
