@@ -865,37 +865,32 @@ static int solve_pivoted(const vt_model *m, vt_data *d, double *anorm_out) {
     woodbury_ginv(W, H, mr, k, y, t);
     w_mulv(W, mr, k, y, y + k); /* the dropped rows of [I; W] w */
     for (int i = 0; i < r; i++) d->lambda[piv[i] - 1] = y[i];
-    /* the condition estimate waits for vt_data_loop_condition (pivoted_condition): dtrcon took a
+    /* the condition estimate waits for vt_data_loop_condition (deferred_condition): dtrcon took a
      * quarter of this solve's instructions, for a number no step of the dynamics reads */
     d->k_cond_wf = wf;
     return k;
 }
 
-/* the condition over the kept part of the last pivoted solve, kappa(L)^2, with kappa(L) <=
- * kappa(L_11) sqrt(1 + ||W||_2^2): L_11's from dtrcon's 1-norm estimate, ||W||_F in place of ||W||_2
- * (an estimate, as dtrcon's is). L_11 is still in Kf: only a loop solve writes it. A query, not a
- * dynamics call, so its workspace is its own (NaN where it cannot have it). */
-static double pivoted_condition(const vt_data *d) {
-    const int r = d->m->nrows, k = d->loop_rank;
-    double *t = malloc(sizeof(double) * 3 * (size_t)k);
-    int *iw = malloc(sizeof(int) * (size_t)k);
-    double rc = 0, cond = NAN;
-    if (t && iw && LAPACKE_dtrcon_work(LAPACK_COL_MAJOR, '1', 'L', 'N', k, d->Kf, r, &rc, t, iw) == 0)
-        cond = rc > 0 ? (1 + d->k_cond_wf) / (rc * rc) : INFINITY;
-    free(t);
-    free(iw);
-    return cond;
-}
-
-/* 1 / dpocon's estimate from the factor Kf of the last full-rank solve that left it for the query
- * (vt__loop_solve): the number the solve would have formed. Its workspace is its own, as
- * pivoted_condition's (NaN where it cannot have it). */
-static double cholesky_condition(const vt_data *d) {
-    const int r = d->m->nrows;
+/* The condition estimates the solves leave for the query (vt_data_loop_condition), from the factor
+ * in Kf (only a loop solve writes it). A query, not a dynamics call, so its workspace is its own (NaN
+ * where it cannot have it).
+ * - pivoted (loop_solver 4): the condition over the kept part, kappa(L)^2, with kappa(L) <=
+ *   kappa(L_11) sqrt(1 + ||W||_2^2): L_11's from dtrcon's 1-norm estimate, ||W||_F in place of
+ *   ||W||_2 (an estimate, as dtrcon's is);
+ * - full-rank Cholesky whose bound settled the rank: 1 / dpocon's estimate, the number the solve
+ *   would have formed. */
+static double deferred_condition(const vt_data *d) {
+    const int r = d->m->nrows, k = d->loop_rank; /* k <= r */
     double *t = malloc(sizeof(double) * 3 * (size_t)r);
     int *iw = malloc(sizeof(int) * (size_t)r);
     double rc = 0, cond = NAN;
-    if (t && iw && LAPACKE_dpocon_work(LAPACK_COL_MAJOR, 'L', r, d->Kf, r, d->k_anorm, &rc, t, iw) == 0) cond = 1 / rc;
+    if (t && iw) {
+        if (d->loop_solver == 4) {
+            if (LAPACKE_dtrcon_work(LAPACK_COL_MAJOR, '1', 'L', 'N', k, d->Kf, r, &rc, t, iw) == 0)
+                cond = rc > 0 ? (1 + d->k_cond_wf) / (rc * rc) : INFINITY;
+        } else if (LAPACKE_dpocon_work(LAPACK_COL_MAJOR, 'L', r, d->Kf, r, d->k_anorm, &rc, t, iw) == 0)
+            cond = 1 / rc;
+    }
     free(t);
     free(iw);
     return cond;
@@ -1026,8 +1021,7 @@ vt_status vt__loop_solve(const vt_model *m, vt_data *d, vt_error *err) {
 int vt_data_loop_rank(const vt_data *d) { return d->m->nloops ? d->loop_rank : 0; }
 double vt_data_loop_condition(const vt_data *d) {
     if (!d->m->nloops) return 1;
-    if (d->loop_solver == 4) return pivoted_condition(d);
-    return isnan(d->k_cond) && d->loop_solver == 0 ? cholesky_condition(d) : d->k_cond;
+    return d->loop_solver == 4 || (d->loop_solver == 0 && isnan(d->k_cond)) ? deferred_condition(d) : d->k_cond;
 }
 const char *vt_data_loop_solver(const vt_data *d) {
     static const char *const names[] = {"cholesky", "cholesky, certified", "eigen", "cholesky, certified by a bound",
